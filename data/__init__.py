@@ -1,0 +1,1 @@
+"""Datasets of full-solver runs: schema, crash-safe resumable store, sweeps (local pool / Dask)."""

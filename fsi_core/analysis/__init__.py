@@ -1,0 +1,1 @@
+"""fsi_core.analysis"""

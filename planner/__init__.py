@@ -1,0 +1,1 @@
+"""Recovery planner: descent trajectory, atmosphere, cvxpy plan search, re-verification, reports."""

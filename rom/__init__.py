@@ -1,0 +1,1 @@
+"""Reduced-order models of the generalized aerodynamic forces and ROM-coupled stability."""

@@ -255,7 +255,8 @@ class Mesh:
         vmin = np.empty(nc)
         kernels.cell_volume_check(cell_type, cell_node_ptr, cell_node_idx, FACE_TEMPLATES,
                                   N_TEMPLATE_FACES, nodes, vol, vmin)
-        neg = vol < 0.0
+        # (near-)zero volumes are left alone: refused later by name, not "fixed"
+        neg = vol < -1e-12 * float(np.mean(np.abs(vol)))
         for t in (TET, PYRAMID, PRISM, HEX):
             ids = np.flatnonzero(neg & (cell_type == t))
             if ids.size:

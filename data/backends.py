@@ -240,13 +240,15 @@ class DaskBackend(Backend):
         Dask worker resources each run claims, e.g. ``{"run": 1}`` with
         workers started ``--resources run=1`` to allow one run per worker
         whatever its thread count.
+    timeout_s : float, optional
+        How long to try to connect to the scheduler (Dask's default if None).
     """
 
     name = "dask"
 
     def __init__(self, client=None, cluster=None, scheduler: str | None = None,
                  scheduler_file: str | None = None, local_cluster=False, n_workers: int | None = None,
-                 resources: dict | None = None):
+                 resources: dict | None = None, timeout_s: float | None = None):
         given = [k for k, v in (("client", client), ("cluster", cluster), ("scheduler", scheduler),
                                 ("scheduler_file", scheduler_file), ("local_cluster", local_cluster)) if v]
         if not given:
@@ -259,6 +261,7 @@ class DaskBackend(Backend):
         self.local_cluster = local_cluster
         self.n_workers = n_workers
         self.resources = resources
+        self.timeout_s = timeout_s
         self.client = None
         self._own_client = False
         self._own_cluster = None
@@ -285,8 +288,9 @@ class DaskBackend(Backend):
                 self._own_cluster = distributed.LocalCluster(**opts)
                 target = {"address": self._own_cluster}
             try:
-                self.client = distributed.Client(**target, set_as_default=False)
-            except OSError as exc:
+                extra = {} if self.timeout_s is None else {"timeout": self.timeout_s}
+                self.client = distributed.Client(**target, set_as_default=False, **extra)
+            except (OSError, TimeoutError) as exc:
                 where = self.scheduler or self.scheduler_file or "the cluster"
                 raise ConfigError(f"dask backend: cannot connect to {where!r} ({exc})") from None
             self._own_client = True
@@ -320,7 +324,7 @@ class DaskBackend(Backend):
             futures.append(fut)
         done_keys = set()
         try:
-            for fut in distributed.as_completed(futures):
+            for fut in distributed.as_completed(futures, loop=self.client.loop):
                 task = by_key[fut.key]
                 try:
                     out = fut.result()

@@ -127,7 +127,7 @@ class Range(Config):
 
     def check(self):
         if (self.num is None) == (self.step is None):
-            raise ConfigError(f"Range = {self.to_dict()!r}: give exactly one of 'num' and 'step'")
+            raise ConfigError(f"Range.num = {self.num!r}, step = {self.step!r}: give exactly one of 'num' and 'step'")
         if self.step is not None and self.stop < self.start:
             raise ConfigError(f"Range.stop = {self.stop!r}: must be >= start = {self.start!r} with 'step'")
 
@@ -229,7 +229,7 @@ class SweepSpec:
         sweep = SweepSection.from_dict(data["sweep"], name="sweep")
         if not sweep.name:
             raise ConfigError("sweep.name: missing")
-        if not sweep.runner:
+        if not sweep.runner.strip():
             raise ConfigError("sweep.runner: missing (a registry name or 'package.module:function')")
         try:
             resolve_runner(sweep.runner)

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import logging
 import sys
 import time
@@ -186,10 +187,12 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
         counts = collections.Counter(ds.status(rid) for rid in run_ids if rid not in todo_ids)
         bar = progress(total=len(configs), initial=n_skipped, desc=f"sweep {spec.name}", unit="run",
                        disable=None if show_progress is None else not show_progress)
+        backend_desc = be.describe()
         last_flush = time.monotonic()
         sweep_start = time.time()
         try:
-            with be:
+            with be if tasks else _nothing():  # nothing to run: start no pool or cluster
+                backend_desc = be.describe() if tasks else backend_desc
                 while tasks:
                     retry = []
                     for task, out in be.run(tasks):
@@ -210,9 +213,14 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
             bar.close()
             ds.flush()
     result = SweepResult(ds, run_ids, _counts_of(ds, run_ids), n_skipped, len(todo),
-                         time.perf_counter() - t0, be.describe())
+                         time.perf_counter() - t0, backend_desc)
     log.info("sweep %s: %s", spec.name, result)
     return result
+
+
+@contextlib.contextmanager
+def _nothing():
+    yield
 
 
 def _ingest(ds: Dataset, task: dict, out: dict, sweep_start: float) -> str:

@@ -97,7 +97,8 @@ def raising(config):
 
 def flaky(config):
     """Fails on its first call for a run (marker file absent), succeeds afterwards."""
-    marker = os.path.join(config["run"]["marker_dir"], f"{config['flight']['mach']}.seen")
+    f = config["flight"]
+    marker = os.path.join(config["run"]["marker_dir"], f"{f['mach']}-{f.get('alpha_deg')}.seen")
     if not os.path.exists(marker):
         open(marker, "w").close()
         raise RuntimeError("transient failure")

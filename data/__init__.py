@@ -23,19 +23,22 @@ Main entry points
     ``ds.add(record)``, ``ds.reproduce(run_id)``.
 :func:`run_sweep` / ``python -m data.sweep spec.toml --dataset DIR``
     Resumable sweeps on the ``local`` process pool, ``serial`` or ``dask``
-    backends (:data:`backends`).
+    backends (registry ``data.backends.backends``).
 :class:`SweepSpec`
     TOML sweep specs (grid / zip / points over mach, q_dyn, temperature,
     alpha_deg, beta_deg, tau, kind, mesh_preset or any dotted config path).
-:data:`runners`, :func:`run_config`
-    Named run functions and single-config runs; a runner is
+``data.runners.runners``, :func:`run_config`
+    The registry of named run functions, and single-config runs; a runner is
     ``"package.module:function"`` taking the resolved config and returning a
     RunRecord.
 :mod:`data.study`
     Delta tables, stability classes, delta-vs-parameter plots and the
     safe / critical / dangerous map.
 
-Imports are lazy, so sweep workers pay only for what they use.
+Imports are lazy, so sweep workers pay only for what they use. (The two
+registries are reached through their modules, ``data.backends.backends`` and
+``data.runners.runners``: a package attribute of the same name as a
+submodule would be shadowed by the submodule.)
 """
 
 from __future__ import annotations
@@ -43,16 +46,26 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "Dataset": "store", "DatasetLocked": "store",
-    "run_sweep": "sweep", "SweepResult": "sweep",
-    "SweepSpec": "spec", "load_spec": "spec",
-    "backends": "backends", "make_backend": "backends",
-    "runners": "runners", "run_config": "runners", "resolve_runner": "runners",
-    "resolve_config": "runners", "execute": "runners",
-    "run_id_for": "schema", "canonical_json": "schema", "settings_hash": "schema",
+    "Dataset": "store",
+    "DatasetLocked": "store",
+    "run_sweep": "sweep",
+    "SweepResult": "sweep",
+    "SweepSpec": "spec",
+    "load_spec": "spec",
+    "make_backend": "backends",
+    "run_config": "runners",
+    "resolve_runner": "runners",
+    "resolve_config": "runners",
+    "execute": "runners",
+    "run_id_for": "schema",
+    "canonical_json": "schema",
+    "settings_hash": "schema",
     "FINAL_STATUSES": "schema",
-    "delta_table": "study", "class_table": "study", "stability_points": "study",
-    "plot_delta_curves": "study", "plot_stability_map": "study",
+    "delta_table": "study",
+    "class_table": "study",
+    "stability_points": "study",
+    "plot_delta_curves": "study",
+    "plot_stability_map": "study",
 }
 
 __all__ = sorted(_EXPORTS)

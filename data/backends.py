@@ -64,8 +64,15 @@ from fsi_core.registry import Registry
 
 from .runners import execute_task
 
-__all__ = ["backends", "make_backend", "Backend", "SerialBackend", "LocalBackend", "DaskBackend",
-           "lost_outcome"]
+__all__ = [
+    "backends",
+    "make_backend",
+    "Backend",
+    "SerialBackend",
+    "LocalBackend",
+    "DaskBackend",
+    "lost_outcome",
+]
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +147,13 @@ class LocalBackend(Backend):
 
     name = "local"
 
-    def __init__(self, n_workers: int | None = None, threads_per_worker: int | None = None,
-                 mp_context: str = "spawn", max_tasks_per_child: int | None = None):
+    def __init__(
+        self,
+        n_workers: int | None = None,
+        threads_per_worker: int | None = None,
+        mp_context: str = "spawn",
+        max_tasks_per_child: int | None = None,
+    ):
         cpus = os.cpu_count() or 1
         self.n_workers = int(n_workers) if n_workers is not None else cpus
         if self.n_workers < 1:
@@ -152,8 +164,10 @@ class LocalBackend(Backend):
             raise ConfigError(f"threads_per_worker = {threads_per_worker!r}: must be >= 1")
         self.threads_per_worker = None if threads_per_worker is None else int(threads_per_worker)
         if mp_context not in multiprocessing.get_all_start_methods():
-            raise ConfigError(f"mp_context = {mp_context!r}: must be one of "
-                              f"{multiprocessing.get_all_start_methods()}")
+            raise ConfigError(
+                f"mp_context = {mp_context!r}: must be one of "
+                f"{multiprocessing.get_all_start_methods()}"
+            )
         self.mp_context = mp_context
         self.max_tasks_per_child = max_tasks_per_child
 
@@ -164,17 +178,25 @@ class LocalBackend(Backend):
         kw = {}
         if self.max_tasks_per_child is not None:
             kw["max_tasks_per_child"] = self.max_tasks_per_child
-        return cf.ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context(self.mp_context),
-                                      initializer=_init_worker, initargs=(self.threads_per_worker,), **kw)
+        return cf.ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=multiprocessing.get_context(self.mp_context),
+            initializer=_init_worker,
+            initargs=(self.threads_per_worker,),
+            **kw,
+        )
 
     def _run_alone(self, task: dict):
-        """Run a task that was in flight when its pool broke, alone, to see whether it is the culprit."""
+        """Re-run, alone, a task that was in flight when its pool broke: is it the culprit?"""
         pool = self._pool(1)
         try:
             return pool.submit(execute_task, task).result()
         except BrokenProcessPool:
-            return lost_outcome(task, "worker process died during the run (killed by a signal, a crash "
-                                      "in compiled code, or out of memory)")
+            return lost_outcome(
+                task,
+                "worker process died during the run (killed by a signal, a crash "
+                "in compiled code, or out of memory)",
+            )
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -210,8 +232,10 @@ class LocalBackend(Backend):
                             continue
                         yield task, out
                     if broken:
-                        log.warning("a worker process died; re-running the %d runs in flight one by one",
-                                    len(in_flight) + len(suspects))
+                        log.warning(
+                            "a worker process died; re-running the %d runs in flight one by one",
+                            len(in_flight) + len(suspects),
+                        )
                         suspects.extend(in_flight.values())
                         in_flight.clear()
                         break
@@ -246,14 +270,33 @@ class DaskBackend(Backend):
 
     name = "dask"
 
-    def __init__(self, client=None, cluster=None, scheduler: str | None = None,
-                 scheduler_file: str | None = None, local_cluster=False, n_workers: int | None = None,
-                 resources: dict | None = None, timeout_s: float | None = None):
-        given = [k for k, v in (("client", client), ("cluster", cluster), ("scheduler", scheduler),
-                                ("scheduler_file", scheduler_file), ("local_cluster", local_cluster)) if v]
+    def __init__(
+        self,
+        client=None,
+        cluster=None,
+        scheduler: str | None = None,
+        scheduler_file: str | None = None,
+        local_cluster=False,
+        n_workers: int | None = None,
+        resources: dict | None = None,
+        timeout_s: float | None = None,
+    ):
+        given = [
+            k
+            for k, v in (
+                ("client", client),
+                ("cluster", cluster),
+                ("scheduler", scheduler),
+                ("scheduler_file", scheduler_file),
+                ("local_cluster", local_cluster),
+            )
+            if v
+        ]
         if not given:
-            raise ConfigError("dask backend: give one of client=, cluster=, scheduler='tcp://host:port', "
-                              "scheduler_file= or local_cluster=True")
+            raise ConfigError(
+                "dask backend: give one of client=, cluster=, scheduler='tcp://host:port', "
+                "scheduler_file= or local_cluster=True"
+            )
         if len(given) > 1:
             raise ConfigError(f"dask backend: give only one of {given}")
         self._client_arg, self._cluster_arg = client, cluster
@@ -281,8 +324,12 @@ class DaskBackend(Backend):
             elif self.scheduler_file:
                 target = {"scheduler_file": self.scheduler_file}
             else:
-                opts = dict(n_workers=self.n_workers or 2, threads_per_worker=1, processes=True,
-                            dashboard_address=None)
+                opts = dict(
+                    n_workers=self.n_workers or 2,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                )
                 if isinstance(self.local_cluster, dict):
                     opts.update(self.local_cluster)
                 self._own_cluster = distributed.LocalCluster(**opts)
@@ -319,7 +366,9 @@ class DaskBackend(Backend):
         futures = []
         for task in tasks:
             key = f"fsi-run-{task['run_id']}-{task.get('attempt', 1)}-{nonce}"
-            fut = self.client.submit(execute_task, task, key=key, pure=False, resources=self.resources)
+            fut = self.client.submit(
+                execute_task, task, key=key, pure=False, resources=self.resources
+            )
             by_key[fut.key] = task
             futures.append(fut)
         done_keys = set()

@@ -86,13 +86,17 @@ def _import_dotted(ref: str):
         obj = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
-            raise ConfigError(f"runner = {ref!r}: cannot import module {module_name!r} ({exc})") from None
+            raise ConfigError(
+                f"runner = {ref!r}: cannot import module {module_name!r} ({exc})"
+            ) from None
         raise  # an import error inside the runner's module: show it as it is
     for part in attr.split("."):
         try:
             obj = getattr(obj, part)
         except AttributeError:
-            raise ConfigError(f"runner = {ref!r}: module {module_name!r} has no attribute {attr!r}") from None
+            raise ConfigError(
+                f"runner = {ref!r}: module {module_name!r} has no attribute {attr!r}"
+            ) from None
     return obj
 
 
@@ -106,7 +110,8 @@ def _resolve_str(ref: str):
         except KeyError as exc:
             raise ConfigError(
                 f"runner = {ref!r}: not a registered run function and not a dotted path "
-                f"'package.module:function' ({exc.args[0]})") from None
+                f"'package.module:function' ({exc.args[0]})"
+            ) from None
         if isinstance(obj, str):
             obj = _import_dotted(obj)
     if not callable(obj):
@@ -119,7 +124,9 @@ def resolve_runner(ref):
     if callable(ref):
         return ref
     if not isinstance(ref, str) or not ref:
-        raise ConfigError(f"runner = {ref!r}: expected a registry name or 'package.module:function'")
+        raise ConfigError(
+            f"runner = {ref!r}: expected a registry name or 'package.module:function'"
+        )
     return _resolve_str(ref)
 
 
@@ -149,7 +156,9 @@ def runner_reference(ref) -> str:
     if not module or not qual or "<locals>" in qual or module in ("__main__", "__mp_main__"):
         raise ConfigError(
             f"runner {obj!r} cannot be imported by workers (defined in {module!r} as {qual!r}); "
-            "define it at module level in an importable module and name it 'package.module:function'")
+            "define it at module level in an importable module and name it "
+            "'package.module:function'"
+        )
     path = f"{module}:{qual}"
     if _import_dotted(path) is not obj:
         raise ConfigError(f"runner {obj!r}: {path!r} does not import back to the same object")
@@ -160,7 +169,9 @@ def resolve_config(config: dict) -> dict:
     """Plain-JSON copy of ``config`` with the runner's own defaults applied (if it has a hook)."""
     cfg = plain_config(config)
     if "runner" not in cfg:
-        raise ConfigError("config: missing top-level 'runner' (a registry name or 'package.module:function')")
+        raise ConfigError(
+            "config: missing top-level 'runner' (a registry name or 'package.module:function')"
+        )
     hook = getattr(resolve_runner(cfg["runner"]), "resolve_config", None)
     if hook is not None:
         cfg = plain_config(hook(copy.deepcopy(cfg)))
@@ -197,14 +208,28 @@ def _where(exc: BaseException) -> str:
     return f" (at {Path(f.filename).name}:{f.lineno} in {f.name})"
 
 
-def failed_record(run_id: str, config: dict, reason: str, *, wall_s: float = math.nan,
-                  tb: str = "", attempt: int = 1) -> RunRecord:
+def failed_record(
+    run_id: str,
+    config: dict,
+    reason: str,
+    *,
+    wall_s: float = math.nan,
+    tb: str = "",
+    attempt: int = 1,
+) -> RunRecord:
     """A ``failed`` record for a run that raised or never returned."""
     summary = {"wall_s": wall_s, "worker": _worker_info(attempt)}
     if tb:
         summary["traceback"] = tb
-    return RunRecord(run_id=run_id, kind=_kind_of(config), config=config, status="failed",
-                     reason=reason[:_REASON_MAX], code_version=_code_version(), summary=summary)
+    return RunRecord(
+        run_id=run_id,
+        kind=_kind_of(config),
+        config=config,
+        status="failed",
+        reason=reason[:_REASON_MAX],
+        code_version=_code_version(),
+        summary=summary,
+    )
 
 
 def execute(config: dict, *, run_id: str | None = None, runner=None, attempt: int = 1) -> RunRecord:
@@ -229,14 +254,22 @@ def execute(config: dict, *, run_id: str | None = None, runner=None, attempt: in
         if not isinstance(record, RunRecord):
             raise TypeError(f"runner returned {type(record).__name__}, expected a RunRecord")
         if record.status == "running":
-            raise RuntimeError("runner returned a record with status 'running' (not a finished run)")
+            raise RuntimeError(
+                "runner returned a record with status 'running' (not a finished run)"
+            )
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # noqa: BLE001 - SystemExit in a runner is a failed run too
         wall = time.perf_counter() - t0
         reason = f"{type(exc).__name__}: {exc}{_where(exc)}"
-        return failed_record(run_id, config, reason, wall_s=wall, attempt=attempt,
-                             tb="".join(traceback.format_exception(exc)))
+        return failed_record(
+            run_id,
+            config,
+            reason,
+            wall_s=wall,
+            attempt=attempt,
+            tb="".join(traceback.format_exception(exc)),
+        )
     wall = time.perf_counter() - t0
     record.run_id = run_id
     record.config = config
@@ -259,8 +292,12 @@ def execute_task(task: dict) -> dict:
     scheduler; if the write fails it ships the record for the coordinator to
     write (``"record"`` and ``"save_error"``).
     """
-    record = execute(task["config"], run_id=task["run_id"], runner=task.get("runner"),
-                     attempt=task.get("attempt", 1))
+    record = execute(
+        task["config"],
+        run_id=task["run_id"],
+        runner=task.get("runner"),
+        attempt=task.get("attempt", 1),
+    )
     out = {"run_id": record.run_id, "status": record.status}
     records_dir = task.get("records_dir")
     if records_dir is None:
@@ -294,8 +331,11 @@ def run_config(config: dict, *, raise_errors: bool = False) -> RunRecord:
             raise TypeError(f"runner returned {type(record).__name__}, expected a RunRecord")
         record.run_id, record.config = rid, cfg
         record.code_version = record.code_version or _code_version()
-        record.summary = {"wall_s": time.perf_counter() - t0, **record.summary,
-                          "worker": _worker_info(1)}
+        record.summary = {
+            "wall_s": time.perf_counter() - t0,
+            **record.summary,
+            "worker": _worker_info(1),
+        }
         return record
     return execute(cfg)
 
@@ -306,7 +346,11 @@ def run_config(config: dict, *, raise_errors: bool = False) -> RunRecord:
 
 
 def _as_modes(name: str, value, m: int) -> np.ndarray:
-    a = np.broadcast_to(np.asarray(value, dtype=float), (m,)) if np.ndim(value) == 0 else np.asarray(value, float)
+    a = (
+        np.broadcast_to(np.asarray(value, dtype=float), (m,))
+        if np.ndim(value) == 0
+        else np.asarray(value, float)
+    )
     if a.shape != (m,):
         raise ConfigError(f"{name} = {value!r}: expected a number or {m} values (one per mode)")
     if not np.all(np.isfinite(a)):
@@ -338,14 +382,20 @@ def modal_in_vacuo(config: dict) -> RunRecord:
     s = config.get("structure") or {}
     r = config.get("run") or {}
     if "frequencies_hz" not in s:
-        raise ConfigError("structure.frequencies_hz: missing (natural frequencies of the modes, Hz)")
+        raise ConfigError(
+            "structure.frequencies_hz: missing (natural frequencies of the modes, Hz)"
+        )
     f0 = np.atleast_1d(np.asarray(s["frequencies_hz"], dtype=float))
     m = f0.size
     if m == 0 or not np.all(np.isfinite(f0) & (f0 > 0)):
-        raise ConfigError(f"structure.frequencies_hz = {s['frequencies_hz']!r}: must be finite and > 0")
+        raise ConfigError(
+            f"structure.frequencies_hz = {s['frequencies_hz']!r}: must be finite and > 0"
+        )
     zeta = _as_modes("structure.damping_ratios", s.get("damping_ratios", 0.0), m)
     if np.any((zeta < 0) | (zeta >= 1)):
-        raise ConfigError(f"structure.damping_ratios = {s.get('damping_ratios')!r}: must lie in [0, 1)")
+        raise ConfigError(
+            f"structure.damping_ratios = {s.get('damping_ratios')!r}: must lie in [0, 1)"
+        )
     tau = float(s.get("tau", 1.0))
     if not (math.isfinite(tau) and tau > 0):
         raise ConfigError(f"structure.tau = {tau!r}: must be > 0")
@@ -369,12 +419,21 @@ def modal_in_vacuo(config: dict) -> RunRecord:
     # qdot = d/dt of q above
     qdot = decay * ((-zeta * w * q0 + wd * b) * c + (-zeta * w * b - wd * q0) * sn)
     delta = -2.0 * np.pi * zeta / np.sqrt(1.0 - zeta**2)  # Eq. 23 for a damped oscillator
-    cls = ["critical" if abs(d) <= band else ("divergent" if d > 0 else "convergent") for d in delta]
+    cls = [
+        "critical" if abs(d) <= band else ("divergent" if d > 0 else "convergent") for d in delta
+    ]
     return RunRecord(
-        run_id="", kind=_kind_of(config), config=config,
+        run_id="",
+        kind=_kind_of(config),
+        config=config,
         histories={"t": t, "q": q, "qdot": qdot, "gaf": np.zeros_like(q)},
-        summary={"delta": delta.tolist(), "delta_stderr": [0.0] * m, "class": cls,
-                 "window": [0.0, float(t[-1])], "mode_frequencies_hz": freq.tolist()},
+        summary={
+            "delta": delta.tolist(),
+            "delta_stderr": [0.0] * m,
+            "class": cls,
+            "window": [0.0, float(t[-1])],
+            "mode_frequencies_hz": freq.tolist(),
+        },
     )
 
 

@@ -81,8 +81,22 @@ SETTINGS_SECTIONS = ("runner", "mesh", "solver")
 #: Index columns in their order; per-mode columns ``delta_i``,
 #: ``delta_stderr_i`` and ``class_i`` (i = 1..m) follow, then extras.
 BASE_COLUMNS = (
-    "run_id", "kind", "runner", "mach", "q_dyn", "temperature", "alpha_deg", "beta_deg", "tau",
-    "mesh_preset", "settings_hash", "mesh_hash", "code_version", "status", "reason", "divergent",
+    "run_id",
+    "kind",
+    "runner",
+    "mach",
+    "q_dyn",
+    "temperature",
+    "alpha_deg",
+    "beta_deg",
+    "tau",
+    "mesh_preset",
+    "settings_hash",
+    "mesh_hash",
+    "code_version",
+    "status",
+    "reason",
+    "divergent",
     "n_modes",
 )
 TRAILING_COLUMNS = ("cd", "cl", "cm", "wall_s", "created")
@@ -131,12 +145,17 @@ def canonical_json(config: dict) -> str:
     """Canonical JSON text of a config (sorted keys, normalised numbers, no spaces)."""
     if not isinstance(config, dict):
         raise ConfigError(f"config: expected a dict, got {type(config).__name__}")
-    return json.dumps(_canonical(config, ""), sort_keys=True, separators=(",", ":"),
-                      ensure_ascii=False, allow_nan=False)
+    return json.dumps(
+        _canonical(config, ""),
+        sort_keys=True,
+        separators=(",", ":"),
+        ensure_ascii=False,
+        allow_nan=False,
+    )
 
 
 def plain_config(config: dict) -> dict:
-    """A deep copy of ``config`` made of plain JSON types (numpy scalars, tuples, dates converted)."""
+    """A deep copy of ``config`` in plain JSON types (numpy scalars, tuples, dates converted)."""
     return json.loads(canonical_json(config))
 
 
@@ -159,7 +178,9 @@ def check_run_id(run_id: str) -> str:
     """Refuse run ids that are not safe file names."""
     if not isinstance(run_id, str) or not _RUN_ID_RE.match(run_id):
         raise ConfigError(
-            f"run_id = {run_id!r}: must be 1-128 characters [A-Za-z0-9_.-] not starting with '.' or '-'")
+            f"run_id = {run_id!r}: must be 1-128 characters [A-Za-z0-9_.-] "
+            "not starting with '.' or '-'"
+        )
     return run_id
 
 
@@ -188,7 +209,9 @@ def set_path(config: dict, path, value) -> None:
         if nxt is None:
             nxt = node[k] = {}
         elif not isinstance(nxt, dict):
-            raise ConfigError(f"{'.'.join(keys[:i + 1])} = {nxt!r}: is a value, cannot hold key {keys[i + 1]!r}")
+            raise ConfigError(
+                f"{'.'.join(keys[: i + 1])} = {nxt!r}: is a value, cannot hold key {keys[i + 1]!r}"
+            )
         node = nxt
     node[keys[-1]] = value
 
@@ -285,8 +308,11 @@ def column_order(columns) -> list[str]:
     cols = list(columns)
     per_mode = []
     for prefix in ("delta_", "delta_stderr_", "class_"):
-        idx = sorted(int(c[len(prefix):]) for c in cols
-                     if c.startswith(prefix) and c[len(prefix):].isdigit())
+        idx = sorted(
+            int(c[len(prefix) :])
+            for c in cols
+            if c.startswith(prefix) and c[len(prefix) :].isdigit()
+        )
         per_mode.append([f"{prefix}{i}" for i in idx])
     ordered = [c for c in BASE_COLUMNS if c in cols]
     # delta_i, delta_stderr_i, class_i grouped by kind of column

@@ -84,7 +84,11 @@ def _nonempty(values):
 
 
 def _name_ok(v):
-    return None if (v == "" or _NAME_RE.match(v)) else "must be 1-64 characters [A-Za-z0-9_.-] not starting with '.', '-' or '_'"
+    return (
+        None
+        if (v == "" or _NAME_RE.match(v))
+        else "must be 1-64 characters [A-Za-z0-9_.-] not starting with '.', '-' or '_'"
+    )
 
 
 def _kind_ok(v):
@@ -104,15 +108,27 @@ class SweepSection(Config):
 class Axes(Config):
     """Value lists of the named sweep parameters (each checked element by element)."""
 
-    mach: tuple[float, ...] | None = field(default=None, metadata={"check": (_nonempty, _each(positive))})
-    q_dyn: tuple[float, ...] | None = field(default=None, metadata={"check": (_nonempty, _each(positive))})
-    temperature: tuple[float, ...] | None = field(default=None, metadata={"check": (_nonempty, _each(positive))})
+    mach: tuple[float, ...] | None = field(
+        default=None, metadata={"check": (_nonempty, _each(positive))}
+    )
+    q_dyn: tuple[float, ...] | None = field(
+        default=None, metadata={"check": (_nonempty, _each(positive))}
+    )
+    temperature: tuple[float, ...] | None = field(
+        default=None, metadata={"check": (_nonempty, _each(positive))}
+    )
     alpha_deg: tuple[float, ...] | None = field(
-        default=None, metadata={"check": (_nonempty, _each(in_range(-180.0, 180.0)))})
+        default=None, metadata={"check": (_nonempty, _each(in_range(-180.0, 180.0)))}
+    )
     beta_deg: tuple[float, ...] | None = field(
-        default=None, metadata={"check": (_nonempty, _each(in_range(-90.0, 90.0)))})
-    tau: tuple[float, ...] | None = field(default=None, metadata={"check": (_nonempty, _each(positive))})
-    kind: tuple[str, ...] | None = field(default=None, metadata={"check": (_nonempty, _each(_kind_ok))})
+        default=None, metadata={"check": (_nonempty, _each(in_range(-90.0, 90.0)))}
+    )
+    tau: tuple[float, ...] | None = field(
+        default=None, metadata={"check": (_nonempty, _each(positive))}
+    )
+    kind: tuple[str, ...] | None = field(
+        default=None, metadata={"check": (_nonempty, _each(_kind_ok))}
+    )
     mesh_preset: tuple[str, ...] | None = field(default=None, metadata={"check": _nonempty})
 
 
@@ -127,9 +143,14 @@ class Range(Config):
 
     def check(self):
         if (self.num is None) == (self.step is None):
-            raise ConfigError(f"Range.num = {self.num!r}, step = {self.step!r}: give exactly one of 'num' and 'step'")
+            raise ConfigError(
+                f"Range.num = {self.num!r}, step = {self.step!r}: "
+                "give exactly one of 'num' and 'step'"
+            )
         if self.step is not None and self.stop < self.start:
-            raise ConfigError(f"Range.stop = {self.stop!r}: must be >= start = {self.start!r} with 'step'")
+            raise ConfigError(
+                f"Range.stop = {self.stop!r}: must be >= start = {self.start!r} with 'step'"
+            )
 
     def values(self) -> list[float]:
         if self.num is not None:
@@ -161,8 +182,10 @@ def _param_path(where: str, key: str) -> tuple[str, ...]:
         if key.split(".")[0] == "runner":
             raise ConfigError(f"{where}.{key}: the runner is set in [sweep] runner")
         return tuple(key.split("."))
-    raise ConfigError(f"{where}: unknown key {key!r}; valid keys are {sorted(PARAMETER_PATHS)} "
-                      "or a dotted config path such as 'solver.cfl'")
+    raise ConfigError(
+        f"{where}: unknown key {key!r}; valid keys are {sorted(PARAMETER_PATHS)} "
+        "or a dotted config path such as 'solver.cfl'"
+    )
 
 
 def _check_named(where: str, key: str, values: list) -> list:
@@ -223,14 +246,18 @@ class SweepSpec:
             raise ConfigError(f"sweep spec: expected a table, got {data!r}")
         unknown = sorted(set(data) - set(_TOP_LEVEL))
         if unknown:
-            raise ConfigError(f"sweep spec: unknown table {unknown[0]!r}; valid tables are {list(_TOP_LEVEL)}")
+            raise ConfigError(
+                f"sweep spec: unknown table {unknown[0]!r}; valid tables are {list(_TOP_LEVEL)}"
+            )
         if "sweep" not in data:
             raise ConfigError("sweep spec: missing table [sweep] (with name and runner)")
         sweep = SweepSection.from_dict(data["sweep"], name="sweep")
         if not sweep.name:
             raise ConfigError("sweep.name: missing")
         if not sweep.runner.strip():
-            raise ConfigError("sweep.runner: missing (a registry name or 'package.module:function')")
+            raise ConfigError(
+                "sweep.runner: missing (a registry name or 'package.module:function')"
+            )
         try:
             resolve_runner(sweep.runner)
         except ConfigError as exc:
@@ -271,7 +298,9 @@ class SweepSpec:
         for gi, group in enumerate(zips):
             label = "zip" if len(zips) == 1 else f"zip[{gi}]"
             if not isinstance(group, dict) or not group:
-                raise ConfigError(f"{label} = {group!r}: expected a non-empty table of equal-length lists")
+                raise ConfigError(
+                    f"{label} = {group!r}: expected a non-empty table of equal-length lists"
+                )
             cols, n = {}, None
             for key, value in group.items():
                 path = _param_path(label, key)
@@ -279,8 +308,10 @@ class SweepSpec:
                 if n is None:
                     n, first = len(vals), key
                 elif len(vals) != n:
-                    raise ConfigError(f"{label}.{key} has {len(vals)} values but {label}.{first} has {n}; "
-                                      "zipped lists must have equal length")
+                    raise ConfigError(
+                        f"{label}.{key} has {len(vals)} values but {label}.{first} has {n}; "
+                        "zipped lists must have equal length"
+                    )
                 cols[path] = vals
             if n == 0:
                 raise ConfigError(f"{label}.{first}: must hold at least one value")
@@ -305,21 +336,32 @@ class SweepSpec:
             for path in {p for e in entries for p in e}:
                 if path in seen and seen[path] != label:
                     name = _short_name(path) or ".".join(path)
-                    raise ConfigError(f"{name!r} is swept in both {seen[path]} and {label}; "
-                                      "a parameter may appear in only one of grid / zip / points")
+                    raise ConfigError(
+                        f"{name!r} is swept in both {seen[path]} and {label}; "
+                        "a parameter may appear in only one of grid / zip / points"
+                    )
                 seen[path] = label
         if source_text is None:
             source_text = json.dumps(data, indent=1, sort_keys=True, default=str) + "\n"
             suffix = ".json"
         else:
             suffix = ".toml"
-        spec = cls(name=sweep.name, runner=sweep.runner, description=sweep.description, base=base,
-                   factors=tuple(factors), source_text=source_text, source_suffix=suffix)
+        spec = cls(
+            name=sweep.name,
+            runner=sweep.runner,
+            description=sweep.description,
+            base=base,
+            factors=tuple(factors),
+            source_text=source_text,
+            source_suffix=suffix,
+        )
         spec.expand()  # validate now: every point must resolve
         return spec
 
     @classmethod
-    def from_configs(cls, configs, *, name: str = "configs", runner: str | None = None) -> "SweepSpec":
+    def from_configs(
+        cls, configs, *, name: str = "configs", runner: str | None = None
+    ) -> "SweepSpec":
         """A spec made of explicit configs (e.g. a planner's verification points).
 
         Each config must have a ``runner`` entry unless ``runner`` is given,
@@ -340,8 +382,13 @@ class SweepSpec:
         if not out:
             raise ConfigError("configs: empty list")
         text = json.dumps(out, indent=1, sort_keys=True, default=str) + "\n"
-        spec = cls(name=name, runner=runner or str(out[0]["runner"]), configs=tuple(out),
-                   source_text=text, source_suffix=".json")
+        spec = cls(
+            name=name,
+            runner=runner or str(out[0]["runner"]),
+            configs=tuple(out),
+            source_text=text,
+            source_suffix=".json",
+        )
         spec.expand()
         return spec
 
@@ -365,7 +412,9 @@ class SweepSpec:
         for where, cfg in self._raw_points():
             kind = get_path(cfg, PARAMETER_PATHS["kind"])
             if kind is None:
-                raise ConfigError(f"{where}: run kind not set; give base.run.kind or sweep it as grid.kind")
+                raise ConfigError(
+                    f"{where}: run kind not set; give base.run.kind or sweep it as grid.kind"
+                )
             if kind not in KINDS:
                 raise ConfigError(f"{where}: run.kind = {kind!r}: must be one of {list(KINDS)}")
             resolved = resolve_config(cfg)
@@ -395,4 +444,6 @@ def load_spec(spec) -> SweepSpec:
         return SweepSpec.from_dict(spec)
     if isinstance(spec, (list, tuple)):
         return SweepSpec.from_configs(spec)
-    raise ConfigError(f"spec: expected a TOML path, a dict, a list of configs or a SweepSpec, got {spec!r}")
+    raise ConfigError(
+        f"spec: expected a TOML path, a dict, a list of configs or a SweepSpec, got {spec!r}"
+    )

@@ -67,8 +67,19 @@ LOCK = ".lock"
 #: is written in milliseconds, only at the end of its run.
 ORPHAN_AGE_S = 600.0
 
-_STR_COLUMNS = ("run_id", "kind", "runner", "mesh_preset", "settings_hash", "mesh_hash",
-                "code_version", "status", "reason", "created", "config_json")
+_STR_COLUMNS = (
+    "run_id",
+    "kind",
+    "runner",
+    "mesh_preset",
+    "settings_hash",
+    "mesh_hash",
+    "code_version",
+    "status",
+    "reason",
+    "created",
+    "config_json",
+)
 
 
 class DatasetLocked(ConfigError):
@@ -114,25 +125,35 @@ class Dataset:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_dir():
-            raise ConfigError(f"dataset folder {str(self.path)!r} does not exist; "
-                              "make one with Dataset.create(path)")
+            raise ConfigError(
+                f"dataset folder {str(self.path)!r} does not exist; "
+                "make one with Dataset.create(path)"
+            )
         marker = self.path / MARKER
         if marker.exists():
             try:
                 meta = json.loads(marker.read_text())
             except (OSError, ValueError) as exc:
-                raise ConfigError(f"dataset {str(self.path)!r}: unreadable {MARKER} ({exc})") from None
+                raise ConfigError(
+                    f"dataset {str(self.path)!r}: unreadable {MARKER} ({exc})"
+                ) from None
             if meta.get("format") != DATASET_FORMAT:
-                raise ConfigError(f"dataset {str(self.path)!r}: format {meta.get('format')!r} "
-                                  f"is not {DATASET_FORMAT!r}")
+                raise ConfigError(
+                    f"dataset {str(self.path)!r}: format {meta.get('format')!r} "
+                    f"is not {DATASET_FORMAT!r}"
+                )
             if int(meta.get("format_version", 0)) > DATASET_FORMAT_VERSION:
-                raise ConfigError(f"dataset {str(self.path)!r}: format_version {meta['format_version']} "
-                                  f"is newer than {DATASET_FORMAT_VERSION}")
+                raise ConfigError(
+                    f"dataset {str(self.path)!r}: format_version {meta['format_version']} "
+                    f"is newer than {DATASET_FORMAT_VERSION}"
+                )
             self.meta = meta
         elif (self.path / RECORDS_DIR).is_dir():
             self.meta = {"format": DATASET_FORMAT, "format_version": DATASET_FORMAT_VERSION}
         else:
-            raise ConfigError(f"{str(self.path)!r} is not a dataset (no {MARKER} and no {RECORDS_DIR}/ folder)")
+            raise ConfigError(
+                f"{str(self.path)!r} is not a dataset (no {MARKER} and no {RECORDS_DIR}/ folder)"
+            )
         self.records_dir.mkdir(exist_ok=True)
         self._rows: dict[str, dict] | None = None
         self._frame: pd.DataFrame | None = None
@@ -156,9 +177,12 @@ class Dataset:
         path.mkdir(parents=True, exist_ok=True)
         (path / RECORDS_DIR).mkdir(exist_ok=True)
         (path / SPECS_DIR).mkdir(exist_ok=True)
-        meta = {"format": DATASET_FORMAT, "format_version": DATASET_FORMAT_VERSION,
-                "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                "description": description}
+        meta = {
+            "format": DATASET_FORMAT,
+            "format_version": DATASET_FORMAT_VERSION,
+            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "description": description,
+        }
         _atomic_write_text(path / MARKER, json.dumps(meta, indent=1) + "\n")
         return cls(path)
 
@@ -191,8 +215,10 @@ class Dataset:
             holder = ""
             with contextlib.suppress(OSError):
                 holder = (self.path / LOCK).read_text().strip()
-            raise DatasetLocked(f"dataset {str(self.path)!r} is being written by another process"
-                                + (f" ({holder})" if holder else ""))
+            raise DatasetLocked(
+                f"dataset {str(self.path)!r} is being written by another process"
+                + (f" ({holder})" if holder else "")
+            )
         try:
             yield self
         finally:
@@ -239,13 +265,21 @@ class Dataset:
         try:
             df = pd.read_parquet(self.index_path)
         except Exception as exc:  # noqa: BLE001 - any damage means: rebuild from the records
-            log.warning("dataset %s: index %s unreadable (%s); rebuilding it from the records",
-                        self.path, INDEX_NAME, exc)
+            log.warning(
+                "dataset %s: index %s unreadable (%s); rebuilding it from the records",
+                self.path,
+                INDEX_NAME,
+                exc,
+            )
             self._dirty = True
             return {}
         missing = [c for c in ("run_id", *INTERNAL_COLUMNS) if c not in df.columns]
         if missing:
-            log.warning("dataset %s: index lacks columns %s; rebuilding it from the records", self.path, missing)
+            log.warning(
+                "dataset %s: index lacks columns %s; rebuilding it from the records",
+                self.path,
+                missing,
+            )
             self._dirty = True
             return {}
         rows = {}
@@ -285,7 +319,11 @@ class Dataset:
         self.unreadable = {k: v for k, v in self.unreadable.items() if k in on_disk}
         for rid, (mtime, size) in on_disk.items():
             row = rows.get(rid)
-            if row is not None and row.get("record_mtime_ns") == mtime and row.get("record_size") == size:
+            if (
+                row is not None
+                and row.get("record_mtime_ns") == mtime
+                and row.get("record_size") == size
+            ):
                 continue
             if rid in self.unreadable and self.unreadable[rid].startswith(f"{mtime}:{size}:"):
                 continue
@@ -293,15 +331,23 @@ class Dataset:
             try:
                 rec = RunRecord.load(path, histories=False)
             except Exception as exc:  # noqa: BLE001 - damaged file: leave it out, say so
-                log.warning("dataset %s: record %s is unreadable and left out of the index (%s)",
-                            self.path, path.name, exc)
+                log.warning(
+                    "dataset %s: record %s is unreadable and left out of the index (%s)",
+                    self.path,
+                    path.name,
+                    exc,
+                )
                 self.unreadable[rid] = f"{mtime}:{size}:{exc}"
                 if rows.pop(rid, None) is not None:
                     changed = True
                 continue
             if rec.run_id != rid:
-                log.warning("dataset %s: record file %s holds run_id %r; indexed under the file name",
-                            self.path, path.name, rec.run_id)
+                log.warning(
+                    "dataset %s: record file %s holds run_id %r; indexed under the file name",
+                    self.path,
+                    path.name,
+                    rec.run_id,
+                )
                 rec.run_id = rid
             rows[rid] = record_row(rec, mtime_ns=mtime, size=size)
             self.unreadable.pop(rid, None)
@@ -355,8 +401,12 @@ class Dataset:
         if rows:
             df = pd.DataFrame.from_records(rows)
         else:
-            df = pd.DataFrame({c: pd.Series(dtype=object) for c in
-                               (*BASE_COLUMNS, *TRAILING_COLUMNS, *INTERNAL_COLUMNS)})
+            df = pd.DataFrame(
+                {
+                    c: pd.Series(dtype=object)
+                    for c in (*BASE_COLUMNS, *TRAILING_COLUMNS, *INTERNAL_COLUMNS)
+                }
+            )
         for c in _STR_COLUMNS:
             if c in df:
                 df[c] = df[c].astype(object).where(df[c].notna(), None)
@@ -368,15 +418,34 @@ class Dataset:
         for c in ("n_modes", "record_mtime_ns", "record_size"):
             if c in df:
                 df[c] = pd.array([_na_to_none(v) for v in df[c]], dtype="Int64")
-        float_cols = [c for c in df.columns if c in ("mach", "q_dyn", "temperature", "alpha_deg",
-                                                     "beta_deg", "tau", "cd", "cl", "cm", "wall_s")
-                      or c.startswith("delta_")]
+        float_cols = [
+            c
+            for c in df.columns
+            if c
+            in (
+                "mach",
+                "q_dyn",
+                "temperature",
+                "alpha_deg",
+                "beta_deg",
+                "tau",
+                "cd",
+                "cl",
+                "cm",
+                "wall_s",
+            )
+            or c.startswith("delta_")
+        ]
         for c in float_cols:
             df[c] = pd.to_numeric(df[c], errors="coerce").astype("float64")
         df = df[column_order(df.columns)]
         if not internal:
             df = df.drop(columns=[c for c in INTERNAL_COLUMNS if c in df.columns])
-        sort = [c for c in ("kind", "mach", "q_dyn", "alpha_deg", "beta_deg", "tau", "run_id") if c in df]
+        sort = [
+            c
+            for c in ("kind", "mach", "q_dyn", "alpha_deg", "beta_deg", "tau", "run_id")
+            if c in df
+        ]
         return df.sort_values(sort, kind="stable", na_position="last").reset_index(drop=True)
 
     # -- reading -----------------------------------------------------------
@@ -420,6 +489,11 @@ class Dataset:
         self.refresh()
         row = self._rows.get(run_id)
         return None if row is None else row["status"]
+
+    def statuses(self) -> dict[str, str]:
+        """``{run_id: status}`` of every indexed run (one refresh for all)."""
+        self.refresh()
+        return {rid: row["status"] for rid, row in self._rows.items()}
 
     def status_counts(self) -> dict[str, int]:
         """``{status: number of runs}``."""
@@ -478,8 +552,11 @@ class Dataset:
 
         record = run_config(self.config(run_id))
         if record.run_id != run_id:
-            log.warning("run %s: its config now resolves to id %s (runner defaults changed?)",
-                        run_id, record.run_id)
+            log.warning(
+                "run %s: its config now resolves to id %s (runner defaults changed?)",
+                run_id,
+                record.run_id,
+            )
         if store:
             self.add(record)
         return record
@@ -536,9 +613,11 @@ class Dataset:
             st = path.stat()
         except FileNotFoundError:
             raise ConfigError(
-                f"record {str(path)!r} written by a worker is not visible here: the dataset must be on "
+                f"record {str(path)!r} written by a worker is not visible here: "
+                "the dataset must be on "
                 "a file system shared by the workers and the coordinator (or sweep with "
-                "worker_writes=False)") from None
+                "worker_writes=False)"
+            ) from None
         row = dict(row)
         row["record_mtime_ns"], row["record_size"] = st.st_mtime_ns, st.st_size
         self._rows[run_id] = row
@@ -579,7 +658,9 @@ def _match(col: pd.Series, value) -> np.ndarray:
         return col.isna().to_numpy()
     if isinstance(value, (bool, np.bool_)):
         return (col == value).fillna(False).to_numpy(dtype=bool)
-    if isinstance(value, (int, float, np.integer, np.floating)) and pd.api.types.is_numeric_dtype(col):
+    if isinstance(value, (int, float, np.integer, np.floating)) and pd.api.types.is_numeric_dtype(
+        col
+    ):
         a = col.to_numpy(dtype=float, na_value=np.nan)
         # relative tolerance 1e-9: far below any physical grid spacing, far above float round-off
         return np.isclose(a, float(value), rtol=1e-9, atol=1e-12)

@@ -21,14 +21,35 @@ from fsi_core.config import ConfigError
 
 from .store import Dataset, _match
 
-__all__ = ["SAFETY", "governing", "delta_table", "class_table", "stability_points",
-           "plot_delta_curves", "plot_stability_map"]
+__all__ = [
+    "SAFETY",
+    "governing",
+    "delta_table",
+    "class_table",
+    "stability_points",
+    "plot_delta_curves",
+    "plot_stability_map",
+]
 
 #: Stability class -> the paper's zone names (Fig. 21).
 SAFETY = {"convergent": "safe", "critical": "critical", "divergent": "dangerous"}
-_ZONE_COLOURS = {"safe": "tab:green", "critical": "tab:orange", "dangerous": "tab:red", "unknown": "0.6"}
-_PARAMS = ("kind", "mach", "q_dyn", "temperature", "alpha_deg", "beta_deg", "tau", "mesh_preset",
-           "settings_hash")
+_ZONE_COLOURS = {
+    "safe": "tab:green",
+    "critical": "tab:orange",
+    "dangerous": "tab:red",
+    "unknown": "0.6",
+}
+_PARAMS = (
+    "kind",
+    "mach",
+    "q_dyn",
+    "temperature",
+    "alpha_deg",
+    "beta_deg",
+    "tau",
+    "mesh_preset",
+    "settings_hash",
+)
 
 
 def _frame(data, statuses, filters) -> pd.DataFrame:
@@ -56,12 +77,14 @@ def _mode_numbers(df: pd.DataFrame, modes) -> list[int]:
     modes = [int(m) for m in np.atleast_1d(modes)]
     missing = [m for m in modes if m not in have]
     if missing:
-        raise ConfigError(f"modes = {modes}: no delta column for mode(s) {missing}; available {have}")
+        raise ConfigError(
+            f"modes = {modes}: no delta column for mode(s) {missing}; available {have}"
+        )
     return modes
 
 
 def governing(data, modes=None, *, statuses=None, **filters) -> pd.DataFrame:
-    """The rows with ``delta`` / ``mode`` of the governing mode and the run's ``class`` and ``zone``.
+    """Rows with ``delta`` / ``mode`` of the governing mode and the run's ``class`` and ``zone``.
 
     Parameters
     ----------
@@ -76,7 +99,9 @@ def governing(data, modes=None, *, statuses=None, **filters) -> pd.DataFrame:
         idx = np.zeros(len(df), dtype=int)
         idx[has] = np.nanargmax(d[has], axis=1)
         df["delta"] = np.where(has, d[np.arange(len(df)), idx], np.nan)
-        df["mode"] = pd.array([ms[i] if h else None for i, h in zip(idx, has)], dtype="Int64")
+        df["mode"] = pd.array(
+            [ms[i] if h else None for i, h in zip(idx, has, strict=True)], dtype="Int64"
+        )
     else:
         df["delta"] = np.nan
         df["mode"] = pd.array([None] * len(df), dtype="Int64")
@@ -104,18 +129,35 @@ def _pivot(df: pd.DataFrame, index: str, columns: str, value: str, aggfunc) -> p
     if aggfunc is None:
         dup = df.duplicated([index, columns], keep=False)
         if dup.any():
-            varying = [p for p in _PARAMS if p in df and p not in (index, columns)
-                       and df.loc[dup, p].nunique(dropna=False) > 1]
-            what = ", ".join(f"{p} = {sorted(df.loc[dup, p].dropna().unique().tolist())}" for p in varying)
-            raise ConfigError(f"several runs per ({index}, {columns}) cell"
-                              + (f" (they differ in {what})" if what else "")
-                              + "; filter them (e.g. tau=1.0) or pass aggfunc")
+            varying = [
+                p
+                for p in _PARAMS
+                if p in df
+                and p not in (index, columns)
+                and df.loc[dup, p].nunique(dropna=False) > 1
+            ]
+            what = ", ".join(
+                f"{p} = {sorted(df.loc[dup, p].dropna().unique().tolist())}" for p in varying
+            )
+            raise ConfigError(
+                f"several runs per ({index}, {columns}) cell"
+                + (f" (they differ in {what})" if what else "")
+                + "; filter them (e.g. tau=1.0) or pass aggfunc"
+            )
         aggfunc = "first"
     return df.pivot_table(index=index, columns=columns, values=value, aggfunc=aggfunc, dropna=False)
 
 
-def delta_table(data, index: str = "mach", columns: str = "alpha_deg", mode="max", *,
-                aggfunc=None, statuses=("completed", "mesh_inverted", "diverged"), **filters) -> pd.DataFrame:
+def delta_table(
+    data,
+    index: str = "mach",
+    columns: str = "alpha_deg",
+    mode="max",
+    *,
+    aggfunc=None,
+    statuses=("completed", "mesh_inverted", "diverged"),
+    **filters,
+) -> pd.DataFrame:
     """Pivot of delta over two parameters, e.g. Mach x alpha.
 
     Parameters
@@ -138,30 +180,56 @@ def delta_table(data, index: str = "mach", columns: str = "alpha_deg", mode="max
     return _pivot(df, index, columns, value, aggfunc)
 
 
-def class_table(data, index: str = "mach", columns: str = "alpha_deg", modes=None, *, zones: bool = True,
-                statuses=("completed", "mesh_inverted", "diverged"), **filters) -> pd.DataFrame:
+def class_table(
+    data,
+    index: str = "mach",
+    columns: str = "alpha_deg",
+    modes=None,
+    *,
+    zones: bool = True,
+    statuses=("completed", "mesh_inverted", "diverged"),
+    **filters,
+) -> pd.DataFrame:
     """Pivot of the stability class (or zone: safe / critical / dangerous) over two parameters."""
     df = governing(data, modes, statuses=statuses, **filters)
     return _pivot(df, index, columns, "zone" if zones else "class", None)
 
 
-def stability_points(data, modes=None, *, statuses=("completed", "mesh_inverted", "diverged"),
-                     **filters) -> list[dict]:
+def stability_points(
+    data, modes=None, *, statuses=("completed", "mesh_inverted", "diverged"), **filters
+) -> list[dict]:
     """``[{mach, q, alpha, tau, delta, class, zone, mode, run_id, status}]`` for benchmark JSON."""
     df = governing(data, modes, statuses=statuses, **filters)
     out = []
     for _, r in df.iterrows():
-        out.append({"mach": float(r["mach"]), "q": float(r["q_dyn"]), "alpha": float(r["alpha_deg"]),
-                    "tau": float(r["tau"]), "delta": None if np.isnan(r["delta"]) else float(r["delta"]),
-                    "class": r["class"], "zone": r["zone"],
-                    "mode": None if pd.isna(r["mode"]) else int(r["mode"]),
-                    "run_id": r["run_id"], "status": r["status"]})
+        out.append(
+            {
+                "mach": float(r["mach"]),
+                "q": float(r["q_dyn"]),
+                "alpha": float(r["alpha_deg"]),
+                "tau": float(r["tau"]),
+                "delta": None if np.isnan(r["delta"]) else float(r["delta"]),
+                "class": r["class"],
+                "zone": r["zone"],
+                "mode": None if pd.isna(r["mode"]) else int(r["mode"]),
+                "run_id": r["run_id"],
+                "status": r["status"],
+            }
+        )
     return out
 
 
-def plot_delta_curves(data, x: str = "mach", modes=None, *, by: str | None = None, ax=None,
-                      statuses=("completed", "mesh_inverted", "diverged"), **filters):
-    """delta against a parameter, one line per mode (and per value of ``by``), as in Fig. 17-20 / 22.
+def plot_delta_curves(
+    data,
+    x: str = "mach",
+    modes=None,
+    *,
+    by: str | None = None,
+    ax=None,
+    statuses=("completed", "mesh_inverted", "diverged"),
+    **filters,
+):
+    """delta against a parameter, one line per mode (and per ``by`` value), as in Fig. 17-20, 22.
 
     Mesh-inverted runs are marked with a cross at their delta (at the top of
     the axes where the run ended before a delta could be judged). Returns the
@@ -182,8 +250,13 @@ def plot_delta_curves(data, x: str = "mach", modes=None, *, by: str | None = Non
             raise ConfigError(f"several runs per {x} value; pass by=... or filter the runs")
         g = g.sort_values(x)
         for m in ms:
-            label = f"mode {m}" + ("" if by is None else f", {by} = {gval:g}" if isinstance(gval, float)
-                                   else f", {by} = {gval}")
+            label = f"mode {m}" + (
+                ""
+                if by is None
+                else f", {by} = {gval:g}"
+                if isinstance(gval, float)
+                else f", {by} = {gval}"
+            )
             ax.plot(g[x], g[f"delta_{m}"], marker=markers[gi % len(markers)], label=label)
     inv = df[df["status"] == "mesh_inverted"]
     if len(inv):
@@ -191,8 +264,15 @@ def plot_delta_curves(data, x: str = "mach", modes=None, *, by: str | None = Non
         for m in ms:
             y = inv[f"delta_{m}"].to_numpy(dtype=float)
             y = np.where(np.isnan(y), top if np.isfinite(top) else 0.0, y)
-            ax.scatter(inv[x], y, marker="x", s=60, color="k", zorder=5,
-                       label="mesh inverted" if m == ms[0] else None)
+            ax.scatter(
+                inv[x],
+                y,
+                marker="x",
+                s=60,
+                color="k",
+                zorder=5,
+                label="mesh inverted" if m == ms[0] else None,
+            )
     ax.axhline(0.0, color="0.3", lw=0.8, ls="--")
     ax.set_xlabel(x)
     ax.set_ylabel("log decay rate delta per cycle (Eq. 23)")
@@ -201,25 +281,51 @@ def plot_delta_curves(data, x: str = "mach", modes=None, *, by: str | None = Non
     return ax
 
 
-def plot_stability_map(data, x: str = "mach", y: str = "alpha_deg", modes=None, *, ax=None,
-                       annotate: bool = True, statuses=("completed", "mesh_inverted", "diverged"), **filters):
+def plot_stability_map(
+    data,
+    x: str = "mach",
+    y: str = "alpha_deg",
+    modes=None,
+    *,
+    ax=None,
+    annotate: bool = True,
+    statuses=("completed", "mesh_inverted", "diverged"),
+    **filters,
+):
     """The safe / critical / dangerous map over two parameters (Fig. 21). Returns the Axes."""
     import matplotlib.pyplot as plt
 
     df = governing(data, modes, statuses=statuses, **filters)
     if df.duplicated([x, y]).any():
-        raise ConfigError(f"several runs per ({x}, {y}) point; filter the runs (e.g. q_dyn=..., tau=...)")
+        raise ConfigError(
+            f"several runs per ({x}, {y}) point; filter the runs (e.g. q_dyn=..., tau=...)"
+        )
     if ax is None:
         _, ax = plt.subplots(figsize=(6.5, 4.0))
     for zone, colour in _ZONE_COLOURS.items():
         z = df[df["zone"] == zone]
         if len(z):
-            ax.scatter(z[x], z[y], s=220, marker="s", color=colour, label=zone, edgecolors="k", linewidths=0.5)
+            ax.scatter(
+                z[x],
+                z[y],
+                s=220,
+                marker="s",
+                color=colour,
+                label=zone,
+                edgecolors="k",
+                linewidths=0.5,
+            )
     if annotate:
         for _, r in df.iterrows():
             if np.isfinite(r["delta"]):
-                ax.annotate(f"{r['delta']:.3f}", (r[x], r[y]), textcoords="offset points", xytext=(0, 11),
-                            ha="center", fontsize=7)
+                ax.annotate(
+                    f"{r['delta']:.3f}",
+                    (r[x], r[y]),
+                    textcoords="offset points",
+                    xytext=(0, 11),
+                    ha="center",
+                    fontsize=7,
+                )
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.legend(fontsize=8, loc="best")

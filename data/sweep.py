@@ -45,7 +45,6 @@ import logging
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from fsi_core.config import ConfigError
 from fsi_core.coupling.record import RunRecord
@@ -100,20 +99,32 @@ class SweepResult:
 
     def __str__(self) -> str:
         c = ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items()))
-        return (f"{len(self.run_ids)} runs ({c}); {self.n_skipped} already done, {self.n_executed} run now "
-                f"on {self.backend} in {self.wall_s:.1f} s -> {self.dataset.path}")
+        return (
+            f"{len(self.run_ids)} runs ({c}); {self.n_skipped} already done, "
+            f"{self.n_executed} run now "
+            f"on {self.backend} in {self.wall_s:.1f} s -> {self.dataset.path}"
+        )
 
 
 def _counts_of(ds: Dataset, run_ids) -> dict:
-    counts: collections.Counter = collections.Counter()
-    for rid in run_ids:
-        counts[ds.status(rid) or "missing"] += 1
-    return dict(counts)
+    statuses = ds.statuses()
+    return dict(collections.Counter(statuses.get(rid, "missing") for rid in run_ids))
 
 
-def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_attempts: int = 1,
-              rerun: bool = False, worker_writes: bool = True, show_progress: bool | None = None,
-              index_every_s: float = 2.0, dry_run: bool = False, **backend_options) -> SweepResult:
+def run_sweep(
+    spec,
+    dataset,
+    *,
+    backend="local",
+    retry_failed: bool = True,
+    max_attempts: int = 1,
+    rerun: bool = False,
+    worker_writes: bool = True,
+    show_progress: bool | None = None,
+    index_every_s: float = 2.0,
+    dry_run: bool = False,
+    **backend_options,
+) -> SweepResult:
     """Run every run of ``spec`` that ``dataset`` lacks, and index it.
 
     Parameters
@@ -163,14 +174,22 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
         ds.refresh()
         redo = set() if rerun else {"failed", "running"} if retry_failed else {"running"}
         todo = []
-        for rid, cfg in zip(run_ids, configs):
-            status = ds.status(rid)
+        statuses = ds.statuses()
+        for rid, cfg in zip(run_ids, configs, strict=True):
+            status = statuses.get(rid)
             if rerun or status is None or status in redo:
                 todo.append((rid, cfg))
         n_skipped = len(configs) - len(todo)
         if dry_run:
-            return SweepResult(ds, run_ids, _counts_of(ds, run_ids), n_skipped, 0,
-                               time.perf_counter() - t0, be.describe())
+            return SweepResult(
+                ds,
+                run_ids,
+                _counts_of(ds, run_ids),
+                n_skipped,
+                0,
+                time.perf_counter() - t0,
+                be.describe(),
+            )
         ds.add_spec(spec.source_text, spec.name, spec.source_suffix)
         records_dir = str(ds.records_dir.resolve()) if worker_writes else None
         dispatch = {}
@@ -179,14 +198,32 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
             ref = cfg["runner"]
             if ref not in dispatch:
                 dispatch[ref] = runner_reference(ref)
-            tasks.append({"run_id": rid, "config": cfg, "runner": dispatch[ref], "attempt": 1,
-                          "records_dir": records_dir})
-        log.info("sweep %s: %d runs, %d already done, %d to run", spec.name, len(configs), n_skipped, len(tasks))
+            tasks.append(
+                {
+                    "run_id": rid,
+                    "config": cfg,
+                    "runner": dispatch[ref],
+                    "attempt": 1,
+                    "records_dir": records_dir,
+                }
+            )
+        log.info(
+            "sweep %s: %d runs, %d already done, %d to run",
+            spec.name,
+            len(configs),
+            n_skipped,
+            len(tasks),
+        )
 
         todo_ids = {rid for rid, _ in todo}
-        counts = collections.Counter(ds.status(rid) for rid in run_ids if rid not in todo_ids)
-        bar = progress(total=len(configs), initial=n_skipped, desc=f"sweep {spec.name}", unit="run",
-                       disable=None if show_progress is None else not show_progress)
+        counts = collections.Counter(statuses[rid] for rid in run_ids if rid not in todo_ids)
+        bar = progress(
+            total=len(configs),
+            initial=n_skipped,
+            desc=f"sweep {spec.name}",
+            unit="run",
+            disable=None if show_progress is None else not show_progress,
+        )
         backend_desc = be.describe()
         last_flush = time.monotonic()
         sweep_start = time.time()
@@ -199,8 +236,12 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
                         status = _ingest(ds, task, out, sweep_start)
                         if status == "failed" and task["attempt"] < max_attempts:
                             retry.append({**task, "attempt": task["attempt"] + 1})
-                            log.info("run %s failed (attempt %d of %d); will retry", task["run_id"],
-                                     task["attempt"], max_attempts)
+                            log.info(
+                                "run %s failed (attempt %d of %d); will retry",
+                                task["run_id"],
+                                task["attempt"],
+                                max_attempts,
+                            )
                         else:
                             counts[status] += 1
                             bar.update(1)
@@ -212,8 +253,15 @@ def run_sweep(spec, dataset, *, backend="local", retry_failed: bool = True, max_
         finally:
             bar.close()
             ds.flush()
-    result = SweepResult(ds, run_ids, _counts_of(ds, run_ids), n_skipped, len(todo),
-                         time.perf_counter() - t0, backend_desc)
+    result = SweepResult(
+        ds,
+        run_ids,
+        _counts_of(ds, run_ids),
+        n_skipped,
+        len(todo),
+        time.perf_counter() - t0,
+        backend_desc,
+    )
     log.info("sweep %s: %s", spec.name, result)
     return result
 
@@ -231,10 +279,15 @@ def _ingest(ds: Dataset, task: dict, out: dict, sweep_start: float) -> str:
         return out["status"]
     if "record" in out:
         if out.get("save_error"):
-            log.warning("run %s: worker could not write its record (%s); writing it here", rid, out["save_error"])
+            log.warning(
+                "run %s: worker could not write its record (%s); writing it here",
+                rid,
+                out["save_error"],
+            )
         ds.add(out["record"], flush=False)
         return out["record"].status
-    # the worker died or the task was lost: keep a record it may have written, else record the failure
+    # the worker died or the task was lost: keep a record it may have written,
+    # else record the failure
     path = ds.record_path(rid)
     if path.exists() and path.stat().st_mtime >= sweep_start:
         try:
@@ -255,23 +308,60 @@ def _ingest(ds: Dataset, task: dict, out: dict, sweep_start: float) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m data.sweep", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m data.sweep",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("spec", help="sweep spec (TOML)")
     p.add_argument("--dataset", required=True, help="dataset folder (created if missing)")
-    p.add_argument("--backend", default="local", choices=backends.names(), help="execution backend (default local)")
-    p.add_argument("--n-workers", type=int, default=None, help="local: worker processes; dask --local-cluster: workers")
-    p.add_argument("--threads-per-worker", type=int, default=None, help="local: numba/OpenMP threads per worker")
-    p.add_argument("--scheduler", default=None, help="dask: scheduler address, e.g. tcp://host:8786")
-    p.add_argument("--scheduler-file", default=None, help="dask: scheduler file (dask-scheduler / dask-mpi)")
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=backends.names(),
+        help="execution backend (default local)",
+    )
+    p.add_argument(
+        "--n-workers",
+        type=int,
+        default=None,
+        help="local: worker processes; dask --local-cluster: workers",
+    )
+    p.add_argument(
+        "--threads-per-worker",
+        type=int,
+        default=None,
+        help="local: numba/OpenMP threads per worker",
+    )
+    p.add_argument(
+        "--scheduler", default=None, help="dask: scheduler address, e.g. tcp://host:8786"
+    )
+    p.add_argument(
+        "--scheduler-file", default=None, help="dask: scheduler file (dask-scheduler / dask-mpi)"
+    )
     p.add_argument("--local-cluster", action="store_true", help="dask: start a LocalCluster")
-    p.add_argument("--max-attempts", type=int, default=1, help="attempts per failing run in this sweep")
-    p.add_argument("--no-retry-failed", action="store_true", help="leave runs recorded as failed alone")
+    p.add_argument(
+        "--max-attempts", type=int, default=1, help="attempts per failing run in this sweep"
+    )
+    p.add_argument(
+        "--no-retry-failed", action="store_true", help="leave runs recorded as failed alone"
+    )
     p.add_argument("--rerun", action="store_true", help="re-run every run, even finished ones")
-    p.add_argument("--ship-records", action="store_true",
-                   help="workers send records to the coordinator (no shared file system)")
-    p.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
-    p.add_argument("--progress", dest="progress", action="store_true", default=None, help="force the progress bar")
+    p.add_argument(
+        "--ship-records",
+        action="store_true",
+        help="workers send records to the coordinator (no shared file system)",
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="list the runs and their state, run nothing"
+    )
+    p.add_argument(
+        "--progress",
+        dest="progress",
+        action="store_true",
+        default=None,
+        help="force the progress bar",
+    )
     p.add_argument("--no-progress", dest="progress", action="store_false")
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p
@@ -279,30 +369,46 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
     opts = {}
     if args.backend == "local":
         opts = {"n_workers": args.n_workers, "threads_per_worker": args.threads_per_worker}
     elif args.backend == "dask":
-        opts = {"scheduler": args.scheduler, "scheduler_file": args.scheduler_file,
-                "local_cluster": args.local_cluster, "n_workers": args.n_workers}
+        opts = {
+            "scheduler": args.scheduler,
+            "scheduler_file": args.scheduler_file,
+            "local_cluster": args.local_cluster,
+            "n_workers": args.n_workers,
+        }
     try:
         spec = SweepSpec.from_toml(args.spec)
-        result = run_sweep(spec, args.dataset, backend=args.backend, retry_failed=not args.no_retry_failed,
-                           max_attempts=args.max_attempts, rerun=args.rerun,
-                           worker_writes=not args.ship_records, show_progress=args.progress,
-                           dry_run=args.dry_run, **opts)
+        result = run_sweep(
+            spec,
+            args.dataset,
+            backend=args.backend,
+            retry_failed=not args.no_retry_failed,
+            max_attempts=args.max_attempts,
+            rerun=args.rerun,
+            worker_writes=not args.ship_records,
+            show_progress=args.progress,
+            dry_run=args.dry_run,
+            **opts,
+        )
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.dry_run:
-        ds = result.dataset
-        for rid, cfg in zip(result.run_ids, spec.expand()):
+        statuses = result.dataset.statuses()
+        for rid, cfg in zip(result.run_ids, spec.expand(), strict=True):
             f = cfg.get("flight", {})
-            print(f"{rid}  {cfg['run']['kind']:<14} mach={f.get('mach')} q={f.get('q_dyn')} "
-                  f"alpha={f.get('alpha_deg')} tau={cfg.get('structure', {}).get('tau')}  "
-                  f"{ds.status(rid) or 'to run'}")
+            print(
+                f"{rid}  {cfg['run']['kind']:<14} mach={f.get('mach')} q={f.get('q_dyn')} "
+                f"alpha={f.get('alpha_deg')} tau={cfg.get('structure', {}).get('tau')}  "
+                f"{statuses.get(rid, 'to run')}"
+            )
     print(result)
     return 0 if result.complete else 3
 

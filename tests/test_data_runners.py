@@ -24,10 +24,9 @@ import time
 import numpy as np
 import pytest
 
+from data.runners import modal_in_vacuo, resolve_config, run_config
 from fsi_core.config import ConfigError
 from fsi_core.coupling.record import RunRecord
-
-from data.runners import modal_in_vacuo, resolve_config, run_config
 
 #: |delta| below which the test oscillator calls a mode "critical" [1/cycle]
 CRITICAL_BAND = 0.01
@@ -47,7 +46,8 @@ def oscillator(config):
     s = config.get("structure", {})
     w = 2 * np.pi * float(s.get("frequency_hz", 2.0)) * float(s.get("tau", 1.0))
     zeta = float(s.get("damping_ratio", 0.01)) + float(r.get("aero_gain", 0.0)) * (
-        float(r.get("mach_crit", 0.6)) - float(f["mach"]))
+        float(r.get("mach_crit", 0.6)) - float(f["mach"])
+    )
     dt, n = float(r.get("dt", 0.005)), int(r.get("n_steps", 800))
     limit = float(r.get("inversion_amplitude", math.inf))
 
@@ -73,14 +73,33 @@ def oscillator(config):
     out = out[: last + 1]
     t = np.arange(last + 1) * dt
     delta = _peaks_delta(t, out[:, 0])
-    cls = ("critical" if abs(delta) <= CRITICAL_BAND else "divergent" if delta > 0 else "convergent") \
-        if np.isfinite(delta) else None
+    cls = (
+        ("critical" if abs(delta) <= CRITICAL_BAND else "divergent" if delta > 0 else "convergent")
+        if np.isfinite(delta)
+        else None
+    )
     return RunRecord(
-        run_id="", kind=r["kind"], config=config, status=status, reason=reason, mesh_hash="none",
-        histories={"t": t, "q": out[:, :1], "qdot": out[:, 1:],
-                   "gaf": (-2 * zeta * w * out[:, 1:] + 2 * float(s.get("damping_ratio", 0.01)) * w * out[:, 1:])},
-        summary={"delta": [delta], "class": [cls], "cd": 0.5 + 0.01 * float(f.get("alpha_deg", 0.0)),
-                 "zeta_effective": zeta},
+        run_id="",
+        kind=r["kind"],
+        config=config,
+        status=status,
+        reason=reason,
+        mesh_hash="none",
+        histories={
+            "t": t,
+            "q": out[:, :1],
+            "qdot": out[:, 1:],
+            "gaf": (
+                -2 * zeta * w * out[:, 1:]
+                + 2 * float(s.get("damping_ratio", 0.01)) * w * out[:, 1:]
+            ),
+        },
+        summary={
+            "delta": [delta],
+            "class": [cls],
+            "cd": 0.5 + 0.01 * float(f.get("alpha_deg", 0.0)),
+            "zeta_effective": zeta,
+        },
     )
 
 
@@ -107,7 +126,8 @@ def flaky(config):
 
 def suicidal(config):
     """Kills its own process (a crash in compiled code / the OOM killer, as the pool sees it)."""
-    if config["flight"]["mach"] == float(config["run"].get("die_at_mach", -1)):
+    f = config["flight"]
+    if f["mach"] == float(config["run"].get("die_at_mach", -1)) and f.get("alpha_deg") == 0.0:
         os.kill(os.getpid(), signal.SIGKILL)
     return oscillator(config)
 
@@ -130,10 +150,18 @@ with_defaults.resolve_config = _fill
 
 
 def base_config(**flight):
-    return {"runner": "test_data_runners:oscillator",
-            "flight": {"mach": 0.5, "q_dyn": 600.0, "temperature": 220.0, "alpha_deg": 0.0, **flight},
-            "structure": {"frequency_hz": 2.0, "damping_ratio": 0.01, "tau": 1.0},
-            "run": {"kind": "free_response", "dt": 0.005, "n_steps": 800, "aero_gain": 0.1, "mach_crit": 0.6}}
+    return {
+        "runner": "test_data_runners:oscillator",
+        "flight": {"mach": 0.5, "q_dyn": 600.0, "temperature": 220.0, "alpha_deg": 0.0, **flight},
+        "structure": {"frequency_hz": 2.0, "damping_ratio": 0.01, "tau": 1.0},
+        "run": {
+            "kind": "free_response",
+            "dt": 0.005,
+            "n_steps": 800,
+            "aero_gain": 0.1,
+            "mach_crit": 0.6,
+        },
+    }
 
 
 # ---------------------------------------------------------------------------
@@ -163,9 +191,18 @@ def test_oscillator_mesh_inversion_ends_as_result():
 
 
 def test_modal_in_vacuo_solves_eq8_exactly():
-    cfg = {"runner": "modal_in_vacuo", "flight": {"mach": 0.5},
-           "structure": {"frequencies_hz": [2.2, 5.8], "damping_ratios": [0.02, 0.05], "tau": 1.5},
-           "run": {"kind": "free_response", "dt": 1e-3, "n_steps": 3000, "q0": [1e-3, -2e-3], "qdot0": [0.0, 0.01]}}
+    cfg = {
+        "runner": "modal_in_vacuo",
+        "flight": {"mach": 0.5},
+        "structure": {"frequencies_hz": [2.2, 5.8], "damping_ratios": [0.02, 0.05], "tau": 1.5},
+        "run": {
+            "kind": "free_response",
+            "dt": 1e-3,
+            "n_steps": 3000,
+            "q0": [1e-3, -2e-3],
+            "qdot0": [0.0, 0.01],
+        },
+    }
     rec = modal_in_vacuo(resolve_config(cfg))
     t, q, v = rec.histories["t"], rec.histories["q"], rec.histories["qdot"]
     np.testing.assert_allclose(q[0], [1e-3, -2e-3], rtol=0, atol=1e-15)
@@ -183,7 +220,11 @@ def test_modal_in_vacuo_solves_eq8_exactly():
 
 
 def test_modal_in_vacuo_refuses_bad_input():
-    cfg = {"runner": "modal_in_vacuo", "structure": {"frequencies_hz": [2.0, -1.0]}, "run": {"kind": "free_response"}}
+    cfg = {
+        "runner": "modal_in_vacuo",
+        "structure": {"frequencies_hz": [2.0, -1.0]},
+        "run": {"kind": "free_response"},
+    }
     with pytest.raises(ConfigError, match="frequencies_hz"):
         modal_in_vacuo(cfg)
     cfg["structure"] = {"frequencies_hz": [2.0], "damping_ratios": 1.2}

@@ -1,4 +1,4 @@
-"""Sweep specs: TOML parsing, expansion (cartesian product, zipped lists, points), validation errors."""
+"""Sweep specs: TOML parsing, expansion (product, zipped lists, points), validation errors."""
 
 from __future__ import annotations
 
@@ -6,10 +6,9 @@ import itertools
 
 import pytest
 
-from fsi_core.config import ConfigError
-
 from data import SweepSpec, run_id_for
 from data.runners import resolve_runner, runner_reference, runners
+from fsi_core.config import ConfigError
 
 SPEC = """
 [sweep]
@@ -49,11 +48,26 @@ def test_expansion_is_the_product_of_grid_zip_and_points(tmp_path):
     spec = _spec(tmp_path)
     configs = spec.expand()
     assert len(configs) == 3 * 3 * 2 * 2
-    got = {(c["flight"]["mach"], c["flight"]["alpha_deg"], c["structure"]["tau"], c["structure"]["damping_ratio"],
-            c["run"]["kind"], c["run"].get("excitation")) for c in configs}
-    want = {(m, a, t, z, k, e) for m, a, (t, z), (k, e) in itertools.product(
-        [0.4, 0.5, 0.6], [0.0, 45.0, 90.0], [(1.0, 0.01), (1.5, 0.02)],
-        [("free_response", None), ("forced_motion", "chirp")])}
+    got = {
+        (
+            c["flight"]["mach"],
+            c["flight"]["alpha_deg"],
+            c["structure"]["tau"],
+            c["structure"]["damping_ratio"],
+            c["run"]["kind"],
+            c["run"].get("excitation"),
+        )
+        for c in configs
+    }
+    want = {
+        (m, a, t, z, k, e)
+        for m, a, (t, z), (k, e) in itertools.product(
+            [0.4, 0.5, 0.6],
+            [0.0, 45.0, 90.0],
+            [(1.0, 0.01), (1.5, 0.02)],
+            [("free_response", None), ("forced_motion", "chirp")],
+        )
+    }
     assert got == want
     for c in configs:  # base merged into every point, runner set, ids unique and reproducible
         assert c["runner"] == "test_data_runners:oscillator"
@@ -64,8 +78,10 @@ def test_expansion_is_the_product_of_grid_zip_and_points(tmp_path):
 
 
 def test_linspace_range_and_scalar_values(tmp_path):
-    text = SPEC.replace('alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }',
-                        'alpha_deg = { start = 0.0, stop = 0.3, num = 4 }\nbeta_deg = 5.0')
+    text = SPEC.replace(
+        "alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }",
+        "alpha_deg = { start = 0.0, stop = 0.3, num = 4 }\nbeta_deg = 5.0",
+    )
     spec = _spec(tmp_path, text)
     alphas = sorted({c["flight"]["alpha_deg"] for c in spec.expand()})
     # rounded to 12 significant digits, so a range value hashes like the typed value 0.1
@@ -74,11 +90,13 @@ def test_linspace_range_and_scalar_values(tmp_path):
 
 
 def test_duplicates_are_removed_and_defaults_hashed():
-    spec = SweepSpec.from_dict({
-        "sweep": {"name": "dups", "runner": "test_data_runners:with_defaults"},
-        "base": {"run": {"kind": "steady"}, "flight": {"mach": 0.5}},
-        "grid": {"alpha_deg": [0.0, 0.0, 10.0]},
-    })
+    spec = SweepSpec.from_dict(
+        {
+            "sweep": {"name": "dups", "runner": "test_data_runners:with_defaults"},
+            "base": {"run": {"kind": "steady"}, "flight": {"mach": 0.5}},
+            "grid": {"alpha_deg": [0.0, 0.0, 10.0]},
+        }
+    )
     configs = spec.expand()
     assert len(configs) == 2
     # the runner's resolve_config hook ran before hashing: the default is part of the identity
@@ -98,31 +116,74 @@ def test_from_configs_for_explicit_points():
         SweepSpec.from_configs(cfgs)
 
 
-@pytest.mark.parametrize("edit, message", [
-    (("mach = [0.4, 0.5, 0.6]", "mach = [0.4, -0.5]"), r"grid\.mach = \(0\.4, -0\.5\): \[1\] = -0\.5 must be > 0"),
-    (("mach = [0.4, 0.5, 0.6]", "mahc = [0.4]"), r"grid: unknown key 'mahc'"),
-    (("mach = [0.4, 0.5, 0.6]", "mach = []"), r"grid\.mach = \(\): must hold at least one value"),
-    (("mach = [0.4, 0.5, 0.6]", "mach = [0.4, 'fast']"), r"grid\.mach\[1\]: expected a number, got 'fast'"),
-    (("mach = [0.4, 0.5, 0.6]", "mach = [0.4]\ntau = [2.0]"), r"'tau' is swept in both grid\.tau and zip"),
-    (("tau = [1.0, 1.5]", "tau = [1.0, 1.5, 1.8]"), r"zip\.structure\.damping_ratio has 2 values but zip\.tau has 3"),
-    (('kind = "forced_motion"', 'kind = "forced"'), r"points\[1\]\.kind = \('forced',\): \[0\] = 'forced' must be one of"),
-    (("alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }", "alpha_deg = { start = 0.0, stop = 90.0 }"),
-     r"grid\.alpha_deg.*give exactly one of 'num' and 'step'"),
-    (("alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }", "alpha_deg = [0.0, 200.0]"),
-     r"grid\.alpha_deg = \(0\.0, 200\.0\): \[1\] = 200\.0 must lie in \[-180\.0, 180\.0\]"),
-    (('runner = "test_data_runners:oscillator"', 'runner = "test_data_runners:nope"'),
-     r"sweep\.runner = 'test_data_runners:nope': module 'test_data_runners' has no attribute 'nope'"),
-    (('runner = "test_data_runners:oscillator"', 'runner = "no_such_pkg.mod:run"'),
-     r"sweep\.runner = 'no_such_pkg\.mod:run': cannot import module 'no_such_pkg\.mod'"),
-    (('runner = "test_data_runners:oscillator"', 'runner = "fairing_typo"'),
-     r"sweep\.runner = 'fairing_typo': not a registered run function"),
-    (('runner = "test_data_runners:oscillator"', 'runner = "test_data_runners:CRITICAL_BAND"'),
-     r"resolves to 0\.01, which is not callable"),
-    (("q_dyn = 600.0 }", "q_dyn = -600.0 }"), r"base\.flight\.q_dyn = \(-600\.0,\): \[0\] = -600\.0 must be > 0"),
-    (('name = "demo"', 'name = "a b"'), r"sweep\.name = 'a b'"),
-    (('name = "demo"', 'nmae = "demo"'), r"sweep: unknown key 'nmae'"),
-    (("[grid]", "[gird]"), r"unknown table 'gird'"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            ("mach = [0.4, 0.5, 0.6]", "mach = [0.4, -0.5]"),
+            r"grid\.mach = \(0\.4, -0\.5\): \[1\] = -0\.5 must be > 0",
+        ),
+        (("mach = [0.4, 0.5, 0.6]", "mahc = [0.4]"), r"grid: unknown key 'mahc'"),
+        (
+            ("mach = [0.4, 0.5, 0.6]", "mach = []"),
+            r"grid\.mach = \(\): must hold at least one value",
+        ),
+        (
+            ("mach = [0.4, 0.5, 0.6]", "mach = [0.4, 'fast']"),
+            r"grid\.mach\[1\]: expected a number, got 'fast'",
+        ),
+        (
+            ("mach = [0.4, 0.5, 0.6]", "mach = [0.4]\ntau = [2.0]"),
+            r"'tau' is swept in both grid\.tau and zip",
+        ),
+        (
+            ("tau = [1.0, 1.5]", "tau = [1.0, 1.5, 1.8]"),
+            r"zip\.structure\.damping_ratio has 2 values but zip\.tau has 3",
+        ),
+        (
+            ('kind = "forced_motion"', 'kind = "forced"'),
+            r"points\[1\]\.kind = \('forced',\): \[0\] = 'forced' must be one of",
+        ),
+        (
+            (
+                "alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }",
+                "alpha_deg = { start = 0.0, stop = 90.0 }",
+            ),
+            r"grid\.alpha_deg.*give exactly one of 'num' and 'step'",
+        ),
+        (
+            ("alpha_deg = { start = 0.0, stop = 90.0, step = 45.0 }", "alpha_deg = [0.0, 200.0]"),
+            r"grid\.alpha_deg = \(0\.0, 200\.0\): \[1\] = 200\.0 must lie in \[-180\.0, 180\.0\]",
+        ),
+        (
+            ('runner = "test_data_runners:oscillator"', 'runner = "test_data_runners:nope"'),
+            r"sweep\.runner = 'test_data_runners:nope': "
+            r"module 'test_data_runners' has no attribute 'nope'",
+        ),
+        (
+            ('runner = "test_data_runners:oscillator"', 'runner = "no_such_pkg.mod:run"'),
+            r"sweep\.runner = 'no_such_pkg\.mod:run': cannot import module 'no_such_pkg\.mod'",
+        ),
+        (
+            ('runner = "test_data_runners:oscillator"', 'runner = "fairing_typo"'),
+            r"sweep\.runner = 'fairing_typo': not a registered run function",
+        ),
+        (
+            (
+                'runner = "test_data_runners:oscillator"',
+                'runner = "test_data_runners:CRITICAL_BAND"',
+            ),
+            r"resolves to 0\.01, which is not callable",
+        ),
+        (
+            ("q_dyn = 600.0 }", "q_dyn = -600.0 }"),
+            r"base\.flight\.q_dyn = \(-600\.0,\): \[0\] = -600\.0 must be > 0",
+        ),
+        (('name = "demo"', 'name = "a b"'), r"sweep\.name = 'a b'"),
+        (('name = "demo"', 'nmae = "demo"'), r"sweep: unknown key 'nmae'"),
+        (("[grid]", "[gird]"), r"unknown table 'gird'"),
+    ],
+)
 def test_validation_errors_name_the_key_and_value(tmp_path, edit, message):
     old, new = edit
     assert old in SPEC
@@ -136,9 +197,13 @@ def test_missing_pieces(tmp_path):
     with pytest.raises(ConfigError, match="sweep.runner: missing"):
         SweepSpec.from_dict({"sweep": {"name": "x"}})
     with pytest.raises(ConfigError, match="run kind not set"):
-        SweepSpec.from_dict({"sweep": {"name": "x", "runner": "modal_in_vacuo"}, "grid": {"mach": [0.5]}})
+        SweepSpec.from_dict(
+            {"sweep": {"name": "x", "runner": "modal_in_vacuo"}, "grid": {"mach": [0.5]}}
+        )
     with pytest.raises(ConfigError, match="base.runner: the runner is set in"):
-        SweepSpec.from_dict({"sweep": {"name": "x", "runner": "modal_in_vacuo"}, "base": {"runner": "y"}})
+        SweepSpec.from_dict(
+            {"sweep": {"name": "x", "runner": "modal_in_vacuo"}, "base": {"runner": "y"}}
+        )
     with pytest.raises(ConfigError, match="invalid TOML"):
         _spec(tmp_path, "[sweep\nname=")
     with pytest.raises(ConfigError, match="does not exist"):

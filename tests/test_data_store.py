@@ -9,13 +9,12 @@ import os
 import numpy as np
 import pandas as pd
 import pytest
-
-from fsi_core.config import ConfigError
-from fsi_core.coupling.record import RunRecord
+from test_data_runners import base_config
 
 from data import Dataset, DatasetLocked, run_config, run_id_for, settings_hash
 from data.schema import canonical_json
-from test_data_runners import base_config
+from fsi_core.config import ConfigError
+from fsi_core.coupling.record import RunRecord
 
 
 def _records(n=3, **over):
@@ -74,9 +73,29 @@ def test_format_round_trip(ds3, tmp_path):
     ds, recs = ds3
     df = ds.runs
     assert len(df) == 3 and set(df["run_id"]) == {r.run_id for r in recs}
-    for col in ("run_id", "kind", "mach", "q_dyn", "temperature", "alpha_deg", "beta_deg", "tau", "mesh_preset",
-                "settings_hash", "code_version", "status", "reason", "delta_1", "class_1", "cd", "cl", "cm",
-                "wall_s", "created", "divergent"):
+    for col in (
+        "run_id",
+        "kind",
+        "mach",
+        "q_dyn",
+        "temperature",
+        "alpha_deg",
+        "beta_deg",
+        "tau",
+        "mesh_preset",
+        "settings_hash",
+        "code_version",
+        "status",
+        "reason",
+        "delta_1",
+        "class_1",
+        "cd",
+        "cl",
+        "cm",
+        "wall_s",
+        "created",
+        "divergent",
+    ):
         assert col in df.columns, col
     assert "config_json" not in df.columns  # internal columns hidden
     for r in recs:
@@ -125,9 +144,18 @@ def test_divergent_flag_semantics(tmp_path):
     ds = Dataset.create(tmp_path / "d")
     base = dict(kind="free_response", config={"flight": {"mach": 0.5}})
     cases = {
-        "conv": (RunRecord(run_id="conv", **base, summary={"delta": [-0.1], "class": ["convergent"]}), False),
-        "div": (RunRecord(run_id="div", **base, summary={"delta": [0.1], "class": ["divergent"]}), True),
-        "inv": (RunRecord(run_id="inv", **base, status="mesh_inverted", reason="cell 7 inverted"), True),
+        "conv": (
+            RunRecord(run_id="conv", **base, summary={"delta": [-0.1], "class": ["convergent"]}),
+            False,
+        ),
+        "div": (
+            RunRecord(run_id="div", **base, summary={"delta": [0.1], "class": ["divergent"]}),
+            True,
+        ),
+        "inv": (
+            RunRecord(run_id="inv", **base, status="mesh_inverted", reason="cell 7 inverted"),
+            True,
+        ),
         "flow": (RunRecord(run_id="flow", **base, status="diverged", reason="NaN density"), None),
         "fail": (RunRecord(run_id="fail", **base, status="failed", reason="boom"), None),
         "forced": (RunRecord(run_id="forced", kind="forced_motion", config={}), None),
@@ -169,7 +197,9 @@ def test_index_rebuilt_when_missing_damaged_or_stale(ds3, caplog):
     changed.save(ds.record_path(recs[0].run_id))
     ds.record_path(recs[2].run_id).unlink()
     fresh = Dataset(ds.path)
-    assert fresh.status(recs[0].run_id) == "failed" and recs[2].run_id not in fresh and len(fresh) == 3
+    assert (
+        fresh.status(recs[0].run_id) == "failed" and recs[2].run_id not in fresh and len(fresh) == 3
+    )
     # the internal stat columns make an unchanged dataset cheap: nothing is reloaded
     frame = fresh.index_frame()
     assert (frame["record_size"] > 0).all()

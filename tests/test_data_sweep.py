@@ -1,4 +1,5 @@
-"""Sweeps: backends agree, bad runs are recorded, resume skips finished runs, a killed sweep loses only runs in flight."""
+"""Sweeps: backends agree, bad runs are recorded, resume skips finished runs,
+a killed sweep loses only the runs in flight."""
 
 from __future__ import annotations
 
@@ -13,11 +14,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from data import Dataset, DatasetLocked, run_sweep
+from data.backends import backends
+from data.sweep import main
 from fsi_core.config import ConfigError
 from fsi_core.coupling.record import RunRecord
-
-from data import Dataset, DatasetLocked, backends, run_sweep
-from data.sweep import main
 
 TESTS = Path(__file__).resolve().parent
 
@@ -47,8 +48,13 @@ mach = [0.4, 0.5, 0.635, 0.7, 0.8]
 alpha_deg = [0.0, 45.0]
 """
 
-EXPECTED = {0.4: ("completed", "convergent"), 0.5: ("completed", "convergent"),
-            0.635: ("completed", "critical"), 0.7: ("mesh_inverted", "divergent"), 0.8: ("failed", None)}
+EXPECTED = {
+    0.4: ("completed", "convergent"),
+    0.5: ("completed", "convergent"),
+    0.635: ("completed", "critical"),
+    0.7: ("mesh_inverted", "divergent"),
+    0.8: ("failed", None),
+}
 
 #: columns that differ between two honest executions of the same run
 VOLATILE = ["wall_s", "created", "code_version"]
@@ -61,7 +67,9 @@ def _write(tmp_path, text, name="spec.toml"):
 
 
 def _spec(tmp_path, runner="raising", extra=""):
-    text = MIXED.format(extra=extra).replace("test_data_runners:raising", f"test_data_runners:{runner}")
+    text = MIXED.format(extra=extra).replace(
+        "test_data_runners:raising", f"test_data_runners:{runner}"
+    )
     return _write(tmp_path, text)
 
 
@@ -76,8 +84,14 @@ def _check_mixed(ds: Dataset):
     assert inv["divergent"].all() and inv["reason"].str.contains("cell inverted at step").all()
     failed = df[df["status"] == "failed"]
     assert failed["divergent"].isna().all()
-    assert failed["reason"].str.match(
-        r"ValueError: synthetic failure at Mach 0\.8 \(at test_data_runners\.py:\d+ in raising\)").all()
+    assert (
+        failed["reason"]
+        .str.match(
+            r"ValueError: synthetic failure at Mach 0\.8 "
+            r"\(at test_data_runners\.py:\d+ in raising\)"
+        )
+        .all()
+    )
     rec = ds.record(failed["run_id"].iloc[0])
     assert "Traceback" in rec.summary["traceback"] and rec.config["flight"]["mach"] == 0.8
     assert (df[df["status"] == "completed"]["divergent"] == False).all()  # noqa: E712 - nullable boolean
@@ -102,17 +116,23 @@ def test_serial_local_and_dask_give_the_same_dataset(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = _spec(tmp_path)
     serial = run_sweep(spec, tmp_path / "serial", backend="serial")
-    assert serial.counts == {"completed": 6, "mesh_inverted": 2, "failed": 2} and not serial.complete
+    assert (
+        serial.counts == {"completed": 6, "mesh_inverted": 2, "failed": 2} and not serial.complete
+    )
     _check_mixed(serial.dataset)
     local = run_sweep(spec, tmp_path / "local", backend="local", n_workers=2)
     assert local.n_executed == 10
     _same_datasets(serial.dataset, local.dataset)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
         dask = run_sweep(spec, tmp_path / "dask", backend="dask", cluster=cluster)
     assert "dask cluster" in dask.backend
     _same_datasets(serial.dataset, dask.dataset)
     # the runs really went to other processes (worker pid recorded by the data layer)
-    pids = {local.dataset.record(r, histories=False).summary["worker"]["pid"] for r in local.run_ids}
+    pids = {
+        local.dataset.record(r, histories=False).summary["worker"]["pid"] for r in local.run_ids
+    }
     assert os.getpid() not in pids and 1 <= len(pids) <= 2
     # the spec was copied in verbatim
     (copied,) = serial.dataset.specs()
@@ -146,15 +166,26 @@ def test_resume_skips_finished_and_retries_failed(tmp_path):
 def test_failed_run_retried_within_the_sweep(tmp_path):
     marker = tmp_path / "markers"
     marker.mkdir()
-    spec = _write(tmp_path, MIXED.format(extra=f'marker_dir = "{marker}"')
-                  .replace("test_data_runners:raising", "test_data_runners:flaky"))
+    spec = _write(
+        tmp_path,
+        MIXED.format(extra=f'marker_dir = "{marker}"').replace(
+            "test_data_runners:raising", "test_data_runners:flaky"
+        ),
+    )
     once = run_sweep(spec, tmp_path / "once", backend="serial")
     assert once.counts == {"failed": 10}
-    assert Dataset(tmp_path / "once").runs["reason"].str.startswith("RuntimeError: transient failure").all()
+    assert (
+        Dataset(tmp_path / "once")
+        .runs["reason"]
+        .str.startswith("RuntimeError: transient failure")
+        .all()
+    )
     for p in marker.iterdir():
         p.unlink()
     twice = run_sweep(spec, tmp_path / "twice", backend="serial", max_attempts=2)
-    assert twice.counts == {"completed": 6, "mesh_inverted": 4} and twice.complete  # 0.7 and 0.8 invert
+    assert (
+        twice.counts == {"completed": 6, "mesh_inverted": 4} and twice.complete
+    )  # 0.7 and 0.8 invert
     rec = twice.dataset.record(twice.run_ids[0], histories=False)
     assert rec.summary["worker"]["attempt"] == 2
 
@@ -162,15 +193,27 @@ def test_failed_run_retried_within_the_sweep(tmp_path):
 def test_runner_returning_garbage_or_dying_is_recorded(tmp_path):
     garbage = run_sweep(_spec(tmp_path, "wrong_type"), tmp_path / "g", backend="serial")
     assert garbage.counts == {"failed": 10}
-    assert garbage.runs["reason"].str.startswith("TypeError: runner returned dict, expected a RunRecord").all()
+    assert (
+        garbage.runs["reason"]
+        .str.startswith("TypeError: runner returned dict, expected a RunRecord")
+        .all()
+    )
     # a run that kills its worker process: only that run is blamed, the ones beside it complete
-    dying = run_sweep(_spec(tmp_path, "suicidal", extra="die_at_mach = 0.5"), tmp_path / "d",
-                      backend="local", n_workers=2)
+    dying = run_sweep(
+        _spec(tmp_path, "suicidal", extra="die_at_mach = 0.5"),
+        tmp_path / "d",
+        backend="local",
+        n_workers=2,
+    )
     df = dying.runs
-    dead = df[df["mach"] == 0.5]
-    assert (dead["status"] == "failed").all() and dead["reason"].str.contains("worker process died").all()
-    rest = df[df["mach"] != 0.5]
-    assert set(rest["status"]) == {"completed", "mesh_inverted"} and len(rest) == 8
+    culprit = (df["mach"] == 0.5) & (df["alpha_deg"] == 0.0)
+    dead = df[culprit]
+    assert (dead["status"] == "failed").all() and dead["reason"].str.contains(
+        "worker process died"
+    ).all()
+    assert len(dead) == 1
+    rest = df[~culprit]
+    assert set(rest["status"]) == {"completed", "mesh_inverted"} and len(rest) == 9
 
 
 def test_one_coordinator_per_dataset(tmp_path):
@@ -190,7 +233,9 @@ def test_backend_option_errors(tmp_path):
     with pytest.raises(ConfigError, match="n_workers = 0"):
         run_sweep(spec, tmp_path / "x", backend="local", n_workers=0)
     with pytest.raises(ConfigError, match="cannot connect"):
-        run_sweep(spec, tmp_path / "x", backend="dask", scheduler="tcp://127.0.0.1:1", timeout_s=1.0)
+        run_sweep(
+            spec, tmp_path / "x", backend="dask", scheduler="tcp://127.0.0.1:1", timeout_s=1.0
+        )
 
 
 def test_cli(tmp_path, capsys):
@@ -223,11 +268,29 @@ mach = {[round(0.3 + 0.02 * i, 2) for i in range(n)]}
 """
     spec = _write(tmp_path, text)
     ds_path = tmp_path / "ds"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
-           "FSI_PROGRESS": "0"}
-    proc = subprocess.Popen([sys.executable, "-m", "data.sweep", str(spec), "--dataset", str(ds_path),
-                             "--backend", "local", "--n-workers", "2"], env=env, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
+        "FSI_PROGRESS": "0",
+    }
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "data.sweep",
+            str(spec),
+            "--dataset",
+            str(ds_path),
+            "--backend",
+            "local",
+            "--n-workers",
+            "2",
+        ],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     records = ds_path / "runs"
     deadline = time.monotonic() + 60
     try:

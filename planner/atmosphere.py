@@ -172,9 +172,9 @@ def _check_altitude(z, lo=Z_MIN, hi=Z_MAX) -> np.ndarray:
         raise ConfigError(f"altitude: non-finite value in {z!r}")
     bad = (z < lo - 1e-6) | (z > hi + 1e-6)
     if np.any(bad):
-        v = z[bad].flat[0]
+        v = float(z[bad].flat[0])
         raise ConfigError(f"altitude = {v!r} m: outside the U.S. Standard Atmosphere 1976 "
-                          f"range [{lo:g}, {hi:g}] m")
+                          f"range [{lo:.0f}, {hi:.0f}] m")
     return np.clip(z, lo, hi)
 
 
@@ -487,8 +487,8 @@ class StandardAtmosphere1976:
         if self._table is None:
             self._build()
         if not (Z_MIN <= h <= Z_MAX):
-            raise ConfigError(f"altitude = {h!r} m: outside the U.S. Standard Atmosphere 1976 "
-                              f"range [{Z_MIN:g}, {Z_MAX:g}] m")
+            raise ConfigError(f"altitude = {float(h)!r} m: outside the U.S. Standard Atmosphere 1976 "
+                              f"range [{Z_MIN:.0f}, {Z_MAX:.0f}] m")
         x = (h - Z_MIN) / self._dz
         i = min(int(x), self._n - 2)
         w = x - i

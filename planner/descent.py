@@ -18,14 +18,20 @@ with drag ``D = q_dyn Cd(alpha, Mach) S_ref``, ``q_dyn = rho V^2 / 2``, Mach
 ``V / a(h)``, and gravity ``g(h) = g0 (R/(R+h))^2`` (USSA76 eq. 17) or constant.
 Atmosphere: the U.S. Standard Atmosphere 1976 (:mod:`planner.atmosphere`).
 
-The angle of attack is a function of the Mach region the body is in: the
-plan's Mach band (edges ``e_0 > e_1 > ... > e_S``, the paper's 0.85 -> 0.2) is
-cut into segments with one angle each, and outside the band the body flies at
-its natural attitude. The integration is split into phases at every Mach-edge
-crossing (terminal ``solve_ivp`` events), so the piecewise-constant drag never
-sits inside one adaptive step; each crossing is located exactly and recorded.
-Other events: ground, chute opening (a Mach reached while slowing down), a
-stopping Mach, the top of the atmosphere model.
+The attitude follows the plan's Mach band (edges ``e_0 > e_1 > ... > e_S``, the
+paper's 0.85 -> 0.2), cut into segments with one angle each; outside the band
+the body flies its natural attitude. The schedule is *sequential*, as a
+controller would fly it: segment s starts when the Mach number first falls
+below ``e_s`` and lasts until it falls below ``e_(s+1)``, even if the Mach
+number rises in between (a lower-drag angle can make the body speed up); this
+hysteresis avoids chattering at an edge. The sequence restarts only if the
+body climbs back above the band (Mach > ``e_0 (1 + band_reset_hysteresis)``).
+The integration is split into phases at every such switch (terminal
+``solve_ivp`` events), so the piecewise-constant drag never sits inside one
+adaptive step; each edge passage is located exactly and recorded. Other
+events: ground, chute opening (when the sequence passes the chute's edge, or a
+Mach reached while slowing down), a stopping Mach, the top of the atmosphere
+model.
 
 Defaults of :class:`Vehicle` (where they come from)
 ----------------------------------------------------
@@ -169,7 +175,9 @@ class DescentConfig(Config):
         ``solve_ivp`` tolerances; absolute tolerances are ``atol_scale`` times
         (1 m, 1 m/s, 1 rad, 1 m).
     max_phases : int
-        Bound on the number of Mach-region phases (guards chattering at an edge).
+        Bound on the number of schedule phases.
+    band_reset_hysteresis : float
+        The schedule restarts when Mach exceeds ``e_0 (1 + band_reset_hysteresis)``.
     """
 
     vehicle: Vehicle = field(default_factory=Vehicle)
@@ -182,6 +190,7 @@ class DescentConfig(Config):
     rtol: float = field(default=1e-8, metadata={"check": in_range(1e-13, 1e-2)})
     atol_scale: float = field(default=1e-6, metadata={"check": positive})
     max_phases: int = field(default=1000, metadata={"check": positive})
+    band_reset_hysteresis: float = field(default=0.02, metadata={"check": in_range(0.0, 1.0)})
 
     def check(self):
         if self.gravity not in ("inverse_square", "constant"):
@@ -475,7 +484,9 @@ class AttitudeSchedule:
 
 @dataclass(frozen=True)
 class Crossing:
-    """A Mach edge crossed at time ``t``; ``direction`` -1 = slowing down through it."""
+    """A schedule switch at time ``t``: ``direction`` -1 = slowing down through edge ``edge_index``
+    (the sequence enters the next segment); +1 = climbing back above the band (``mach`` is the
+    reset Mach ``e_0 (1 + hysteresis)``; the sequence restarts)."""
 
     edge_index: int
     mach: float
@@ -543,7 +554,8 @@ class Trajectory:
     t, altitude, velocity, flight_path_angle_deg, downrange : ndarray (n,)
     mach, q_dyn, temperature, density, alpha_deg, cd : ndarray (n,)
     region : ndarray (n,) of int
-        Mach region of each sample (see :func:`mach_region`).
+        Schedule region of each sample: 0 before the band, s+1 in segment s, S+1 after it
+        (equal to :func:`mach_region` of the sample's Mach when the Mach number falls monotonically).
     crossings : list of Crossing
     end_reason : str
         ``"ground"``, ``"chute"``, ``"stop_mach"``, ``"t_max"``, ``"model_top"``
@@ -648,9 +660,10 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
     mach_edges : sequence, optional
         Edges whose crossings are recorded (default: the schedule's edges).
     chute_mach : float, optional
-        Terminal event when slowing down through this Mach (end reason ``"chute"``).
+        The chute opens (end reason ``"chute"``) when the sequence passes this edge, or,
+        for a Mach that is not an edge, when slowing down through it.
     stop_mach : float, optional
-        Terminal event when slowing down through this Mach (end reason ``"stop_mach"``).
+        Same, end reason ``"stop_mach"``.
     atmosphere : object, optional
         With ``scalar(h) -> (rho, a, T)`` and ``z_min``/``z_max``; default USSA76.
 
@@ -693,6 +706,14 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
     phases, crossings = [], []
     end_reason = "t_max"
     extrapolated = False
+    # a chute/stop Mach that is a band edge acts when the sequence passes that edge
+    edge_stop = {}
+    for name, m_stop in (("chute", chute_mach), ("stop_mach", stop_mach)):
+        if m_stop is not None:
+            hit = np.flatnonzero(np.isclose(edges, m_stop, rtol=0, atol=1e-12))
+            if hit.size:
+                edge_stop.setdefault(int(hit[0]), name)
+    m_reset = edges[0] * (1.0 + config.band_reset_hysteresis)
 
     for _ in range(config.max_phases):
         alpha = sched.alpha_in_region(region)
@@ -710,40 +731,23 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
 
         events, kinds = [], []
 
-        def ev_ground(_t, yy):
-            return yy[0] - h_ground
-        ev_ground.terminal, ev_ground.direction = True, -1
-        events.append(ev_ground)
-        kinds.append(("ground", None))
+        def add(fn, direction, kind, info=None):
+            fn.terminal, fn.direction = True, direction
+            events.append(fn)
+            kinds.append((kind, info))
+
+        add(lambda _t, yy: yy[0] - h_ground, -1, "ground")
         if math.isfinite(z_top):
-            def ev_top(_t, yy):
-                return z_top - yy[0]
-            ev_top.terminal, ev_top.direction = True, -1
-            events.append(ev_top)
-            kinds.append(("model_top", None))
-        if region <= edges.size - 1:           # lower edge of this region: e_region
-            e_lo = edges[region]
-
-            def ev_lo(_t, yy, e=e_lo):
-                return mach_of(yy) - e
-            ev_lo.terminal, ev_lo.direction = True, -1
-            events.append(ev_lo)
-            kinds.append(("edge", (region, -1)))
-        if region >= 1:                        # upper edge: e_{region-1}
-            e_hi = edges[region - 1]
-
-            def ev_hi(_t, yy, e=e_hi):
-                return mach_of(yy) - e
-            ev_hi.terminal, ev_hi.direction = True, 1
-            events.append(ev_hi)
-            kinds.append(("edge", (region - 1, 1)))
+            add(lambda _t, yy: z_top - yy[0], -1, "model_top")
+        if region <= edges.size - 1:
+            # slowing down through this region's lower edge e_region advances the sequence
+            add(lambda _t, yy, e=edges[region]: mach_of(yy) - e, -1, "edge", region)
+        if region >= 1:
+            # climbing back above the band (with hysteresis) restarts the sequence
+            add(lambda _t, yy: mach_of(yy) - m_reset, 1, "reset")
         for name, m_stop in (("chute", chute_mach), ("stop_mach", stop_mach)):
-            if m_stop is not None:
-                def ev_stop(_t, yy, e=m_stop):
-                    return mach_of(yy) - e
-                ev_stop.terminal, ev_stop.direction = True, -1
-                events.append(ev_stop)
-                kinds.append((name, None))
+            if m_stop is not None and name not in edge_stop.values():
+                add(lambda _t, yy, e=m_stop: mach_of(yy) - e, -1, name)
 
         sol = solve_ivp(rhs, (t, config.t_max_s), y, method="DOP853", rtol=config.rtol, atol=atol,
                         events=events, dense_output=True)
@@ -754,30 +758,32 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
         phases.append(_Phase(region=region, alpha_deg=alpha, t0=t, t1=t_end, sol=sol.sol, steps=np.asarray(sol.t)))
         if drag.extrapolated(alpha, np.array([mach_of(sol.y[:, k]) for k in (0, -1)])).any():
             extrapolated = True
+        t, y = t_end, y_end
         if sol.status == 0:
             end_reason = "t_max"
             break
-        # which terminal event fired (the earliest; ties resolved by list order)
-        fired = [(float(te[0]), i) for i, te in enumerate(sol.t_events) if len(te)]
-        fired.sort()
-        t_ev, i_ev = fired[0]
-        simultaneous = [i for tt, i in fired if abs(tt - t_ev) <= 1e-9 * max(1.0, abs(t_ev))]
-        kind, info = kinds[i_ev]
-        # record every edge crossing at this instant
+        # the terminal event that fired (the earliest; an edge and a stop at one instant: both count)
+        fired = sorted((float(te[0]), i) for i, te in enumerate(sol.t_events) if len(te))
+        t_ev = fired[0][0]
+        now = [i for tt, i in fired if abs(tt - t_ev) <= 1e-9 * max(1.0, abs(t_ev))]
         stop = None
-        for i in simultaneous:
-            k, inf = kinds[i]
-            if k == "edge":
-                e_idx, direction = inf
-                crossings.append(_crossing(e_idx, edges[e_idx], t_ev, sol.y_events[i][0], atm, direction))
+        new_region = region
+        for i in now:
+            kind, info = kinds[i]
+            if kind == "edge":
+                crossings.append(_crossing(info, edges[info], t_ev, sol.y_events[i][0], atm, -1))
+                new_region = info + 1
+                if info in edge_stop and stop is None:
+                    stop = edge_stop[info]
+            elif kind == "reset":
+                crossings.append(_crossing(0, m_reset, t_ev, sol.y_events[i][0], atm, 1))
+                new_region = 0
             elif stop is None:
-                stop = k
-        t, y = t_end, y_end
+                stop = kind
         if stop is not None:
             end_reason = stop
             break
-        e_idx, direction = info
-        region = e_idx + 1 if direction == -1 else e_idx   # crossing e_i downward enters region i+1
+        region = new_region
         if t >= config.t_max_s:
             break
     else:

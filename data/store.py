@@ -154,7 +154,8 @@ class Dataset:
             raise ConfigError(
                 f"{str(self.path)!r} is not a dataset (no {MARKER} and no {RECORDS_DIR}/ folder)"
             )
-        self.records_dir.mkdir(exist_ok=True)
+        if not self.records_dir.is_dir():
+            self.records_dir.mkdir()
         self._rows: dict[str, dict] | None = None
         self._frame: pd.DataFrame | None = None
         self._dirty = False
@@ -349,8 +350,14 @@ class Dataset:
                     rec.run_id,
                 )
                 rec.run_id = rid
-            rows[rid] = record_row(rec, mtime_ns=mtime, size=size)
+            new = record_row(rec, mtime_ns=mtime, size=size)
             self.unreadable.pop(rid, None)
+            if row is not None and _same_content(row, new):
+                # same record, new stat (a copy or a git checkout): remember the stat in memory
+                # only, so that opening a read-only or version-controlled dataset writes nothing
+                row["record_mtime_ns"], row["record_size"] = mtime, size
+                continue
+            rows[rid] = new
             changed = True
         if changed:
             self._frame = None
@@ -360,19 +367,27 @@ class Dataset:
         return self
 
     def rebuild_index(self) -> "Dataset":
-        """Forget the index and rebuild it from the record files alone."""
+        """Forget the index and rebuild it from the record files alone (and write it)."""
         self._rows = {}
         self._frame = None
         self._dirty = True
         return self.refresh()
 
     def _try_flush(self) -> None:
+        """Write the index if no other process is writing; keep it in memory where we cannot."""
         if self._lock_depth:
             self.flush()
             return
-        if self._acquire(0.0):
+        try:
+            acquired = self._acquire(0.0)
+        except OSError as exc:  # read-only dataset (e.g. installed package data)
+            log.debug("dataset %s: index not written (%s)", self.path, exc)
+            return
+        if acquired:
             try:
                 self.flush()
+            except OSError as exc:
+                log.debug("dataset %s: index not written (%s)", self.path, exc)
             finally:
                 self._release()
 
@@ -651,6 +666,13 @@ class Dataset:
     def specs(self) -> list[Path]:
         """The sweep specs copied into this dataset."""
         return sorted(self.specs_dir.glob("*")) if self.specs_dir.is_dir() else []
+
+
+def _same_content(old: dict, new: dict) -> bool:
+    """Index rows equal apart from the record-file stat (NaN, NA and absent all mean missing)."""
+    skip = ("record_mtime_ns", "record_size")
+    keys = (set(old) | set(new)).difference(skip)
+    return all(_na_to_none(old.get(k)) == _na_to_none(new.get(k)) for k in keys)
 
 
 def _match(col: pd.Series, value) -> np.ndarray:

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from data import SweepSpec, run_id_for
@@ -226,3 +228,18 @@ def test_runner_reference_refuses_unimportable_callables():
     from test_data_runners import oscillator
 
     assert runner_reference(oscillator) == "test_data_runners:oscillator"
+
+
+def test_example_spec_runs(tmp_path):
+    from data import run_sweep
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "sweep_spec_example.toml"
+    spec = SweepSpec.from_toml(path)
+    assert len(spec) == 3 * 3 * 2
+    result = run_sweep(spec, tmp_path / "ds", backend="serial")
+    assert result.counts == {"completed": 18}
+    df = result.runs
+    # in vacuo, thickness scales every frequency by tau and leaves the decay rate alone
+    rec = result.dataset.record(df[df["tau"] == 1.5]["run_id"].iloc[0], histories=False)
+    assert rec.summary["mode_frequencies_hz"] == pytest.approx([3.3, 8.7, 13.65, 17.25])
+    assert np.allclose(df["delta_1"], -2 * np.pi * 0.01 / np.sqrt(1 - 0.01**2), rtol=1e-12)

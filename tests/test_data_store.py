@@ -205,6 +205,20 @@ def test_index_rebuilt_when_missing_damaged_or_stale(ds3, caplog):
     assert (frame["record_size"] > 0).all()
 
 
+def test_touched_records_do_not_rewrite_the_index(ds3):
+    """A copy or a git checkout changes every mtime but no content: the index file is left alone."""
+    ds, recs = ds3
+    want = ds.runs
+    index_stat = ds.index_path.stat().st_mtime_ns
+    for p in ds.records_dir.glob("*.h5"):
+        os.utime(p, ns=(p.stat().st_atime_ns, p.stat().st_mtime_ns + 10**9))
+    fresh = Dataset(ds.path)
+    pd.testing.assert_frame_equal(fresh.runs, want)
+    assert ds.index_path.stat().st_mtime_ns == index_stat
+    fresh.rebuild_index()  # explicit: writes the new stats
+    assert ds.index_path.stat().st_mtime_ns != index_stat
+
+
 def test_partial_and_damaged_files_are_not_counted(ds3, caplog):
     ds, recs = ds3
     # what a writer killed mid-write leaves: a temporary next to the records and the index

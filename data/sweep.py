@@ -42,6 +42,7 @@ import argparse
 import collections
 import contextlib
 import logging
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -373,6 +374,9 @@ def main(argv=None) -> int:
         level=logging.WARNING - 10 * min(args.verbose, 2),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
+    if args.verbose < 2 and "distributed" not in sys.modules:
+        # Dask logs every worker start and stop at INFO; read when distributed is imported
+        os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")
     opts = {}
     if args.backend == "local":
         opts = {"n_workers": args.n_workers, "threads_per_worker": args.threads_per_worker}

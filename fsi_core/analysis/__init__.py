@@ -1,1 +1,28 @@
-"""fsi_core.analysis"""
+"""Stability of a response: logarithmic decay rate (Eq. 23), PSD and dominant frequency."""
+
+from .decay import (
+    CLASSES,
+    DEFAULT_TOL,
+    DecayOptions,
+    DecayResult,
+    classify,
+    decay_rate,
+    decay_summary,
+    modal_decay_rates,
+)
+from .spectral import AnalysisError, dominant_frequency, psd, sampling_interval
+
+__all__ = [
+    "CLASSES",
+    "DEFAULT_TOL",
+    "AnalysisError",
+    "DecayOptions",
+    "DecayResult",
+    "classify",
+    "decay_rate",
+    "decay_summary",
+    "modal_decay_rates",
+    "psd",
+    "dominant_frequency",
+    "sampling_interval",
+]

@@ -1,0 +1,235 @@
+"""Validated solver settings (frozen :class:`fsi_core.config.Config` sections).
+
+A complete case is one :class:`SolverSettings` (TOML table ``[cfd]``)::
+
+    [cfd.gas]
+    gamma = 1.4
+    gas_constant = 287.058
+    viscosity = "sutherland"          # "inviscid", "constant" or "sutherland"
+
+    [cfd.freestream]
+    mach = 0.5
+    q_dyn = 700.0                     # Pa (dimensional mode)
+    temperature = 218.6               # K
+    alpha_deg = 20.0
+
+    [cfd.numerics]
+    riemann = "roe"
+    limiter = "venkatakrishnan"
+
+    [cfd.time]
+    mode = "unsteady"
+    dt = 0.005
+
+    [cfd.boundaries]
+    farfield = "farfield"
+    fairing = "wall"
+
+    settings = SolverSettings.from_toml("case.toml", section="cfd")
+
+Every field is validated on construction; an error names the field and value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import Config, ConfigError, in_range, nonnegative, one_of, positive
+from .boundary import boundary_kinds
+from .flux import riemann_solvers
+from .gas import FreeStream, GasModel
+from .reconstruction import limiters
+
+__all__ = ["GasSettings", "FreeStreamSettings", "NumericsSettings", "TimeSettings",
+           "ReferenceSettings", "OutputSettings", "SolverSettings"]
+
+
+def _registered(registry):
+    def check(v):
+        if v not in registry:
+            return f"unknown {registry.kind}; available: {registry.names()}"
+        return None
+    return check
+
+
+@dataclass(frozen=True)
+class GasSettings(Config):
+    """Ideal gas and transport properties.
+
+    ``viscosity``: ``"inviscid"`` (Euler), ``"constant"`` (``mu``) or
+    ``"sutherland"``: ``mu = mu_ref (T/T_ref)^1.5 (T_ref + S)/(T + S)``.
+    With ``reynolds`` set, the viscosity is scaled so that the free-stream
+    Reynolds number ``rho V L_ref / mu(T_inf)`` equals it (L_ref from
+    :class:`ReferenceSettings`), which is how non-dimensional cases are set up.
+    """
+
+    gamma: float = field(default=1.4, metadata={"check": in_range(1.0, 3.0, lo_open=True)})
+    gas_constant: float = field(default=287.058, metadata={"check": positive})
+    viscosity: str = field(default="inviscid",
+                           metadata={"check": one_of("inviscid", "constant", "sutherland")})
+    mu: float = field(default=1.716e-5, metadata={"check": positive})
+    prandtl: float = field(default=0.72, metadata={"check": positive})
+    sutherland_t_ref: float = field(default=273.15, metadata={"check": positive})
+    sutherland_s: float = field(default=110.4, metadata={"check": positive})
+    reynolds: float | None = field(default=None, metadata={"check": positive})
+
+    def model(self) -> GasModel:
+        return GasModel(self.gamma, self.gas_constant)
+
+
+@dataclass(frozen=True)
+class FreeStreamSettings(Config):
+    """Free stream: a flight condition (Mach, q [Pa], T [K]) or a non-dimensional one.
+
+    Dimensional (``nondimensional = false``): ``q_dyn`` and ``temperature`` are
+    required. Non-dimensional: ``density`` and ``speed`` (default 1 and 1) with
+    the pressure from the Mach number.
+    """
+
+    mach: float = field(default=0.5, metadata={"check": in_range(0.0, 30.0, lo_open=True)})
+    q_dyn: float | None = field(default=None, metadata={"check": positive})
+    temperature: float | None = field(default=None, metadata={"check": positive})
+    alpha_deg: float = field(default=0.0, metadata={"check": in_range(-180.0, 180.0)})
+    beta_deg: float = field(default=0.0, metadata={"check": in_range(-90.0, 90.0)})
+    nondimensional: bool = False
+    density: float = field(default=1.0, metadata={"check": positive})
+    speed: float = field(default=1.0, metadata={"check": positive})
+
+    def check(self):
+        if not self.nondimensional and (self.q_dyn is None or self.temperature is None):
+            missing = "q_dyn" if self.q_dyn is None else "temperature"
+            raise ConfigError(f"FreeStreamSettings.{missing} = None: required for a dimensional "
+                              "free stream (or set nondimensional = true)")
+
+    def state(self, gas: GasModel) -> FreeStream:
+        if self.nondimensional:
+            return FreeStream.nondimensional(gas, self.mach, self.alpha_deg, self.beta_deg,
+                                             self.density, self.speed)
+        return FreeStream.from_flight(gas, self.mach, self.q_dyn, self.temperature,
+                                      self.alpha_deg, self.beta_deg)
+
+
+@dataclass(frozen=True)
+class NumericsSettings(Config):
+    """Spatial discretisation.
+
+    ``order`` 1 or 2 (MUSCL with weighted least-squares gradients);
+    ``limiter`` from :data:`fsi_core.cfd.reconstruction.limiters`;
+    ``venkat_k`` Venkatakrishnan's constant K (``eps^2 = (K h)^3`` in
+    free-stream-normalised variables); ``freeze_limiter`` freezes the limiter
+    after that many steady iterations (0: never) to let the residual converge;
+    ``entropy_fix`` Harten's fraction for Roe; ``cutoff_mach`` AUSM+-up's
+    reference Mach (None: the free-stream Mach number).
+    """
+
+    riemann: str = field(default="roe", metadata={"check": _registered(riemann_solvers)})
+    order: int = field(default=2, metadata={"check": one_of(1, 2)})
+    limiter: str = field(default="venkatakrishnan", metadata={"check": _registered(limiters)})
+    venkat_k: float = field(default=5.0, metadata={"check": positive})
+    freeze_limiter: int = field(default=0, metadata={"check": nonnegative})
+    entropy_fix: float = field(default=0.1, metadata={"check": in_range(0.0, 0.5)})
+    cutoff_mach: float | None = field(default=None, metadata={"check": positive})
+    lsq_weight_power: float = field(default=2.0, metadata={"check": in_range(0.0, 4.0)})
+
+
+@dataclass(frozen=True)
+class TimeSettings(Config):
+    """Time integration.
+
+    ``mode = "steady"``: local time stepping with the implicit inner solver,
+    CFL ramped geometrically from ``cfl`` to ``cfl_max`` over
+    ``cfl_ramp_iterations``; stops after ``max_iterations`` or when the
+    density residual dropped by ``tolerance_orders``.
+
+    ``mode = "unsteady"``: ``scheme = "dual_time"`` (BDF2 physical step ``dt``,
+    first step BDF1, inner pseudo-time iterations with ``pseudo_cfl`` until the
+    inner residual dropped ``inner_orders`` orders or ``inner_iterations``) or
+    ``scheme = "rk3"`` (explicit SSP-RK3 at ``cfl``, static meshes only).
+
+    ``preconditioning``: Weiss & Smith (1995) low-Mach preconditioning of the
+    pseudo-time derivative, reference velocity
+    ``Ur = min(c, max(|u|, precond_k V_inf, nu/h, L_ref/(pi dt)))``.
+    ``sgs_blocks``: number of cell blocks of the multi-threaded LU-SGS (block
+    Jacobi between blocks); results are bit-reproducible for a fixed value.
+    """
+
+    mode: str = field(default="steady", metadata={"check": one_of("steady", "unsteady")})
+    scheme: str = field(default="dual_time", metadata={"check": one_of("dual_time", "rk3")})
+    dt: float | None = field(default=None, metadata={"check": positive})
+    cfl: float = field(default=5.0, metadata={"check": positive})
+    cfl_max: float = field(default=200.0, metadata={"check": positive})
+    cfl_ramp_iterations: int = field(default=50, metadata={"check": nonnegative})
+    max_iterations: int = field(default=2000, metadata={"check": positive})
+    tolerance_orders: float = field(default=6.0, metadata={"check": positive})
+    pseudo_cfl: float = field(default=100.0, metadata={"check": positive})
+    pseudo_cfl_start: float = field(default=10.0, metadata={"check": positive})
+    inner_iterations: int = field(default=40, metadata={"check": positive})
+    inner_orders: float = field(default=2.0, metadata={"check": positive})
+    min_inner_iterations: int = field(default=2, metadata={"check": positive})
+    preconditioning: bool = False
+    precond_k: float = field(default=1.0, metadata={"check": positive})
+    sgs_blocks: int = field(default=4, metadata={"check": positive})
+    sgs_sweeps: int = field(default=1, metadata={"check": positive})
+
+    def check(self):
+        if self.mode == "unsteady" and self.dt is None:
+            raise ConfigError("TimeSettings.dt = None: an unsteady run needs a physical time step")
+        if self.cfl_max < self.cfl:
+            raise ConfigError(f"TimeSettings.cfl_max = {self.cfl_max!r}: must be >= cfl = {self.cfl!r}")
+        if self.pseudo_cfl < self.pseudo_cfl_start:
+            raise ConfigError(f"TimeSettings.pseudo_cfl = {self.pseudo_cfl!r}: must be >= "
+                              f"pseudo_cfl_start = {self.pseudo_cfl_start!r}")
+
+
+@dataclass(frozen=True)
+class ReferenceSettings(Config):
+    """Reference area, length and moment point for force/moment coefficients."""
+
+    area: float = field(default=1.0, metadata={"check": positive})
+    length: float = field(default=1.0, metadata={"check": positive})
+    point: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class OutputSettings(Config):
+    """Where and how often to write snapshots and checkpoints (0: never)."""
+
+    directory: str | None = None
+    vtk_every: int = field(default=0, metadata={"check": nonnegative})
+    checkpoint_every: int = field(default=0, metadata={"check": nonnegative})
+    save_on_divergence: bool = True
+
+
+@dataclass(frozen=True)
+class SolverSettings(Config):
+    """All settings of one flow solve; ``boundaries`` maps patch name -> boundary kind.
+
+    Patches of kind "empty" (2-D front/back) need not be listed. ``threads``:
+    numba threads for this solver's kernels (0: automatic, i.e. one thread below
+    ``AUTO_THREAD_CELLS`` cells, where the cost of waking threads exceeds the
+    work, and all threads above).
+    """
+
+    gas: GasSettings = field(default_factory=GasSettings)
+    freestream: FreeStreamSettings = field(default_factory=lambda: FreeStreamSettings(
+        nondimensional=True))
+    numerics: NumericsSettings = field(default_factory=NumericsSettings)
+    time: TimeSettings = field(default_factory=TimeSettings)
+    boundaries: dict = field(default_factory=dict)
+    reference: ReferenceSettings = field(default_factory=ReferenceSettings)
+    output: OutputSettings = field(default_factory=OutputSettings)
+    threads: int = field(default=0, metadata={"check": nonnegative})
+
+    def check(self):
+        if not isinstance(self.boundaries, dict):
+            raise ConfigError(f"SolverSettings.boundaries = {self.boundaries!r}: expected a table "
+                              "patch name -> boundary kind")
+        for name, kind in self.boundaries.items():
+            if not isinstance(name, str) or not isinstance(kind, str):
+                raise ConfigError(f"SolverSettings.boundaries.{name} = {kind!r}: expected a string")
+            if kind not in boundary_kinds:
+                raise ConfigError(f"SolverSettings.boundaries.{name} = {kind!r}: unknown boundary "
+                                  f"kind; available: {boundary_kinds.names()}")
+        if self.time.mode == "unsteady" and self.time.scheme == "rk3" and self.time.preconditioning:
+            raise ConfigError("TimeSettings.preconditioning = True: only applies to the implicit "
+                              "(dual-time or steady) inner iterations, not to scheme = 'rk3'")

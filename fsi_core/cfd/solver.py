@@ -1,0 +1,679 @@
+"""The flow solver: steady (local time stepping) and unsteady (dual time stepping, ALE).
+
+Typical use::
+
+    solver = FlowSolver(mesh, settings)          # state = free stream
+    solver.solve_steady()                        # converge the frozen flow
+    for n in range(n_steps):                     # coupling loop (issue 5)
+        loads = solver.wall_loads(["fairing"])   # -> generalized forces
+        ...                                      # structure t_n -> t_n+1
+        solver.step(dt, nodes_next=x_next)       # mesh moves to x_next at t_n+1
+
+Dual time stepping (Jameson 1991): each physical step solves
+``R*(U) = (a0 V^{n+1} U + a1 V^n U^n + a2 V^{n-1} U^{n-1}) / dt + R(U) = 0``
+(BDF2, BDF1 on the first step, variable-step coefficients when ``dt``
+changes) by pseudo-time iterations with the implicit LU-SGS inner solver.
+
+ALE and the discrete GCL: the volume swept by face ``f`` moving from
+``x^n`` to ``x^{n+1}`` is ``dV_f^{n+1}`` (:meth:`Mesh.face_swept_volume`), and the
+face's grid volume flux is ``q_f = (a0 dV_f^{n+1} - a2 dV_f^n) / dt``; then
+``sum_f s_f q_f = (a0 V^{n+1} + a1 V^n + a2 V^{n-1}) / dt`` exactly (since
+``a0 + a1 + a2 = 0``), so a uniform flow stays uniform on any moving mesh.
+The normal grid speed entering the fluxes is ``vg_f = q_f / S_f^{n+1}``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import logging
+import math
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from .. import code_version
+from ..config import ConfigError
+from ..progress import progress
+from . import kernels as K
+from .errors import DivergenceError
+from .gas import flow_direction, lift_direction, side_direction
+from .implicit import kernels as IK
+from .residual import Discretization
+from .settings import SolverSettings
+
+__all__ = ["FlowSolver", "SteadyResult", "StepResult", "WallLoads", "CHECKPOINT_FORMAT"]
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_FORMAT = "fairing-fsi-cfd-checkpoint"
+AUTO_THREAD_CELLS = 20000  # below this many cells one thread is faster (measured, 2 cores)
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class SteadyResult:
+    """Outcome of :meth:`FlowSolver.solve_steady`."""
+
+    converged: bool
+    iterations: int
+    residual_drop_orders: float
+    wall_s: float
+    residuals: list = field(default_factory=list)
+
+
+@dataclass
+class StepResult:
+    """Outcome of one physical step: inner iterations and residual drop (orders)."""
+
+    step: int
+    time: float
+    inner_iterations: int
+    residual_drop_orders: float
+    converged: bool
+    wall_s: float
+
+
+@dataclass
+class WallLoads:
+    """Per-face loads on wall patches (arrays over the selected faces).
+
+    ``traction`` is the force per unit area the fluid exerts on the wall,
+    ``(p - p_ref) n - tau . n`` with ``n`` the unit normal out of the fluid
+    (into the body) and ``p_ref`` the free-stream pressure if ``gauge`` else 0;
+    the face force is ``traction * area``. ``pressure`` is the absolute wall
+    pressure, ``shear`` the viscous part ``tau . n`` (0 on slip walls).
+    """
+
+    faces: np.ndarray        # (nf,) face ids
+    pressure: np.ndarray     # (nf,)
+    traction: np.ndarray     # (nf, 3)
+    shear: np.ndarray        # (nf, 3)
+    area_vec: np.ndarray     # (nf, 3)
+    area: np.ndarray         # (nf,)
+    centre: np.ndarray       # (nf, 3)
+    p_ref: float
+
+
+def _with_threads(method):
+    """Decorator: run a solver method under the solver's numba thread count."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._threads():
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
+class FlowSolver:
+    """Compressible finite-volume flow solver on a :class:`fsi_core.mesh.Mesh`.
+
+    Parameters
+    ----------
+    mesh : fsi_core.mesh.Mesh
+        The mesh; the solver moves it (``mesh.update_geometry``) under ALE.
+    settings : SolverSettings or dict
+        Validated settings (a dict is validated through ``SolverSettings.from_dict``).
+    """
+
+    def __init__(self, mesh, settings: SolverSettings | dict):
+        if isinstance(settings, dict):
+            settings = SolverSettings.from_dict(settings)
+        if not isinstance(settings, SolverSettings):
+            raise ConfigError(f"settings: expected SolverSettings or dict, got {type(settings).__name__}")
+        self.mesh = mesh
+        self.settings = settings
+        self.gas = settings.gas.model()
+        self.freestream = settings.freestream.state(self.gas)
+        self.disc = Discretization(mesh, settings, self.freestream)
+        nc, nf = mesh.n_cells, mesh.n_faces
+        self.u = np.tile(self.freestream.conservative(), (nc, 1))
+        # time levels (BDF2) and ALE history
+        self.u_n = self.u.copy()
+        self.u_nm1 = self.u.copy()
+        self.vol_n = mesh.cell_volume.copy()
+        self.vol_nm1 = mesh.cell_volume.copy()
+        self.swept_n = np.zeros(nf)
+        self.swept_np1 = np.zeros(nf)
+        self.xc_n = mesh.face_centre[mesh.n_interior:].copy()
+        self.xc_nm1 = self.xc_n.copy()
+        self.time = 0.0
+        self.step_count = 0
+        self.dt_prev: float | None = None
+        self.iteration = 0      # steady iterations done
+        self.history: dict[str, list] = {"iteration": [], "residual": [], "cfl": [],
+                                         "step": [], "time": [], "inner_iterations": [],
+                                         "inner_drop": []}
+        self._cfl_scale = 1.0
+        self.last_good: dict | None = None
+        # implicit work arrays
+        self.rstar = np.zeros((nc, 5))
+        self.du = np.zeros((nc, 5))
+        self.du_prev = np.zeros((nc, 5))
+        self.lam_split = np.zeros(nf)
+        self.lam_dt = np.zeros(nf)
+        self.lam_sum = np.zeros(nc)
+        self.dt_sum = np.zeros(nc)
+        self.dtau = np.zeros(nc)
+        self.alpha = np.zeros(nc)
+        self.beta = np.zeros(nc)
+        self.ur = np.zeros(nc)
+        nb_ = max(1, min(settings.time.sgs_blocks, nc))
+        self.block_ptr = np.linspace(0, nc, nb_ + 1).astype(np.int64)
+        fs = self.freestream
+        h_inf = fs.pressure * self.gas.gamma / ((self.gas.gamma - 1.0) * fs.density) + 0.5 * fs.speed ** 2
+        v_ref = max(fs.speed, fs.sound_speed)
+        self._res_scale = np.array([fs.density, fs.density * v_ref, fs.density * v_ref,
+                                    fs.density * v_ref, fs.density * v_ref * h_inf])
+        self._moving = False
+        self._u_good = self.u.copy()
+        self._nodes_at_n = None
+        if settings.threads > 0:
+            self.threads = min(settings.threads, numba.config.NUMBA_NUM_THREADS)
+        else:
+            self.threads = 1 if nc < AUTO_THREAD_CELLS else numba.config.NUMBA_NUM_THREADS
+
+    @contextlib.contextmanager
+    def _threads(self):
+        """Run numba kernels with this solver's thread count, restoring the caller's."""
+        old = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(old)
+
+    # ------------------------------------------------------------------ state
+    def set_primitive(self, w: np.ndarray) -> None:
+        """Set the state from primitive values ``(rho, u, v, w, p)`` per cell (or one row)."""
+        w = np.broadcast_to(np.asarray(w, dtype=float), (self.mesh.n_cells, 5))
+        from .gas import prim_to_cons
+        self.u[:] = prim_to_cons(np.ascontiguousarray(w), self.gas.gamma)
+        self.u_n[:] = self.u
+        self.u_nm1[:] = self.u
+
+    def primitive(self) -> np.ndarray:
+        """Current primitive state ``(rho, u, v, w, p)``, (n_cells, 5)."""
+        return self.disc.primitives(self.u, np.empty_like(self.u))
+
+    # ------------------------------------------------------------------ norms/checks
+    def _norm(self, r: np.ndarray) -> float:
+        """Scaled RMS residual ``sqrt(sum_v mean_i (r_iv / (V_i s_v))^2)``."""
+        vol = self.mesh.cell_volume
+        z = r / vol[:, None] / self._res_scale[None, :]
+        return float(np.sqrt(np.mean(np.sum(z * z, axis=1))))
+
+    def _divergence(self, reason, cell, iteration, payload):
+        path = None
+        self.last_good = payload
+        out = self.settings.output
+        if out.save_on_divergence and out.directory is not None:
+            d = Path(out.directory)
+            d.mkdir(parents=True, exist_ok=True)
+            path = str(d / f"diverged_step{self.step_count:06d}.npz")
+            _write_checkpoint(path, payload)
+        where = (f"step {self.step_count} (t = {self.time:.6g}), inner iteration {iteration}"
+                 if self.settings.time.mode == "unsteady" else f"steady iteration {self.iteration}")
+        x = self.mesh.cell_centroid[cell]
+        raise DivergenceError(
+            f"flow solution diverged ({reason}) in cell {cell} at x = ({x[0]:.4g}, {x[1]:.4g}, "
+            f"{x[2]:.4g}), {where}; last good state "
+            + (f"saved to {path}" if path else "kept in solver.last_good"),
+            step=self.step_count if self.settings.time.mode == "unsteady" else self.iteration,
+            iteration=iteration, cell=int(cell), reason=reason, time=self.time, checkpoint=path)
+
+    def _check(self, r: np.ndarray, norm: float, iteration: int, payload_fn) -> None:
+        w = self.disc.w
+        if math.isfinite(norm) and w[:, 0].min() > 0.0 and w[:, 4].min() > 0.0:
+            return
+        bad_nan = np.flatnonzero(~np.isfinite(r).all(axis=1) | ~np.isfinite(w).all(axis=1))
+        if bad_nan.size:
+            reason, cell = "nan", bad_nan[0]
+        elif w[:, 0].min() <= 0.0:
+            reason, cell = "negative_density", int(np.argmin(w[:, 0]))
+        else:
+            reason, cell = "negative_pressure", int(np.argmin(w[:, 4]))
+        self._divergence(reason, int(cell), iteration, payload_fn())
+
+    # ------------------------------------------------------------------ implicit iteration
+    def _inner_residual(self, bdf) -> float:
+        """Residual (steady) or dual-time residual R* at the current state; returns the norm."""
+        r = self.disc.residual(self.u)
+        if bdf is not None:
+            a0, a1, a2, dt = bdf
+            K.dual_time_residual(r, self.u, self.u_n, self.u_nm1, self.mesh.cell_volume,
+                                 self.vol_n, self.vol_nm1, a0, a1, a2, dt, self.rstar)
+            return self._norm(self.rstar)
+        np.copyto(self.rstar, r)
+        return self._norm(r)
+
+    def _inner_update(self, cfl: float, bdf) -> int:
+        """One LU-SGS pseudo-time update of ``self.u`` from ``self.rstar``."""
+        ts = self.settings.time
+        d = self.disc
+        m = self.mesh
+        w = d.w
+        if ts.preconditioning:
+            u_unst = 0.0
+            if bdf is not None:
+                u_unst = self.settings.reference.length / (math.pi * bdf[3])
+            K.reference_velocity(w, d.h, d.gamma, d.vp, d.nu_fac,
+                                 ts.precond_k * self.freestream.speed, u_unst, self.ur)
+        else:
+            self.ur[:] = np.inf
+        d.spectral_radii(w, self.ur, self.lam_split, self.lam_dt)
+        K.cell_sum(m.cell_face_ptr, m.cell_face_idx, self.lam_split, self.lam_sum)
+        K.cell_sum(m.cell_face_ptr, m.cell_face_idx, self.lam_dt, self.dt_sum)
+        np.divide(cfl * m.cell_volume, self.dt_sum, out=self.dtau)
+        a0_dt = 0.0 if bdf is None else bdf[0] / bdf[3]
+        IK.diagonal(m.cell_volume, self.dtau, self.lam_sum, a0_dt, self.u, self.ur, d.gamma,
+                    d.r_gas, bool(ts.preconditioning), self.alpha, self.beta)
+        IK.sgs_sweeps(ts.sgs_sweeps, self.block_ptr, m.cell_face_ptr, m.cell_face_idx,
+                      m.cell_face_sign, m.face_left, m.face_right, m.n_interior, m.face_normal,
+                      m.face_area, d.vgn, self.lam_split, self.u, self.rstar, self.alpha,
+                      self.beta, d.gamma, self.du, self.du_prev)
+        return IK.apply_update(self.u, self.du, d.gamma, 0.2, 1.0)
+
+    # ------------------------------------------------------------------ steady
+    @_with_threads
+    def solve_steady(self, max_iterations: int | None = None, tolerance_orders: float | None = None,
+                     *, callback=None, show_progress: bool | None = None) -> SteadyResult:
+        """Converge a steady flow with local time stepping and LU-SGS.
+
+        The CFL number ramps geometrically from ``time.cfl`` to ``time.cfl_max``
+        over ``time.cfl_ramp_iterations`` and is halved (then slowly restored)
+        when the residual jumps by more than a factor 10 over its running minimum.
+        Stops at ``max_iterations`` or when the residual dropped
+        ``tolerance_orders`` orders below its first value.
+        """
+        ts = self.settings.time
+        max_iterations = ts.max_iterations if max_iterations is None else int(max_iterations)
+        tol = ts.tolerance_orders if tolerance_orders is None else float(tolerance_orders)
+        t0 = _time.perf_counter()
+        r0 = None
+        rmin = math.inf
+        converged = False
+        drop = 0.0
+        res_list = []
+        freeze = self.settings.numerics.freeze_limiter
+        disable = None if show_progress is None else not show_progress
+        for _ in progress(range(max_iterations), desc="steady", disable=disable):
+            if freeze and self.iteration >= freeze:
+                self.disc.limiter_frozen = True
+            ramp = min(1.0, self.iteration / max(ts.cfl_ramp_iterations, 1))
+            cfl = ts.cfl * (ts.cfl_max / ts.cfl) ** ramp * self._cfl_scale
+            norm = self._inner_residual(None)
+            self._check(self.rstar, norm, -1, self._payload_current)
+            if r0 is None:
+                r0 = norm if norm > 0 else 1.0
+            drop = math.log10(r0 / norm) if norm > 0 else 16.0
+            res_list.append(norm)
+            self.history["iteration"].append(self.iteration)
+            self.history["residual"].append(norm)
+            self.history["cfl"].append(cfl)
+            if callback is not None:
+                callback(self, self.iteration, norm)
+            if drop >= tol:
+                converged = True
+                break
+            if norm > 10.0 * rmin:
+                self._cfl_scale = max(self._cfl_scale * 0.5, 1e-3)
+            else:
+                self._cfl_scale = min(1.0, self._cfl_scale * 1.05)
+            rmin = min(rmin, norm)
+            np.copyto(self._u_good, self.u)
+            self._inner_update(cfl, None)
+            self.iteration += 1
+        if not converged:
+            norm = self._inner_residual(None)  # loads consistent with the final state
+            self._check(self.rstar, norm, -1, self._payload_current)
+        wall = _time.perf_counter() - t0
+        log.info("steady: %d iterations, residual drop %.2f orders, %.1f s", self.iteration, drop, wall)
+        return SteadyResult(converged, self.iteration, drop, wall, res_list)
+
+    # ------------------------------------------------------------------ unsteady
+    def _bdf_coefficients(self, dt: float):
+        if self.dt_prev is None:
+            return 1.0, -1.0, 0.0  # BDF1 start
+        w = dt / self.dt_prev
+        return (1.0 + 2.0 * w) / (1.0 + w), -(1.0 + w), w * w / (1.0 + w)
+
+    def _move_mesh(self, nodes_next, a0, a1, a2, dt) -> None:
+        m = self.mesh
+        d = self.disc
+        if nodes_next is not None:
+            nodes_next = np.ascontiguousarray(nodes_next, dtype=np.float64)
+            if nodes_next.shape != m.nodes.shape:
+                raise ConfigError(f"nodes_next: expected shape {m.nodes.shape}, got {nodes_next.shape}")
+            if m.ndim == 2 and m.extrude_pairs is not None:
+                a, b = m.extrude_pairs[:, 0], m.extrude_pairs[:, 1]
+                moved_z = np.abs(nodes_next[:, 2] - m.nodes[:, 2]).max()
+                skew = np.abs(nodes_next[a, :2] - nodes_next[b, :2]).max()
+                if moved_z > 0.0 or skew > 0.0:
+                    raise ConfigError(
+                        f"nodes_next: a 2-D mesh must move in the x-y plane with front and back "
+                        f"nodes together (max z motion {moved_z:.3g}, max front/back offset "
+                        f"{skew:.3g})")
+            bad = m.invalid_cells(nodes_next)
+            if bad.size:
+                self._divergence("inverted_cells", int(bad[0]), -1, self._payload_start_of_step())
+            m.face_swept_volume(m.nodes, nodes_next, self.swept_np1)
+            m.update_geometry(nodes_next)
+            d.update_geometry()
+            self._moving = True
+        else:
+            self.swept_np1[:] = 0.0
+        if self._moving:
+            # face grid volume flux (BDF-consistent GCL), normal grid speed
+            np.multiply(a0 / dt, self.swept_np1, out=d.vgn)
+            d.vgn -= (a2 / dt) * self.swept_n
+            d.vgn /= m.face_area
+            # wall velocity: BDF derivative of the face centre, normal part from the GCL
+            ni = m.n_interior
+            xc = m.face_centre[ni:]
+            v = (a0 * xc + a1 * self.xc_n + a2 * self.xc_nm1) / dt
+            nrm = m.face_normal[ni:]
+            v += (d.vgn[ni:] - np.sum(v * nrm, axis=1))[:, None] * nrm
+            d.vwall[:] = v
+        else:
+            d.vgn[:] = 0.0
+            d.vwall[:] = 0.0
+
+    @_with_threads
+    def step(self, dt: float | None = None, nodes_next=None) -> StepResult:
+        """Advance one physical step ``t -> t + dt``; the mesh moves to ``nodes_next``
+        (node coordinates at ``t + dt``) if given.
+
+        Dual time stepping: inner LU-SGS iterations until the dual-time residual
+        dropped ``time.inner_orders`` orders (at least ``min_inner_iterations``,
+        at most ``inner_iterations``). The loads (:meth:`wall_loads`) afterwards
+        belong to the new state.
+        """
+        ts = self.settings.time
+        dt = ts.dt if dt is None else float(dt)
+        if dt is None or not (math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"dt = {dt!r}: a physical time step must be a finite number > 0")
+        if ts.scheme == "rk3" and ts.mode == "unsteady":
+            if nodes_next is not None:
+                raise ConfigError("TimeSettings.scheme = 'rk3': moving meshes need scheme = 'dual_time'")
+            return self._step_rk3(dt)
+        t0 = _time.perf_counter()
+        a0, a1, a2 = self._bdf_coefficients(dt)
+        self._nodes_at_n = None if nodes_next is None else self.mesh.nodes.copy()
+        self._move_mesh(nodes_next, a0, a1, a2, dt)
+        bdf = (a0, a1, a2, dt)
+        n0 = None
+        drop = 0.0
+        converged = False
+        k = 0
+        kmax = ts.inner_iterations
+        for k in range(kmax + 1):
+            norm = self._inner_residual(bdf)
+            self._check(self.rstar, norm, k, self._payload_start_of_step)
+            if n0 is None:
+                n0 = norm if norm > 0 else 1.0
+            drop = math.log10(n0 / norm) if norm > 0 else 16.0
+            if k >= ts.min_inner_iterations and drop >= ts.inner_orders:
+                converged = True
+                break
+            if k == kmax:
+                break
+            cfl = min(ts.pseudo_cfl, ts.pseudo_cfl_start * 2.0 ** k)
+            self._inner_update(cfl, bdf)
+        self._shift_levels(dt)
+        wall = _time.perf_counter() - t0
+        self.history["step"].append(self.step_count)
+        self.history["time"].append(self.time)
+        self.history["inner_iterations"].append(k)
+        self.history["inner_drop"].append(drop)
+        if not converged:
+            log.debug("step %d: inner residual dropped %.2f orders in %d iterations (target %.1f)",
+                      self.step_count, drop, k, ts.inner_orders)
+        return StepResult(self.step_count, self.time, k, drop, converged, wall)
+
+    def _shift_levels(self, dt: float) -> None:
+        m = self.mesh
+        self.u_nm1, self.u_n = self.u_n, self.u_nm1
+        np.copyto(self.u_n, self.u)
+        self.vol_nm1, self.vol_n = self.vol_n, self.vol_nm1
+        np.copyto(self.vol_n, m.cell_volume)
+        self.swept_n, self.swept_np1 = self.swept_np1, self.swept_n
+        self.xc_nm1, self.xc_n = self.xc_n, self.xc_nm1
+        np.copyto(self.xc_n, m.face_centre[m.n_interior:])
+        self.dt_prev = dt
+        self.time += dt
+        self.step_count += 1
+        self._nodes_at_n = None
+
+    @_with_threads
+    def stable_time_step(self) -> float:
+        """Largest explicit time step at CFL 1: ``min_i V_i / sum_f (|q| + c + ...) S``."""
+        d = self.disc
+        d.primitives(self.u)
+        self.ur[:] = np.inf
+        d.spectral_radii(d.w, self.ur, self.lam_split, self.lam_dt)
+        K.cell_sum(self.mesh.cell_face_ptr, self.mesh.cell_face_idx, self.lam_dt, self.dt_sum)
+        return float(np.min(self.mesh.cell_volume / self.dt_sum))
+
+    def _step_rk3(self, dt_max: float) -> StepResult:
+        """Explicit SSP-RK3 (Shu & Osher 1988) step of size ``min(dt_max, cfl * dt_stable)``."""
+        t0 = _time.perf_counter()
+        dt = min(dt_max, self.settings.time.cfl * self.stable_time_step())
+        vol = self.mesh.cell_volume[:, None]
+        u0 = self.u.copy()  # allocation per step (3 stages), not per cell
+        payload = self._payload_current
+
+        def rhs(u):
+            r = self.disc.residual(u)
+            self._check(r, self._norm(r), 0, payload)
+            return r / vol
+
+        u1 = u0 - dt * rhs(u0)
+        u2 = 0.75 * u0 + 0.25 * (u1 - dt * rhs(u1))
+        self.u[:] = u0 / 3.0 + 2.0 / 3.0 * (u2 - dt * rhs(u2))
+        self._shift_levels(dt)
+        wall = _time.perf_counter() - t0
+        self.history["step"].append(self.step_count)
+        self.history["time"].append(self.time)
+        self.history["inner_iterations"].append(3)
+        self.history["inner_drop"].append(0.0)
+        return StepResult(self.step_count, self.time, 3, 0.0, True, wall)
+
+    def advance_to(self, t_end: float, *, show_progress: bool | None = None) -> list[StepResult]:
+        """Step until ``t_end`` (the last step is shortened to land on it exactly)."""
+        out = []
+        ts = self.settings.time
+        bar = progress(total=None, desc="unsteady",
+                       disable=None if show_progress is None else not show_progress)
+        while self.time < t_end * (1.0 - 1e-14):
+            dt = min(ts.dt, t_end - self.time)
+            out.append(self.step(dt))
+            bar.update(1)
+        bar.close()
+        return out
+
+    # ------------------------------------------------------------------ loads & coefficients
+    def wall_patches(self) -> list[str]:
+        """Names of the patches with a wall boundary condition."""
+        return [g.name for g in self.disc.groups if g.kind.is_wall]
+
+    def wall_loads(self, patch_names=None, *, gauge: bool = True) -> WallLoads:
+        """Pressure and traction (incl. viscous part) per face of wall patches.
+
+        From the last residual evaluation (after :meth:`step` or :meth:`solve_steady`
+        that is the current state). ``patch_names`` default: every wall patch.
+        """
+        m = self.mesh
+        d = self.disc
+        names = self.wall_patches() if patch_names is None else list(patch_names)
+        groups = {g.name: g for g in d.groups}
+        ids = []
+        for nm in names:
+            if nm not in groups:
+                raise ConfigError(f"wall_loads: unknown patch {nm!r}; patches are {list(groups)}")
+            g = groups[nm]
+            if not g.kind.is_wall:
+                raise ConfigError(f"wall_loads: patch {nm!r} has kind {g.kind.name!r}, not a wall")
+            ids.append(np.arange(g.start, g.stop))
+        faces = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+        b = faces - m.n_interior
+        area = m.face_area[faces]
+        nrm = m.face_normal[faces]
+        force = d.flux[faces, 1:4] / area[:, None]   # p_w n - tau.n
+        shear = d.shear[b].copy()
+        pressure = np.sum((force + shear) * nrm, axis=1)
+        p_ref = self.freestream.pressure if gauge else 0.0
+        traction = force - p_ref * nrm
+        return WallLoads(faces, pressure, traction, shear, m.face_area_vec[faces].copy(), area.copy(),
+                         m.face_centre[faces].copy(), p_ref)
+
+    def forces(self, patch_names=None) -> tuple[np.ndarray, np.ndarray]:
+        """Integrated force and moment (about ``reference.point``) on wall patches."""
+        wl = self.wall_loads(patch_names, gauge=True)
+        f = wl.traction * wl.area[:, None]
+        r = wl.centre - np.asarray(self.settings.reference.point)[None, :]
+        return f.sum(axis=0), np.cross(r, f).sum(axis=0)
+
+    def coefficients(self, patch_names=None) -> dict:
+        """Force/moment coefficients: ``cd``, ``cl``, ``cs`` (wind axes of interfaces.md),
+        ``cfx, cfy, cfz`` and ``cmx, cmy, cmz`` (``M / (q S L)``), ``cm`` = ``cmz``."""
+        ref = self.settings.reference
+        fs = self.freestream
+        force, moment = self.forces(patch_names)
+        qs = fs.q_dyn * ref.area
+        cf = force / qs
+        cm = moment / (qs * ref.length)
+        a, b = fs.alpha_deg, fs.beta_deg
+        return {"cd": float(cf @ flow_direction(a, b)), "cl": float(cf @ lift_direction(a, b)),
+                "cs": float(cf @ side_direction(a, b)), "cfx": float(cf[0]), "cfy": float(cf[1]),
+                "cfz": float(cf[2]), "cmx": float(cm[0]), "cmy": float(cm[1]), "cmz": float(cm[2]),
+                "cm": float(cm[2])}
+
+    def surface_cp(self, patch_names=None) -> tuple[np.ndarray, np.ndarray]:
+        """Face centres and pressure coefficient ``(p - p_inf) / q_inf`` on wall patches."""
+        wl = self.wall_loads(patch_names)
+        return wl.centre, (wl.pressure - self.freestream.pressure) / self.freestream.q_dyn
+
+    # ------------------------------------------------------------------ output
+    def fields(self) -> dict:
+        """Cell fields for output: density, velocity, pressure, temperature, Mach, entropy."""
+        w = self.primitive()
+        g = self.gas.gamma
+        t = w[:, 4] / (w[:, 0] * self.gas.gas_constant)
+        c = np.sqrt(g * w[:, 4] / w[:, 0])
+        fs = self.freestream
+        s = (w[:, 4] / fs.pressure) / (w[:, 0] / fs.density) ** g - 1.0
+        return {"density": w[:, 0].copy(), "velocity": w[:, 1:4].copy(), "pressure": w[:, 4].copy(),
+                "temperature": t, "mach": np.linalg.norm(w[:, 1:4], axis=1) / c, "entropy": s}
+
+    def to_meshio(self):
+        """The mesh with the current fields as a ``meshio.Mesh``."""
+        return self.mesh.to_meshio(cell_data=self.fields())
+
+    def write_vtk(self, path) -> Path:
+        """Write the current fields as a VTK unstructured grid (``.vtu``) via meshio."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.to_meshio().write(path)
+        return path
+
+    def memory_bytes(self) -> dict:
+        """Bytes held by the solver, its discretisation and the mesh arrays."""
+        own = sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray))
+        mesh = sum(v.nbytes for v in vars(self.mesh).values() if isinstance(v, np.ndarray))
+        disc = self.disc.memory_bytes()
+        return {"solver": own, "discretization": disc, "mesh": mesh, "total": own + disc + mesh,
+                "per_cell": (own + disc + mesh) / self.mesh.n_cells}
+
+    # ------------------------------------------------------------------ checkpoints
+    def _payload(self, u, nodes) -> dict:
+        return {
+            "u": u.copy(), "u_n": self.u_n.copy(), "u_nm1": self.u_nm1.copy(),
+            "vol_n": self.vol_n.copy(), "vol_nm1": self.vol_nm1.copy(),
+            "swept_n": self.swept_n.copy(), "xc_n": self.xc_n.copy(), "xc_nm1": self.xc_nm1.copy(),
+            "nodes": np.array(nodes, copy=True), "phi": self.disc.phi.copy(),
+            "scalars": {"time": self.time, "step_count": self.step_count, "dt_prev": self.dt_prev,
+                        "iteration": self.iteration, "cfl_scale": self._cfl_scale,
+                        "moving": self._moving, "limiter_frozen": self.disc.limiter_frozen},
+            "history": {k: list(v) for k, v in self.history.items()},
+            "settings": self.settings.to_dict(), "mesh_hash": self.mesh.hash(),
+            "code_version": code_version(),
+        }
+
+    def _payload_current(self) -> dict:
+        return self._payload(self._u_good, self.mesh.nodes)
+
+    def _payload_start_of_step(self) -> dict:
+        # the state and nodes at t^n (levels are shifted only after a successful step)
+        nodes = self._nodes_at_n if self._nodes_at_n is not None else self.mesh.nodes
+        return self._payload(self.u_n, nodes)
+
+    def save_checkpoint(self, path) -> Path:
+        """Write everything needed to continue the run bit-identically (``.npz``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_checkpoint(path, self._payload(self.u, self.mesh.nodes))
+        return path
+
+    @_with_threads
+    def load_checkpoint(self, path, *, strict: bool = True) -> None:
+        """Restore a checkpoint written by :meth:`save_checkpoint` (same mesh required).
+
+        ``strict``: refuse a checkpoint made with different solver settings.
+        """
+        data = _read_checkpoint(path)
+        if data["mesh_hash"] != self.mesh.hash():
+            raise ConfigError(f"checkpoint {str(path)!r}: mesh hash {data['mesh_hash']} does not match "
+                              f"this mesh ({self.mesh.hash()})")
+        if strict and data["settings"] != self.settings.to_dict():
+            mine = self.settings.to_dict()
+            diff = sorted(k for k in set(mine) | set(data["settings"])
+                          if mine.get(k) != data["settings"].get(k))
+            raise ConfigError(f"checkpoint {str(path)!r}: written with different settings "
+                              f"(sections {diff}); pass strict=False to load anyway")
+        m = self.mesh
+        m.update_geometry(data["nodes"])
+        self.disc.update_geometry()
+        for k in ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1"):
+            np.copyto(getattr(self, k), data[k])
+        np.copyto(self.disc.phi, data["phi"])
+        sc = data["scalars"]
+        self.time = sc["time"]
+        self.step_count = sc["step_count"]
+        self.dt_prev = sc["dt_prev"]
+        self.iteration = sc["iteration"]
+        self._cfl_scale = sc["cfl_scale"]
+        self._moving = sc["moving"]
+        self.disc.limiter_frozen = sc["limiter_frozen"]
+        self.history = {k: list(v) for k, v in data["history"].items()}
+        self.disc.vgn[:] = 0.0
+        self.disc.vwall[:] = 0.0
+
+
+def _write_checkpoint(path, payload: dict) -> None:
+    path = Path(path)
+    meta = {k: payload[k] for k in ("scalars", "history", "settings", "mesh_hash", "code_version")}
+    arrays = {k: v for k, v in payload.items() if isinstance(v, np.ndarray)}
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, format=np.array(CHECKPOINT_FORMAT), version=np.array(CHECKPOINT_VERSION),
+             meta=np.array(json.dumps(meta)), **arrays)
+    tmp.replace(path)
+
+
+def _read_checkpoint(path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["format"]) != CHECKPOINT_FORMAT:
+                raise ConfigError(f"checkpoint {str(path)!r}: not a {CHECKPOINT_FORMAT} file")
+            if int(z["version"]) != CHECKPOINT_VERSION:
+                raise ConfigError(f"checkpoint {str(path)!r}: unsupported version {int(z['version'])}")
+            data = {k: z[k] for k in z.files if k not in ("format", "version", "meta")}
+            data.update(json.loads(str(z["meta"])))
+    except FileNotFoundError:
+        raise ConfigError(f"checkpoint {str(path)!r} does not exist") from None
+    return data

@@ -70,7 +70,8 @@ def _amg(A, B):
     except ImportError:  # pragma: no cover - pyamg is a dependency
         raise ConfigError("preconditioner = 'amg' needs the pyamg package "
                           "(pip install pyamg), or choose 'jacobi'") from None
-    ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="hermitian", max_coarse=500)
+    ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="hermitian", max_coarse=1000,
+                                           coarse_solver="splu")
     return ml.aspreconditioner(cycle="V")
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from .generate import extrude_2d
 from .mesh import Mesh, MeshError
-from .topology import CELL_TYPE_NAMES, MESHIO_TO_TYPE, NODES_PER_CELL
+from .topology import CELL_TYPE_NAMES, MESHIO_TO_TYPE, NODES_PER_CELL, group_rows
 
 __all__ = ["read", "from_meshio", "to_meshio", "patches_to_meshio", "write"]
 
@@ -170,8 +170,8 @@ def from_meshio(m, *, baffles: Iterable[str] = (), empty: Iterable[str] | None =
     for d in conn:
         key[pos: pos + d.shape[0], : d.shape[1]] = np.sort(d, axis=1)
         pos += d.shape[0]
-    _, keep = np.unique(key, axis=0, return_index=True)
-    keep.sort()
+    order, gstart, _ = group_rows(key)
+    keep = np.sort(order[gstart])
     if keep.size < cell_type.size:
         log.info("dropped %d duplicated volume elements", cell_type.size - keep.size)
     nv = NODES_PER_CELL[cell_type]

@@ -126,6 +126,27 @@ def local_faces(cell_type, cell_node_ptr, cell_node_idx):
     return np.concatenate(blocks_nodes), np.concatenate(blocks_cell)
 
 
+def pack_rows(key: np.ndarray) -> np.ndarray:
+    """Pack rows of small non-negative-or--1 integers into fewer int64 columns.
+
+    Lexicographic order and equality of the packed rows are those of the
+    original rows (values are shifted by +1 so that the -1 padding packs too).
+    """
+    key = np.asarray(key, dtype=np.int64)
+    if key.ndim != 2 or key.shape[0] == 0:
+        return key.reshape(key.shape[0], -1)
+    k = key + 1
+    bits = max(1, int(k.max()).bit_length())
+    per = max(1, 63 // bits)
+    cols = []
+    for c0 in range(0, k.shape[1], per):
+        acc = np.zeros(k.shape[0], dtype=np.int64)
+        for c in range(c0, min(c0 + per, k.shape[1])):
+            acc = (acc << bits) | k[:, c]
+        cols.append(acc)
+    return np.stack(cols, axis=1)
+
+
 def group_rows(key: np.ndarray):
     """Sort rows of an integer (m, k) array and group equal rows.
 
@@ -135,8 +156,9 @@ def group_rows(key: np.ndarray):
     m = key.shape[0]
     if m == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
-    order = np.lexsort(key.T[::-1])
-    ks = key[order]
+    pk = pack_rows(key)
+    order = np.lexsort(pk.T[::-1]) if pk.shape[1] > 1 else np.argsort(pk[:, 0], kind="stable")
+    ks = pk[order]
     new = np.ones(m, dtype=bool)
     new[1:] = np.any(ks[1:] != ks[:-1], axis=1)
     start = np.flatnonzero(new)
@@ -149,14 +171,16 @@ def match_rows(table: np.ndarray, query: np.ndarray) -> np.ndarray:
 
     ``table`` rows must be unique.
     """
-    if query.shape[0] == 0:
+    nq = query.shape[0]
+    if nq == 0:
         return np.zeros(0, np.int64)
-    both = np.concatenate([table, query])
-    _, inv = np.unique(both, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    lookup = np.full(inv.max() + 1, -1, dtype=np.int64)
-    lookup[inv[: table.shape[0]]] = np.arange(table.shape[0])
-    return lookup[inv[table.shape[0]:]]
+    nt = table.shape[0]
+    order, start, count = group_rows(np.concatenate([table, query]))
+    gid = np.empty(nt + nq, dtype=np.int64)
+    gid[order] = np.repeat(np.arange(start.size), count)
+    lookup = np.full(start.size, -1, dtype=np.int64)
+    lookup[gid[:nt]] = np.arange(nt)
+    return lookup[gid[nt:]]
 
 
 def unique_edges(cell_type, cell_node_ptr, cell_node_idx) -> np.ndarray:

@@ -136,3 +136,28 @@ def test_naca_levels(level):
 def test_peer_sphere_mesh_reproduced():
     m = gmsh_cases.sphere_3d(1.242)
     assert m.n_cells == 102666
+
+
+def test_2d_embedded_curve_baffle():
+    """A line embedded in a 2-D gmsh mesh becomes a baffle of the extruded mesh."""
+    with gmsh_cases.gmsh_session() as g:
+        geo = g.model.geo
+        p = [geo.addPoint(x, y, 0, 0.2) for x, y in ((0, 0), (2, 0), (2, 1), (0, 1))]
+        ln = [geo.addLine(p[i], p[(i + 1) % 4]) for i in range(4)]
+        s = geo.addPlaneSurface([geo.addCurveLoop(ln)])
+        a, b = geo.addPoint(0.5, 0.5, 0, 0.1), geo.addPoint(1.5, 0.5, 0, 0.1)
+        plate = geo.addLine(a, b)
+        geo.synchronize()
+        g.model.mesh.embed(1, [plate], 2, s)
+        g.model.addPhysicalGroup(2, [s], name="fluid")
+        g.model.addPhysicalGroup(1, ln, name="farfield")
+        g.model.addPhysicalGroup(1, [plate], name="plate")
+        g.model.mesh.generate(2)
+        m = gmsh_cases.mesh_from_gmsh_model(baffles=["plate"], dz=0.1)
+    p = m.patch("plate")
+    assert m.ndim == 2 and p.is_baffle
+    f = np.arange(p.start, p.stop)
+    assert m.face_area[f].sum() == pytest.approx(2 * 1.0 * 0.1, rel=1e-12)
+    np.testing.assert_allclose(np.abs(m.face_normal[f, 1]), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(m.baffle_twin[m.baffle_twin[f]], f)
+    assert _closure(m) < 1e-14

@@ -153,14 +153,15 @@ def box(nx: int, ny: int, nz: int, *, lengths=(1.0, 1.0, 1.0), origin=(0.0, 0.0,
 
 def extrude_2d(points, triangles=None, quads=None, boundary_lines: Mapping[str, np.ndarray] | None = None,
                *, dz: float = 1.0, z0: float = 0.0, front: str = "front", back: str = "back",
-               check: bool = True) -> Mesh:
+               baffles=(), check: bool = True) -> Mesh:
     """Extrude a planar (x-y) triangle/quad mesh one layer in z (``ndim == 2``).
 
     Triangles become prisms, quadrilaterals hexahedra, boundary lines (named,
     (m, 2) node pairs) quadrilateral side faces; the z = z0 and z = z0 + dz
     copies of the 2-D cells form the "empty" patches ``back`` and ``front``.
     Node ``i`` of the 2-D mesh becomes nodes ``i`` (z0) and ``i + n`` (z0 + dz),
-    recorded in ``mesh.extrude_pairs``.
+    recorded in ``mesh.extrude_pairs``. ``baffles`` names boundary-line groups
+    that are curves embedded in the 2-D mesh (zero-thickness walls).
     """
     _check_lengths(dz=dz)
     p = np.asarray(points, dtype=float)
@@ -193,8 +194,8 @@ def extrude_2d(points, triangles=None, quads=None, boundary_lines: Mapping[str, 
     boundary[back] = [tri, qua]
     boundary[front] = [tri + n, qua + n]
     pairs = np.stack([np.arange(n), np.arange(n) + n], axis=1)
-    return Mesh.from_cells(nodes, cell_type, ptr, idx, boundary, empty=(front, back), ndim=2,
-                           extrude_pairs=pairs, check=check)
+    return Mesh.from_cells(nodes, cell_type, ptr, idx, boundary, baffles=baffles,
+                           empty=(front, back), ndim=2, extrude_pairs=pairs, check=check)
 
 
 def rectangle(nx: int, ny: int, *, lengths=(1.0, 1.0), origin=(0.0, 0.0), cell: str = "quad",

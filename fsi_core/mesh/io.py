@@ -154,9 +154,7 @@ def from_meshio(m, *, baffles: Iterable[str] = (), empty: Iterable[str] | None =
             lines[name] = remap[f]
         mesh = extrude_2d(pts[used, :2], np.concatenate(tri) if tri else None,
                           np.concatenate(qua) if qua else None, lines, dz=dz, z0=float(pts[0, 2]),
-                          check=False)
-        if baffles:
-            raise MeshError("baffles in a 2-D mesh: not supported (declare them in 3-D)")
+                          baffles=baffles, check=False)
         mesh = _finish(mesh, renumber, check)
         return mesh
     # 3-D: drop duplicated volume elements (msh 2.2 repeats an element per physical group)

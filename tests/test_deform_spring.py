@@ -179,3 +179,31 @@ def test_bad_inputs_refused():
         d.solve(np.zeros((3, 3)))
     with pytest.raises(ConfigError, match="set_modes"):
         d.deform([1.0])
+
+
+def test_moving_baffle_keeps_twins_and_gcl():
+    """A plate baffle bends; both wetted sides move as one surface and the swept
+    volumes of the deformation satisfy the discrete GCL."""
+    from fsi_core.mesh import gmsh_cases
+
+    m = gmsh_cases.plate_in_box(size=0.3)
+    d = SpringDeformer(m, ["plate"], config=SpringConfig(rtol=RTOL))
+    sn = d.surface_nodes
+    x = m.nodes[sn]
+    phi = np.zeros((1, sn.size, 3))
+    phi[0, :, 2] = np.sin(np.pi * (x[:, 0] - 0.5)) * np.sin(np.pi * (x[:, 1] - 0.25) / 0.5)
+    d.set_modes(phi)
+    x0 = m.nodes.copy()
+    x1 = d.deform([0.1])
+    sw = m.face_swept_volume(x0, x1)
+    v0 = m.cell_volume.copy()
+    m.update_geometry(x1)
+    cells = np.repeat(np.arange(m.n_cells), np.diff(m.cell_face_ptr))
+    dv = np.zeros(m.n_cells)
+    np.add.at(dv, cells, m.cell_face_sign * sw[m.cell_face_idx])
+    assert np.abs(dv - (m.cell_volume - v0)).max() < 1e-12 * v0.mean()
+    p = m.patch("plate")
+    f = np.arange(p.start, p.stop)
+    np.testing.assert_allclose(m.face_area_vec[f], -m.face_area_vec[m.baffle_twin[f]], atol=1e-15)
+    assert m.cell_volume.sum() == pytest.approx(v0.sum(), rel=1e-12)  # walls fixed: total kept
+    assert np.abs(m.face_normal[f, 2]).min() < 1 - 1e-4  # the plate really bent

@@ -169,7 +169,7 @@ class TimeSettings(Config):
     preconditioning: bool = False
     precond_k: float = field(default=1.0, metadata={"check": positive})
     sgs_blocks: int = field(default=4, metadata={"check": positive})
-    sgs_sweeps: int = field(default=1, metadata={"check": positive})
+    sgs_sweeps: int = field(default=2, metadata={"check": positive})
 
     def check(self):
         if self.mode == "unsteady" and self.dt is None:

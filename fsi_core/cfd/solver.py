@@ -196,6 +196,7 @@ class FlowSolver:
         self.u[:] = prim_to_cons(np.ascontiguousarray(w), self.gas.gamma)
         self.u_n[:] = self.u
         self.u_nm1[:] = self.u
+        self._u_good[:] = self.u
 
     def primitive(self) -> np.ndarray:
         """Current primitive state ``(rho, u, v, w, p)``, (n_cells, 5)."""
@@ -466,7 +467,7 @@ class FlowSolver:
         dt = min(dt_max, self.settings.time.cfl * self.stable_time_step())
         vol = self.mesh.cell_volume[:, None]
         u0 = self.u.copy()  # allocation per step (3 stages), not per cell
-        payload = self._payload_current
+        payload = self._payload_start_of_step
 
         def rhs(u):
             r = self.disc.residual(u)

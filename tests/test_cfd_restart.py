@@ -1,0 +1,135 @@
+"""Checkpoints restart a run to the bit-identical result; divergence ends as a classified error."""
+
+import numpy as np
+import pytest
+
+from fsi_core.cfd import (DivergenceError, FlowSolver, FreeStreamSettings, NumericsSettings,
+                          OutputSettings, SolverSettings, TimeSettings)
+from fsi_core.config import ConfigError
+from fsi_core.mesh import box, channel, rectangle
+
+
+def _mesh():
+    return rectangle(8, 6, cell="tri", perturb=0.2, seed=7,
+                     names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"})
+
+
+def _settings(**kw):
+    return SolverSettings(freestream=FreeStreamSettings(mach=0.4, alpha_deg=5.0, nondimensional=True),
+                          time=TimeSettings(mode="unsteady", dt=0.1, inner_iterations=6),
+                          boundaries={"far": "farfield", "wall": "slip_wall"}, **kw)
+
+
+def _nodes(mesh, t):
+    """Prescribed wall-following motion: interior and wall nodes move in x-y."""
+    x0 = mesh.nodes_ref
+    x = x0.copy()
+    x[:, 1] += 0.02 * np.sin(3.0 * t) * np.exp(-x0[:, 1]) * np.sin(np.pi * x0[:, 0])
+    return x
+
+
+def _run(sol, mesh, steps):
+    for _ in range(steps):
+        sol.step(nodes_next=_nodes(mesh, sol.time + sol.settings.time.dt))
+
+
+def test_unsteady_moving_restart_is_bit_identical(tmp_path):
+    mesh_a = _mesh()
+    a = FlowSolver(mesh_a, _settings())
+    _run(a, mesh_a, 6)
+    loads_a = a.wall_loads(["wall"]).traction
+
+    mesh_b = _mesh()
+    b = FlowSolver(mesh_b, _settings())
+    _run(b, mesh_b, 3)
+    path = b.save_checkpoint(tmp_path / "ck.npz")
+    del b
+    mesh_c = _mesh()
+    c = FlowSolver(mesh_c, _settings())
+    c.load_checkpoint(path)
+    assert c.step_count == 3
+    _run(c, mesh_c, 3)
+    assert c.time == a.time and c.step_count == a.step_count
+    assert np.array_equal(c.u, a.u)          # bit-identical, not just close
+    assert np.array_equal(mesh_c.nodes, mesh_a.nodes)
+    assert np.array_equal(c.wall_loads(["wall"]).traction, loads_a)
+    assert c.history["inner_iterations"] == a.history["inner_iterations"]
+    assert not np.array_equal(a.u, FlowSolver(_mesh(), _settings()).u)  # the flow did evolve
+
+
+def test_steady_restart_is_bit_identical(tmp_path):
+    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+                       time=TimeSettings(cfl=2.0, cfl_max=50.0, cfl_ramp_iterations=10),
+                       boundaries={"far": "farfield", "wall": "slip_wall"})
+    m1 = _mesh()
+    m1.update_geometry(_nodes(m1, 0.5))  # a bump on the wall
+    a = FlowSolver(m1, s)
+    a.solve_steady(20, tolerance_orders=12)
+    m2 = _mesh()
+    m2.update_geometry(_nodes(m2, 0.5))
+    b = FlowSolver(m2, s)
+    b.solve_steady(8, tolerance_orders=12)
+    b.save_checkpoint(tmp_path / "s.npz")
+    m3 = _mesh()
+    c = FlowSolver(m3, s)
+    c.load_checkpoint(tmp_path / "s.npz")
+    c.solve_steady(12, tolerance_orders=12)
+    assert np.array_equal(c.u, a.u)
+    assert c.history["residual"] == a.history["residual"]
+
+
+def test_checkpoint_refuses_other_mesh_or_settings(tmp_path):
+    m = _mesh()
+    a = FlowSolver(m, _settings())
+    p = a.save_checkpoint(tmp_path / "a.npz")
+    with pytest.raises(ConfigError, match="mesh hash"):
+        FlowSolver(rectangle(9, 6, cell="tri", names={"xmin": "far", "xmax": "far", "ymin": "wall",
+                                                      "ymax": "far"}), _settings()).load_checkpoint(p)
+    other = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+                           time=TimeSettings(mode="unsteady", dt=0.1),
+                           boundaries={"far": "farfield", "wall": "slip_wall"})
+    with pytest.raises(ConfigError, match="different settings"):
+        FlowSolver(_mesh(), other).load_checkpoint(p)
+    with pytest.raises(ConfigError, match="does not exist"):
+        a.load_checkpoint(tmp_path / "missing.npz")
+
+
+def test_divergence_stops_with_classified_error_and_saved_state(tmp_path):
+    """Explicit RK3 far above its stability limit blows up; the run ends with a
+    DivergenceError naming step and cell, and the last good state is saved."""
+    mesh = channel(40)
+    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+                       numerics=NumericsSettings(limiter="none"),
+                       time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=20.0),
+                       boundaries={"left": "slip_wall", "right": "slip_wall", "wall": "slip_wall"},
+                       output=OutputSettings(directory=str(tmp_path)))
+    sol = FlowSolver(mesh, s)
+    x = mesh.cell_centroid[:, 0]
+    sol.set_primitive(np.where(x[:, None] < 0.5, [1.0, 0, 0, 0, 1.0], [0.125, 0, 0, 0, 0.1]))
+    with pytest.raises(DivergenceError) as info:
+        for _ in range(200):
+            sol.step()
+    err = info.value
+    assert err.reason in ("nan", "negative_density", "negative_pressure")
+    assert 0 <= err.cell < mesh.n_cells and err.step >= 0
+    assert f"cell {err.cell}" in str(err)
+    assert err.checkpoint is not None
+    good = np.load(err.checkpoint)["u"]
+    assert np.all(np.isfinite(good)) and good[:, 0].min() > 0
+    assert good[0, 0] == 1.0 and good[-1, 0] == 0.125  # the state at the start of the step
+
+
+def test_inverted_mesh_motion_is_refused(tmp_path):
+    mesh = box(3, 3, 3, cell="tet")
+    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+                       time=TimeSettings(mode="unsteady", dt=0.1),
+                       boundaries={p.name: "farfield" for p in mesh.patches},
+                       output=OutputSettings(directory=str(tmp_path)))
+    sol = FlowSolver(mesh, s)
+    x = mesh.nodes.copy()
+    inner = np.setdiff1d(np.arange(mesh.n_nodes), mesh.boundary_nodes())
+    x[inner[0]] += [2.0, 0.0, 0.0]  # pushes a node through its neighbours
+    with pytest.raises(DivergenceError) as info:
+        sol.step(nodes_next=x)
+    assert info.value.reason == "inverted_cells"
+    assert np.array_equal(np.load(info.value.checkpoint)["nodes"], mesh.nodes_ref)

@@ -477,6 +477,7 @@ class StandardAtmosphere1976:
         st = us1976(z, use_ambiance=False)   # own equations; ambiance agrees to < 1e-6 (tested)
         self._dz = (Z_MAX - Z_MIN) / (n - 1)
         self._lnrho = np.log(st.density).tolist()
+        self._lnp = np.log(st.pressure)          # decreasing with altitude: for the inversion
         self._a = st.speed_of_sound.tolist()
         self._t = st.temperature.tolist()
         self._n = n
@@ -496,6 +497,36 @@ class StandardAtmosphere1976:
         return (math.exp(lr[i] + w * (lr[i + 1] - lr[i])),
                 a[i] + w * (a[i + 1] - a[i]),
                 t[i] + w * (t[i + 1] - t[i]))
+
+
+    def altitude_from_pressure(self, pressure):
+        """Geometric altitude (m) where the standard pressure equals ``pressure`` (Pa), by table inversion.
+
+        Pressures above the -5 km value or below the 1000 km value are refused.
+        """
+        if self._table is None:
+            self._build()
+        p = np.asarray(pressure, dtype=float)
+        lnp = np.log(np.where(p > 0, p, np.nan))
+        if np.any(~np.isfinite(lnp)) or np.any(lnp > self._lnp[0] + 1e-12) or np.any(lnp < self._lnp[-1] - 1e-12):
+            raise ConfigError(f"pressure = {pressure!r} Pa: outside the standard atmosphere's range "
+                              f"[{math.exp(self._lnp[-1]):.4g}, {math.exp(self._lnp[0]):.6g}] Pa")
+        z = np.linspace(Z_MIN, Z_MAX, self._n)
+        return np.interp(-lnp, -self._lnp, z)
+
+    def temperature_from_mach_q(self, mach, q_dyn, gamma: float = GAMMA):
+        """Static temperature (K) of the standard atmosphere at the altitude where a flight at
+        ``mach`` has dynamic pressure ``q_dyn``: ``p = q / (gamma/2 M^2)`` (ideal gas), then ``T(h(p))``.
+
+        Useful as the temperature of a stability predictor that is asked about (Mach, q) only
+        (e.g. ``rom.ROMStabilityPredictor(temperature=...)``) for a fall through this atmosphere.
+        """
+        m = np.asarray(mach, dtype=float)
+        q = np.asarray(q_dyn, dtype=float)
+        if np.any(~(m > 0)) or np.any(~(q > 0)):
+            raise ConfigError(f"mach = {mach!r}, q_dyn = {q_dyn!r}: must be > 0")
+        h = self.altitude_from_pressure(q / (0.5 * gamma * m * m))
+        return us1976(h, use_ambiance=False).temperature
 
 
 @atmospheres.register("constant")

@@ -234,7 +234,10 @@ class PlanMILP:
         self.set_data(data)
         t0 = time.perf_counter()
         try:
-            self.problem.solve(solver=cp.HIGHS, verbose=False, **self.solver_options)
+            # warm_start=False: with cvxpy 1.9.3 / HiGHS 1.16 a warm-started re-solve can return the
+            # MIP-start point (the previous solve's plan) although HiGHS proved a better optimum;
+            # test_milp_matches_brute_force_enumeration catches this.
+            self.problem.solve(solver=cp.HIGHS, verbose=False, warm_start=False, **self.solver_options)
         except cp.error.SolverError as exc:
             return MILPSolution(status=f"solver_error: {exc}", feasible=False,
                                 solve_seconds=time.perf_counter() - t0)

@@ -39,7 +39,7 @@ from fsi_core.config import Config, ConfigError, in_range, nonnegative, positive
 from .descent import AttitudeSchedule, DescentConfig, DragModel, SegmentConditions, Trajectory, fly
 from .milp import Diagnosis, MILPData, PlanMILP, diagnose_infeasible
 
-__all__ = ["CostWeights", "PlannerConfig", "Plan", "PlanResult", "RecoveryPlanner", "METHODS",
+__all__ = ["CostWeights", "PlannerConfig", "Plan", "PlanResult", "RecoveryPlanner", "CachedPredictor", "METHODS",
            "comparison_table", "comparison_markdown", "predict_on_samples", "classify_delta"]
 
 log = logging.getLogger(__name__)
@@ -325,6 +325,53 @@ def predict_on_samples(predictor, cond: SegmentConditions, angles, taus, *, mode
             "valid": cond.valid.copy()}
 
 
+class CachedPredictor:
+    """Memoises ``predict_delta`` per condition (Mach, alpha, q, tau), so that the plan -> trajectory
+    -> plan iteration does not re-run the predictor where the path did not change (e.g. the
+    segments before the first changed angle). ``trusted`` and ``n_modes`` pass through.
+
+    Parameters
+    ----------
+    predictor : object
+        Stability predictor (interfaces.md).
+    decimals : int
+        Conditions equal after rounding to this many decimals share an entry.
+    """
+
+    def __init__(self, predictor, decimals: int = 9):
+        self.predictor = predictor
+        self.decimals = int(decimals)
+        self._store: dict = {}
+        self.n_evaluated = 0
+        self.n_hits = 0
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.predictor.n_modes)
+
+    def trusted(self, mach, alpha_deg):
+        return self.predictor.trusted(mach, alpha_deg)
+
+    def predict_delta(self, mach, alpha_deg, q_dyn, tau):
+        args = np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)])
+        shape = args[0].shape
+        flat = np.stack([np.round(a.ravel(), self.decimals) for a in args], axis=1)
+        keys = [tuple(r) for r in flat.tolist()]
+        missing = list(dict.fromkeys(k for k in keys if k not in self._store))
+        if missing:
+            arr = np.array(missing)
+            d, sg = self.predictor.predict_delta(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3])
+            d, sg = np.asarray(d, dtype=float), np.asarray(sg, dtype=float)
+            for k, dk, sk in zip(missing, d, sg):
+                self._store[k] = (dk, sk)
+            self.n_evaluated += len(missing)
+        self.n_hits += len(keys) - len(missing)
+        m = self.n_modes
+        delta = np.array([self._store[k][0] for k in keys]).reshape(shape + (m,))
+        sigma = np.array([self._store[k][1] for k in keys]).reshape(shape + (m,))
+        return delta, sigma
+
+
 class RecoveryPlanner:
     """Least-cost stable recovery plans (paper Sect. 6) over a descent trajectory.
 
@@ -368,6 +415,7 @@ class RecoveryPlanner:
             if not hasattr(predictor, attr):
                 raise ConfigError(f"predictor {type(predictor).__name__}: lacks {attr!r} (see interfaces.md)")
         self.predictor = predictor
+        self._cached = CachedPredictor(predictor)
 
     def make_plan(self, angle_index, tau_index: int, chute_index: int) -> Plan:
         ai = tuple(int(i) for i in angle_index)
@@ -441,7 +489,7 @@ class RecoveryPlanner:
     def _evaluate(self, plan: Plan):
         traj = self.fly_plan(plan)
         cond = traj.segment_conditions(self.config.samples_per_segment)
-        pred = predict_on_samples(self.predictor, cond, self.angles, self.taus,
+        pred = predict_on_samples(self._cached, cond, self.angles, self.taus,
                                   modes=self.config.modes, k_sigma=self.config.k_sigma)
         return traj, cond, pred
 

@@ -18,7 +18,8 @@ module depends on neither the sweep layer nor the ROM layer:
 
 ``refit(new_runs) -> predictor``
     ``new_runs`` is a list of dicts: the condition plus ``delta`` (array per
-    mode, NaN where unknown) and ``class``; returns the refitted predictor
+    mode, NaN where unknown), ``class`` and ``run_id`` (when ``run_conditions``
+    reported one, e.g. :func:`sweep_run_conditions`); returns the refitted predictor
     (or None when it refitted the same object in place). The ROM layer
     provides this.
 
@@ -47,7 +48,7 @@ from fsi_core.config import ConfigError
 from .recovery import PlanResult, RecoveryPlanner
 
 __all__ = ["SegmentCheck", "Verification", "ClosedLoopResult", "plan_conditions", "verify_plan",
-           "closed_loop", "normalise_full_result"]
+           "closed_loop", "normalise_full_result", "sweep_run_conditions"]
 
 log = logging.getLogger(__name__)
 
@@ -64,11 +65,12 @@ class SegmentCheck:
     full_class: list | None
     passed: bool
     reason: str
+    run_id: str | None = None      # the full-solver run's id, when run_conditions reports one
 
     def to_dict(self) -> dict:
         return {"segment": self.segment, "condition": self.condition, "rom_delta": self.rom_delta,
                 "rom_sigma": self.rom_sigma, "full_delta": self.full_delta, "full_class": self.full_class,
-                "passed": self.passed, "reason": self.reason}
+                "passed": self.passed, "reason": self.reason, "run_id": self.run_id}
 
 
 @dataclass
@@ -246,10 +248,12 @@ def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: 
             passed, reason = False, f"full solver: stable, but delta {np.max(df):+.4f} > -margin {-margin:+.4f}"
         else:
             passed, reason = True, "stable; ROM agrees within the margin"
+        raw = cache[k]
         checks.append(SegmentCheck(segment=c["segment"], condition=c, rom_delta=d_rom[i].tolist(),
                                    rom_sigma=s_rom[i].tolist(),
                                    full_delta=None if np.all(np.isnan(d_full)) else d_full.tolist(),
-                                   full_class=cls, passed=passed, reason=reason))
+                                   full_class=cls, passed=passed, reason=reason,
+                                   run_id=raw.get("run_id") if isinstance(raw, dict) else None))
     verified = all(ch.passed for ch in checks)
     return Verification(checks=checks, verified=verified, seconds=time.perf_counter() - t0,
                         n_full_runs=len(uniq))
@@ -314,7 +318,7 @@ def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str 
             divergent = bool(ch.full_class) and "divergent" in ch.full_class
             if np.all(np.isnan(d)) and not divergent:
                 continue                       # nothing learned from a run that gave no result
-            new_runs.append({**ch.condition, "delta": d, "class": ch.full_class})
+            new_runs.append({**ch.condition, "delta": d, "class": ch.full_class, "run_id": ch.run_id})
         info["n_new_runs"] = len(new_runs)
         _say(progress, r, f"round {r}: {len(ver.failed())} of {len(ver.checks)} segment(s) failed; "
                           f"{len(new_runs)} new training run(s)")
@@ -335,6 +339,59 @@ def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str 
         log.warning("closed loop stopped without a verified plan: %s after %d round(s)", stop, len(rounds))
     return ClosedLoopResult(verified=verified, stop_reason=stop, rounds=rounds, final=result,
                             verification=ver, stage_seconds=totals)
+
+
+def sweep_run_conditions(dataset, base_config: dict, *, runner: str, backend="local", name: str = "plan_verification",
+                         show_progress: bool | None = None, **backend_options):
+    """A ``run_conditions`` callable that runs the conditions as a sweep of the data layer.
+
+    Each condition becomes a run config: ``base_config`` (mesh preset, solver, run kind, structure
+    ...) with ``flight.mach/q_dyn/temperature/alpha_deg/beta_deg`` and ``structure.tau`` set; the
+    runs go through :func:`data.run_sweep` (local pool, serial or Dask backend, resumable: runs
+    already in ``dataset`` are not repeated) and the deltas and classes are read from the index.
+
+    Parameters
+    ----------
+    dataset : path or data.Dataset
+    base_config : dict
+        Everything of the run config except the flight condition and tau.
+    runner : str
+        Registry name or ``"package.module:function"`` of the full-solver run.
+    backend, backend_options
+        See :func:`data.run_sweep`.
+    """
+    import copy
+
+    import data
+
+    def run_conditions(conditions):
+        configs = []
+        for c in conditions:
+            cfg = copy.deepcopy(base_config)
+            fl = dict(cfg.get("flight") or {})
+            fl.update(mach=float(c["mach"]), q_dyn=float(c["q_dyn"]), temperature=float(c["temperature"]),
+                      alpha_deg=float(c["alpha_deg"]), beta_deg=float(c.get("beta_deg", 0.0)))
+            cfg["flight"] = fl
+            st = dict(cfg.get("structure") or {})
+            st["tau"] = float(c["tau"])
+            cfg["structure"] = st
+            configs.append(cfg)
+        spec = data.SweepSpec.from_configs(configs, name=name, runner=runner)
+        res = data.run_sweep(spec, dataset, backend=backend, show_progress=show_progress, **backend_options)
+        rows = res.runs.set_index("run_id")
+        out = []
+        for rid in res.run_ids:
+            row = rows.loc[rid]
+            dcols = sorted((k for k in row.index if k.startswith("delta_") and k[6:].isdigit()), key=lambda k: int(k[6:]))
+            ccols = sorted((k for k in row.index if k.startswith("class_") and k[6:].isdigit()), key=lambda k: int(k[6:]))
+            delta = [float(row[k]) if row[k] is not None else math.nan for k in dcols]
+            cls = [str(row[k]) for k in ccols if isinstance(row[k], str)]
+            if not cls and bool(row.get("divergent", False)):
+                cls = ["divergent"] * max(len(delta), 1)
+            out.append({"delta": delta, "class": cls or None, "status": str(row.get("status", "")), "run_id": rid})
+        return out
+
+    return run_conditions
 
 
 def _say(progress, r, text):

@@ -191,3 +191,16 @@ def test_constant_atmosphere_and_registry():
         assert r > 0 and s > 0 and temp > 0
     with pytest.raises(ConfigError, match="density"):
         ConstantAtmosphere(density=-1.0)
+
+
+def test_temperature_from_mach_and_dynamic_pressure_round_trip():
+    """q = gamma/2 p M^2 at altitude h: inverting p(h) recovers h and T(h) (table inversion, 10 m grid)."""
+    a = StandardAtmosphere1976()
+    z = np.array([0.0, 8000.0, 15000.0, 22000.0, 30000.0, 60000.0])
+    st = us1976(z, use_ambiance=False)
+    mach = np.array([0.2, 0.4, 0.5, 0.6, 0.85, 2.0])
+    q = 0.5 * 1.4 * st.pressure * mach ** 2
+    assert np.allclose(a.altitude_from_pressure(st.pressure), z, atol=0.05)   # interp of ln p: < 5 cm
+    assert np.allclose(a.temperature_from_mach_q(mach, q), st.temperature, atol=1e-3)
+    with pytest.raises(ConfigError, match="pressure"):
+        a.altitude_from_pressure(2.0e5)

@@ -245,3 +245,10 @@ def test_bad_inputs_name_field_and_value():
         AttitudeSchedule((0.2, 0.85), (90,), 90)
     with pytest.raises(ConfigError, match="tau"):
         Vehicle().added_mass(-1.0)
+
+
+def test_package_exports_resolve():
+    import planner
+
+    for name in planner.__all__:
+        assert getattr(planner, name) is not None, name

@@ -1,0 +1,146 @@
+"""Plan a fairing recovery from a saved ROM and a dataset (paper Sect. 6; edit the settings below).
+
+Run::
+
+    python examples/plan.py --rom models/volterra.npz --modal models/fairing_modes.npz \\
+        --dataset data/reference --out plan_report
+
+What it does:
+
+1. loads the stability predictor: the saved ROM file(s) (``rom.load_model``; give ``--rom``
+   twice, e.g. Volterra and neural, to use their spread as the uncertainty) around the
+   fairing's modal model (``ModalModel.load``), as ``rom.ROMStabilityPredictor``; the static
+   temperature of each (Mach, q) condition comes from the standard atmosphere
+   (``StandardAtmosphere1976.temperature_from_mach_q``);
+2. builds the drag model Cd(alpha, Mach) from the dataset's runs table (column ``cd``) and its
+   reference area from the run records;
+3. plans with each of the paper's methods alone and combined (Table 4, with costs), iterating
+   plan -> trajectory -> plan until the plan is consistent with its own descent;
+4. writes the report folder: ``report.md``, ``path.png`` (Fig. 25), ``danger_map.png``
+   (Fig. 24), ``delta_path.png`` (Fig. 26, ROM only until verified) and ``summary.json``.
+
+Re-verification with the full solver and the ROM-refit loop: ``examples/verify_plan.py``.
+Settings can also come from a TOML file (``--config``) with ``[descent]`` and ``[planner]``
+tables (keys as in :class:`planner.DescentConfig` / :class:`planner.PlannerConfig`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+from planner import (CostWeights, DescentConfig, DragModel, PlannerConfig, RecoveryPlanner, comparison_markdown,
+                     comparison_table, write_report)
+from planner.atmosphere import StandardAtmosphere1976
+from planner.descent import InitialState, Vehicle
+
+log = logging.getLogger("plan")
+
+# --------------------------------------------------------------------------------------------
+# Settings a user edits (or override them with --config case.toml)
+# --------------------------------------------------------------------------------------------
+DESCENT = DescentConfig(
+    vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=400.0, natural_alpha_deg=90.0),   # see planner.descent
+    initial=InitialState(altitude_m=110e3, speed_m_s=2000.0, flight_path_angle_deg=20.0),
+)
+PLANNER = PlannerConfig(
+    mach_edges=(0.85, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2),      # the paper's band, 7 segments
+    angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0),                  # the paper's angles of attack
+    taus=(1.0, 1.2, 1.5, 1.8),                                 # the paper's thickness factors
+    max_angle_change_deg=50.0,
+    margin=0.01, k_sigma=2.0,                                   # delta + 2 sigma <= -0.01 per cycle
+    weights=CostWeights(added_mass_per_kg=1.0, attitude_change_per_deg=0.2,
+                        attitude_hold_per_deg_s=0.005, chute_load_per_pa=0.05),
+)
+METHOD = "combined"     # the plan to report: "combined", "thicken", "attitude", "chute" or "none"
+
+
+def load_predictor(rom_paths, modal_path, atmosphere):
+    """The ROM stability predictor (interfaces.md) from saved ROM files and the modal model."""
+    try:
+        import rom
+        from fsi_core.structure.modal import ModalModel
+    except ImportError as exc:   # pragma: no cover - depends on the installation
+        sys.exit(f"cannot import the ROM layer ({exc}); train and save a ROM first (examples/train_rom.py)")
+    for p in rom_paths:
+        if not Path(p).exists():
+            sys.exit(f"ROM file {p!r} does not exist (train and save one first)")
+    if not Path(modal_path).exists():
+        sys.exit(f"modal model {modal_path!r} does not exist")
+    roms = [rom.load_model(p) for p in rom_paths]
+    modal = ModalModel.load(modal_path)
+    sigma = "both" if len(roms) > 1 else "ensemble"
+    return rom.ROMStabilityPredictor(roms, modal, temperature=atmosphere.temperature_from_mach_q, sigma=sigma)
+
+
+def load_drag(dataset_path):
+    """Cd(alpha, Mach) from the dataset's completed runs."""
+    try:
+        import data
+    except ImportError as exc:   # pragma: no cover
+        sys.exit(f"cannot import the data layer ({exc})")
+    if not Path(dataset_path).exists():
+        sys.exit(f"dataset {dataset_path!r} does not exist")
+    return DragModel.from_dataset(data.Dataset(dataset_path))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rom", action="append", required=True, help="saved ROM file (repeat for several families)")
+    ap.add_argument("--modal", required=True, help="modal model file of the fairing (ModalModel.save)")
+    ap.add_argument("--dataset", required=True, help="dataset folder (data.Dataset) with drag coefficients")
+    ap.add_argument("--config", help="TOML file with [descent] and/or [planner] tables")
+    ap.add_argument("--method", default=METHOD, help="which plan to report (default: %(default)s)")
+    ap.add_argument("--out", default="plan_report", help="report folder")
+    ap.add_argument("-v", "--verbose", action="store_true")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+
+    descent, planner_cfg = DESCENT, PLANNER
+    if args.config:
+        import tomllib
+
+        with open(args.config, "rb") as fh:
+            case = tomllib.load(fh)
+        if "descent" in case:
+            descent = DescentConfig.from_dict(case["descent"], name="descent")
+        if "planner" in case:
+            planner_cfg = PlannerConfig.from_dict(case["planner"], name="planner")
+
+    stages = {}
+    t0 = time.perf_counter()
+    atmosphere = StandardAtmosphere1976()
+    predictor = load_predictor(args.rom, args.modal, atmosphere)
+    drag = load_drag(args.dataset)
+    stages["load"] = time.perf_counter() - t0
+    print(f"drag model: {drag}")
+
+    t0 = time.perf_counter()
+    planner = RecoveryPlanner(predictor, drag, descent, planner_cfg)
+    results = planner.compare()
+    stages["plan"] = time.perf_counter() - t0
+    rows = comparison_table(results)
+    print(comparison_markdown(rows))
+    chosen = {r.method: r for r in results}.get(args.method)
+    if chosen is None:
+        sys.exit(f"--method {args.method!r}: not one of {[r.method for r in results]}")
+    print(chosen.message)
+
+    t0 = time.perf_counter()
+    folder = write_report(args.out, chosen, predictor=predictor, comparison=results, stage_seconds=stages,
+                          k_sigma=planner_cfg.k_sigma, margin=planner_cfg.margin,
+                          critical_band=planner_cfg.critical_band, modes=planner_cfg.modes)
+    stages["report"] = time.perf_counter() - t0
+    summary = json.loads((folder / "summary.json").read_text())
+    summary["stage_seconds"] = stages
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"report: {folder}/report.md  (stages: " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()) + ")")
+    return 0 if chosen.feasible else 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -77,6 +77,12 @@ def test_vtk_export_keeps_cell_order(tmp_path):
     assert back.cells[0].type == "tetra" and back.cells[0].data.shape == (m.n_cells, 4)
     with pytest.raises(MeshError, match="expected"):
         to_meshio(m, cell_data={"bad": data[:-1]})
+    # wedges in VTK's (mirrored) orientation: base 0-1-2 turns away from the top
+    w = to_meshio(rectangle(2, 2, cell="tri")).cells[0]
+    assert w.type == "wedge"
+    x = rectangle(2, 2, cell="tri").nodes[w.data]
+    n = np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0])
+    assert np.all(np.einsum("ij,ij->i", n, x[:, 3:].mean(axis=1) - x[:, :3].mean(axis=1)) < 0)
 
 
 def test_gmsh_channel_and_square():

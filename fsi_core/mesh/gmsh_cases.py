@@ -338,9 +338,11 @@ def naca0012(level: str = "medium", *, farfield_radius: float = 50.0, chord: flo
 
     Chord along x from (0, 0) to (chord, 0); far-field circle of radius
     ``farfield_radius`` chords about mid-chord. ``level`` in :data:`NACA_LEVELS`
-    sets the surface resolution (cosine-like clustering to the leading and
-    trailing edges) and the far-field size; each level roughly doubles the
-    resolution in each direction. Patches ``airfoil`` and ``farfield``.
+    sets the surface resolution (cosine clustering to the leading and trailing
+    edges, halved spacing per level) and the far-field size. With the default
+    far field (50 chords, gmsh 4.15): coarse 3,904, medium 10,376, fine 30,198
+    cells (1,020 and 2,040 airfoil faces on medium and fine); the far field coarsens less than the surface refines, hence the
+    ~2.7-2.9x cell growth per level. Patches ``airfoil`` and ``farfield``.
     """
     if level not in NACA_LEVELS:
         raise ConfigError(f"level = {level!r}: must be one of {list(NACA_LEVELS)}")

@@ -20,7 +20,7 @@ import numpy as np
 
 from .generate import extrude_2d
 from .mesh import Mesh, MeshError
-from .topology import CELL_TYPE_NAMES, MESHIO_TO_TYPE, NODES_PER_CELL, group_rows
+from .topology import CELL_TYPE_NAMES, MESHIO_TO_TYPE, NODES_PER_CELL, PRISM, group_rows
 
 __all__ = ["read", "from_meshio", "to_meshio", "patches_to_meshio", "write"]
 
@@ -231,12 +231,16 @@ def read(path, *, baffles: Iterable[str] = (), empty: Iterable[str] | None = Non
 
 
 def to_meshio(mesh: Mesh, cell_data: Mapping[str, np.ndarray] | None = None,
-              point_data: Mapping[str, np.ndarray] | None = None):
+              point_data: Mapping[str, np.ndarray] | None = None, *, vtk_wedges: bool = True):
     """The cells as a ``meshio.Mesh`` (one block per cell type) for VTK/XDMF output.
 
     ``cell_data`` values are per-cell arrays ``(n_cells, ...)`` in mesh cell
     order (split into the blocks here); ``point_data`` per-node arrays.
-    Positions are the current ``mesh.nodes``.
+    Positions are the current ``mesh.nodes``. VTK's wedge is the mirror image
+    of gmsh's (its base triangle 0-1-2 turns away from the top 3-4-5), so
+    with ``vtk_wedges`` (default) prisms are written in VTK's orientation and
+    have positive volume in ParaView; pass False to keep the gmsh order (for
+    writing .msh files).
     """
     import meshio
 
@@ -246,7 +250,10 @@ def to_meshio(mesh: Mesh, cell_data: Mapping[str, np.ndarray] | None = None,
         if ids.size == 0:
             continue
         nv = int(NODES_PER_CELL[t])
-        blocks.append((name, mesh.cell_node_idx[mesh.cell_node_ptr[ids][:, None] + np.arange(nv)]))
+        conn = mesh.cell_node_idx[mesh.cell_node_ptr[ids][:, None] + np.arange(nv)]
+        if t == PRISM and vtk_wedges:
+            conn = conn[:, [0, 2, 1, 3, 5, 4]]
+        blocks.append((name, conn))
         order.append(ids)
     cd = {}
     for k, v in (cell_data or {}).items():

@@ -67,7 +67,8 @@ def mesh_quality(mesh) -> MeshQuality:
                              EDGE_TEMPLATES, N_TEMPLATE_EDGES, mesh.nodes,
                              2 if mesh.ndim == 2 else -1, aspect)
     vol, vmin = mesh.cell_volume_check()
-    # non-orthogonality statistics over interior faces (boundary ones are reported by the max)
+    # non-orthogonality statistics over interior faces (boundary faces left out: their
+    # centroid-to-face vector is not a flux direction of the interior scheme)
     inner = nonorth[: mesh.n_interior] if mesh.n_interior else nonorth
     iv = int(np.argmin(mesh.cell_volume))
     isk = int(np.argmax(skew))

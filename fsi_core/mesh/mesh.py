@@ -448,16 +448,13 @@ class Mesh:
         degenerate one).
         """
         _, vmin = self.cell_volume_check(nodes)
-        scale = self._ref_volume_scale()
-        return np.flatnonzero(~(vmin > rel_tol * scale))
+        return np.flatnonzero(~(vmin > rel_tol * self._ref_volume_scale))
 
     @functools.cached_property
-    def _ref_scale(self):
+    def _ref_volume_scale(self) -> float:
+        """Mean |cell volume| of the reference mesh."""
         vol, _ = self.cell_volume_check(self.nodes_ref)
         return float(np.mean(np.abs(vol)))
-
-    def _ref_volume_scale(self) -> float:
-        return self._ref_scale
 
     def face_swept_volume(self, x_old, x_new, out=None) -> np.ndarray:
         """Volume swept by every face from ``x_old`` to ``x_new`` (see kernels)."""

@@ -1,0 +1,351 @@
+r"""ROM-coupled aeroelastic response: the modal equations (Eq. 8) with a ROM in place of CFD.
+
+The loop is the full solver's weak (staggered) scheme (interfaces.md): at step
+n the aerodynamic force :math:`F_n` is computed with the structure at
+:math:`(q_n, \dot q_n)`, then the structure is advanced from :math:`t_n` to
+:math:`t_{n+1}` by the same integrator as the full solver
+(:func:`fsi_core.structure.integrators.make_integrator`, ``step(q, qdot, dt,
+f0, f1)``) with ``f0 = F_n`` and ``f1 = F_n`` (``hold="zero"``) or the
+predictor ``f1 = 2 F_n - F_{n-1}`` (``hold="linear"``).
+
+With a ROM the force is :math:`F_i = q_\infty S_\mathrm{ref}\, s_i\, C_i[\eta]`,
+:math:`\eta_i = s_i q_i / L`, :math:`\eta'_i = s_i \dot q_i / V`
+(:mod:`rom.scaling`); the structure may be any thickness factor (the modal
+model scaled by :func:`fsi_core.structure.thickness.scale_thickness`) and any
+dynamic pressure. Everything is batched: rows are (ensemble member,
+condition) pairs marched together, so a dense stability map is a few hundred
+vectorised steps.
+
+A response that leaves the ROM's amplitude range (``|eta|`` beyond
+``amplitude_guard`` times the training envelope: the ROM would extrapolate in
+amplitude, as the full solver's mesh would eventually invert) or becomes
+non-finite is stopped and reported (``status``), never raised; the decay
+analysis then classifies what was recorded, and a stopped row is divergent.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsi_core.config import ConfigError
+from fsi_core.structure.integrators import make_integrator
+from fsi_core.structure.modal import ModalModel
+from fsi_core.structure.thickness import scale_thickness
+
+from .scaling import GAMMA_AIR, R_AIR, mode_scale
+
+__all__ = [
+    "CoupledResult",
+    "ROMForces",
+    "simulate_coupled",
+    "simulate_rom",
+    "classify_histories",
+    "default_qdot0",
+    "DEFAULT_AMPLITUDE_GUARD",
+]
+
+log = logging.getLogger(__name__)
+
+#: A ROM-coupled response is stopped when |eta| exceeds this multiple of the
+#: largest |eta| seen in training (amplitude extrapolation).
+DEFAULT_AMPLITUDE_GUARD = 20.0
+
+
+@dataclass
+class CoupledResult:
+    """Histories of a batched coupled simulation.
+
+    Attributes
+    ----------
+    t : (nt,) ndarray
+    q, qdot, force : (nt, K, B, m) ndarray or None
+        Generalized displacement, velocity and the aerodynamic force used at
+        each step (NaN after a row was stopped); None when not recorded.
+    n_valid : (K, B) ndarray of int
+        Number of valid samples per row.
+    status : (K, B) ndarray of str
+        ``"completed"``, ``"amplitude_limit"`` or ``"non_finite"``.
+    tripped : (K, B, m) ndarray of bool
+        The modes whose amplitude (or non-finite value) stopped the row.
+    """
+
+    t: np.ndarray
+    q: np.ndarray | None
+    qdot: np.ndarray | None
+    force: np.ndarray | None
+    n_valid: np.ndarray
+    status: np.ndarray
+    tripped: np.ndarray
+
+
+def default_qdot0(model: ModalModel, length: float, eta_amplitude: float = 1e-3) -> np.ndarray:
+    """Initial generalized velocity giving each mode a free amplitude ``eta ~ eta_amplitude``.
+
+    ``qdot0_i = eta_amplitude omega_i L / s_i``: the same physical motion
+    (about ``eta_amplitude L``) whatever the thickness factor.
+    """
+    return eta_amplitude * model.omega * length / mode_scale(model)
+
+
+def simulate_coupled(forces, stiffness, damping, t, *, q0, qdot0, scheme: str = "rk4",
+                     hold: str = "zero", mass=None, q_limit=None,
+                     record=("q", "qdot", "force")) -> CoupledResult:
+    """March Eq. 8 with a force stepper in the weak coupling order.
+
+    Parameters
+    ----------
+    forces
+        Object with ``n_members`` (K), ``start(q, qdot) -> F`` and
+        ``step(q, qdot) -> F`` on arrays (K, B, m) (a :class:`ROMForces`, or the
+        synthetic truth's stepper).
+    stiffness, damping : (B, m) array_like
+        ``omega^2`` and ``2 zeta omega`` per condition.
+    t : (nt,) array_like
+        Uniform time grid [s].
+    q0, qdot0 : array_like broadcastable to (K, B, m)
+        Initial state (the flow is at rest at ``q0``).
+    scheme : str
+        Integrator name (:data:`fsi_core.structure.integrators.integrators`).
+    hold : {"zero", "linear"}
+        Force over a step: held (paper) or linearly extrapolated predictor.
+    mass : (B, m) array_like, optional
+        Generalized masses (default 1).
+    q_limit : array_like broadcastable to (K, B, m), optional
+        Stop a row when any ``|q_i| > q_limit_i``.
+    record : tuple of str
+        Histories to keep (``"q"``, ``"qdot"``, ``"force"``).
+    """
+    if hold not in ("zero", "linear"):
+        raise ConfigError(f"hold = {hold!r}: must be one of ['zero', 'linear']")
+    t = np.asarray(t, dtype=float)
+    nt = t.shape[0]
+    if nt < 2:
+        raise ConfigError("t: need at least two times")
+    dts = np.diff(t)
+    dt = float(dts[0])
+    if not (dt > 0 and np.allclose(dts, dt, rtol=1e-9, atol=0.0)):
+        raise ConfigError("t: the coupled simulation needs a uniform, increasing time grid")
+    k_ = np.asarray(stiffness, dtype=float)
+    B, m = k_.shape
+    K = int(forces.n_members)
+    shape = (K, B, m)
+    mu = np.ones((B, m)) if mass is None else np.asarray(mass, dtype=float)
+    integ = make_integrator(scheme, (k_[None], np.asarray(damping, dtype=float)[None], mu[None]))
+    q = np.broadcast_to(np.asarray(q0, dtype=float), shape).copy()
+    v = np.broadcast_to(np.asarray(qdot0, dtype=float), shape).copy()
+    lim = None if q_limit is None else np.broadcast_to(np.asarray(q_limit, dtype=float), shape)
+    hist = {name: np.full((nt,) + shape, np.nan) for name in record}
+    if set(record) - {"q", "qdot", "force"}:
+        raise ConfigError(f"record = {record!r}: names must be among 'q', 'qdot', 'force'")
+    n_valid = np.full((K, B), nt, dtype=np.int64)
+    status = np.full((K, B), "completed", dtype=object)
+    active = np.ones((K, B), dtype=bool)
+    tripped = np.zeros(shape, dtype=bool)
+    f_prev = None
+    for n in range(nt):
+        with np.errstate(over="ignore", invalid="ignore"):
+            f = forces.start(q, v) if n == 0 else forces.step(q, v)
+        bad_mode = ~np.isfinite(f) | ~np.isfinite(q)
+        if lim is not None:
+            with np.errstate(invalid="ignore"):
+                bad_mode |= np.abs(q) > lim
+        stop = np.any(bad_mode, axis=-1) & active
+        if np.any(stop):
+            tripped[stop] = bad_mode[stop]
+            over = stop & np.all(np.isfinite(q), axis=-1) & np.all(np.isfinite(f), axis=-1)
+            status[stop & over] = "amplitude_limit"
+            status[stop & ~over] = "non_finite"
+            n_valid[stop] = n
+            active &= ~stop
+        if "q" in hist:
+            hist["q"][n][active] = q[active]
+        if "qdot" in hist:
+            hist["qdot"][n][active] = v[active]
+        if "force" in hist:
+            hist["force"][n][active] = f[active]
+        if n == nt - 1 or not active.any():
+            break
+        # stopped rows: freeze them at rest so they cannot overflow the batch
+        f = np.where(active[..., None], f, 0.0)
+        f1 = f if (hold == "zero" or f_prev is None) else 2.0 * f - f_prev
+        f_prev = f
+        with np.errstate(over="ignore", invalid="ignore"):
+            q, v = integ.step(q, v, dt, f, f1)
+        q = np.where(active[..., None], q, 0.0)
+        v = np.where(active[..., None], v, 0.0)
+    return CoupledResult(t=t, q=hist.get("q"), qdot=hist.get("qdot"), force=hist.get("force"),
+                         n_valid=n_valid, status=status, tripped=tripped)
+
+
+class ROMForces:
+    """Dimensional force stepper around a ROM's non-dimensional stepper.
+
+    ``eta = s q / L``, ``eta' = s qdot / V``; ``F = q_dyn S s C`` per row.
+    """
+
+    def __init__(self, rom_stepper, mode_scale, q_dyn, velocity, length, area):
+        self.rom = rom_stepper
+        self.n_members = rom_stepper.n_members
+        self.s = np.asarray(mode_scale, dtype=float)[None]              # (1, B, m)
+        self.scale_f = (np.asarray(q_dyn, dtype=float)[:, None] * area * self.s[0])[None]
+        self.inv_v = 1.0 / np.asarray(velocity, dtype=float)[None, :, None]
+        self.length = float(length)
+
+    def _nd(self, q, qdot):
+        return q * self.s / self.length, qdot * self.s * self.inv_v
+
+    def start(self, q, qdot):
+        return self.scale_f * self.rom.start(*self._nd(q, qdot))
+
+    def step(self, q, qdot):
+        return self.scale_f * self.rom.step(*self._nd(q, qdot))
+
+
+def _broadcast_conditions(mach, alpha_deg, q_dyn, temperature, tau):
+    arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mach, alpha_deg, q_dyn, temperature, tau)))
+    shape = arrs[0].shape
+    for name, a in zip(("mach", "alpha_deg", "q_dyn", "temperature", "tau"), arrs):
+        if not np.all(np.isfinite(a)):
+            raise ConfigError(f"{name}: non-finite value")
+        if name != "alpha_deg" and np.any(a <= 0):
+            raise ConfigError(f"{name} = {a[a <= 0].ravel()[0]!r}: must be > 0")
+    return shape, [a.ravel() for a in arrs]
+
+
+def structures_for(model: ModalModel, tau: np.ndarray):
+    """Per-row stiffness, damping, mass and shape scale for thickness factors ``tau`` (B,)."""
+    if not isinstance(model, ModalModel):
+        raise ConfigError(f"model: expected a ModalModel, got {type(model).__name__}")
+    base = model if model.is_mass_normalised else model.mass_normalised()
+    uniq, inv = np.unique(tau, return_inverse=True)
+    per = [base if u == 1.0 else scale_thickness(base, float(u)) for u in uniq]
+    k = np.array([p.stiffness for p in per])[inv]
+    c = np.array([p.damping for p in per])[inv]
+    mu = np.array([p.generalized_masses for p in per])[inv]
+    s = np.array([mode_scale(p) for p in per])[inv]
+    om = np.array([p.omega for p in per])[inv]
+    return k, c, mu, s, om
+
+
+def simulate_rom(rom, model: ModalModel, *, mach, alpha_deg, q_dyn, temperature=None, velocity=None,
+                 t, q0=None, qdot0=None, tau=1.0, scheme: str = "rk4", hold: str = "zero",
+                 amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, record=("q", "qdot", "force"),
+                 gamma: float = GAMMA_AIR, gas_constant: float = R_AIR) -> CoupledResult:
+    """ROM-coupled response at a batch of flight conditions.
+
+    Parameters
+    ----------
+    rom : GAFModel
+        A fitted ROM (any family).
+    model : ModalModel
+        Structure at thickness factor 1 (mass-normalised internally: ``q`` are
+        the mass-normalised generalized coordinates).
+    mach, alpha_deg, q_dyn, temperature, tau : array_like
+        Flight conditions and thickness factors; they broadcast to a batch
+        shape S (rows are flattened in C order). ``velocity`` may be given
+        instead of ``temperature`` (then it must broadcast too).
+    t : (nt,) array_like
+        Uniform time grid [s] (the full solver's: e.g. ``0.005 s`` steps).
+    q0, qdot0 : array_like, optional
+        Initial state, broadcast to (B, m); default ``q0 = 0`` and
+        ``qdot0 = default_qdot0`` (each mode released with a velocity giving
+        ``eta ~ 1e-3``; pass the full solver's perturbation to compare runs).
+    scheme, hold : str
+        Integrator and force hold, as the full solver.
+    amplitude_guard : float
+        Stop a row when ``|eta_i| > amplitude_guard * eta_max_i`` (training envelope).
+
+    Returns
+    -------
+    CoupledResult
+        Arrays with K = ``rom.n_members_`` members and B = prod(S) rows.
+    """
+    if temperature is None and velocity is None:
+        raise ConfigError("simulate_rom: give temperature (or velocity)")
+    tt = 1.0 if temperature is None else temperature
+    shape, (mach, alpha, q, temp, tau) = _broadcast_conditions(mach, alpha_deg, q_dyn, tt, tau)
+    B = mach.shape[0]
+    if velocity is None:
+        vel = mach * np.sqrt(gamma * gas_constant * temp)
+    else:
+        vel = np.broadcast_to(np.asarray(velocity, dtype=float), shape).ravel()
+        if np.any(~(vel > 0)):
+            raise ConfigError("velocity: must be > 0")
+    if model.n_modes != rom.n_modes_:
+        raise ConfigError(f"model has {model.n_modes} modes; the ROM has {rom.n_modes_}")
+    k, c, mu, s, om = structures_for(model, tau)
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    L, S = rom.ref_length_, rom.ref_area_
+    st = rom.stepper(mach, alpha, dt * vel / L)
+    forces = ROMForces(st, s, q, vel, L, S)
+    q0 = np.zeros((B, model.n_modes)) if q0 is None else np.broadcast_to(np.asarray(q0, float), (B, model.n_modes))
+    if qdot0 is None:
+        qdot0 = 1e-3 * om * L / s
+    qdot0 = np.broadcast_to(np.asarray(qdot0, dtype=float), (B, model.n_modes))
+    qlim = None
+    if amplitude_guard is not None and math.isfinite(amplitude_guard):
+        qlim = (amplitude_guard * np.maximum(rom.eta_max_, 1e-12))[None, :] * L / s    # (B, m)
+    return simulate_coupled(forces, k, c, t, q0=q0[None], qdot0=qdot0[None], scheme=scheme, hold=hold,
+                            mass=mu, q_limit=None if qlim is None else qlim[None], record=record)
+
+
+def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay_kw) -> list[dict]:
+    """Delta and class per mode of displacement histories, via ``fsi_core.analysis.decay_rate``.
+
+    Parameters
+    ----------
+    t : (nt,) array_like
+    q : (nt, m) or (nt, N, m) array_like
+        Histories (NaN after a stopped row's last valid sample).
+    n_valid : (N,) array_like, optional
+        Valid samples per row (from :class:`CoupledResult`).
+    tripped : (N, m) array_like of bool, optional
+        Modes that stopped their row (amplitude guard or non-finite state):
+        they blew up, so they are ``"divergent"``; where the decay fit on the
+        recorded part cannot give a positive rate their delta is ``+inf``.
+    status : (N,) array_like, optional
+        Row status (kept for the caller's bookkeeping; the classification uses
+        ``tripped``).
+
+    Returns
+    -------
+    list of dict (one per row)
+        ``delta``, ``delta_stderr``, ``class`` (lists per mode), ``window``.
+    """
+    from fsi_core.analysis import decay_rate
+
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 2:
+        q = q[:, None, :]
+    nt, N, m = q.shape
+    nv = np.full(N, nt) if n_valid is None else np.asarray(n_valid).ravel()
+    trip = np.zeros((N, m), dtype=bool) if tripped is None else np.asarray(tripped, dtype=bool).reshape(N, m)
+    out = []
+    for r in range(N):
+        n = int(nv[r])
+        rows = {"delta": [], "delta_stderr": [], "class": [], "window": []}
+        for i in range(m):
+            x = q[:n, r, i]
+            try:
+                res = decay_rate(t[:n], x, **decay_kw)
+                d, se, cl = float(res.delta), float(res.stderr), str(res.cls)
+                win = None if res.window is None else [float(w) for w in np.atleast_1d(res.window)]
+            except ConfigError as exc:  # AnalysisError: too short / nothing oscillates ...
+                log.debug("decay_rate failed on row %d mode %d: %s", r, i, exc)
+                d, se, cl, win = float("nan"), float("nan"), "undetermined", None
+            if trip[r, i]:
+                cl = "divergent"
+                if not (math.isfinite(d) and d > 0):
+                    d = float("inf")
+            rows["delta"].append(d)
+            rows["delta_stderr"].append(se)
+            rows["class"].append(cl)
+            rows["window"].append(win)
+        out.append(rows)
+    return out

@@ -1,0 +1,561 @@
+r"""Neural GAF model (PyTorch): a temporal-convolution network on a sliding window.
+
+Input at reduced time :math:`s`: the window of the last ``n_lags`` values of
+:math:`[\eta, \eta']` (each mode scaled by its training RMS) at the lags
+:math:`s - j\,\Delta`, :math:`j = 0 \dots n_\mathrm{lags}-1`, with a fixed lag
+step :math:`\Delta` = ``window / (n_lags - 1)`` in *reduced* time. The
+window is read from the history by linear interpolation, so the model works
+at any simulation step and any flight velocity; before the start of a run the
+structure is at rest (``eta = eta(0)``, ``eta' = 0``), as the full solver's
+flow is converged with the structure frozen.
+
+Network (one per ensemble member), conditioned on the flight condition
+:math:`c = (\mathrm{Mach}, \alpha)` mapped to [-1, 1]^2 over the training hull:
+
+* condition encoder :math:`h_c = \tanh(W_2 \tanh(W_1 c))`;
+* static head :math:`b(c)`, its own small MLP (the mean GAF of the
+  condition), fitted first to the training conditions' mean GAFs by
+  full-batch L-BFGS and then frozen: the static part is one to two orders
+  larger than the fluctuations and must be exact at the training conditions;
+* linear skip :math:`L(h_c)\,u` with the weight matrix generated from
+  :math:`h_c` (a hypernetwork): the condition-dependent first-order kernel,
+  which carries most of the aerodynamic stiffness and damping;
+* nonlinear branch: a strided temporal convolution over the window (GELU),
+  then a two-layer MLP whose hidden layers are FiLM-modulated by :math:`h_c`
+  (Perez et al. 2018), giving memory effects and nonlinearity.
+
+Output :math:`C = \mu + \sigma_\mathrm{st} b + \sigma_\mathrm{dyn}(L u + N(u, h_c))`,
+where :math:`\mu` is the training mean, :math:`\sigma_\mathrm{st}` the spread of
+the runs' mean GAFs and :math:`\sigma_\mathrm{dyn}` the RMS of the GAFs about
+each run's mean; the loss is the mean squared error in units of
+:math:`\sigma_\mathrm{dyn}`.
+
+Training: Adam, mini-batches, early stopping on validation runs held out from
+training (``validation_fraction``; with a single run, its last fifth), the
+best validation state kept. Deterministic for a given ``seed``: seeded torch
+generator, ``torch.use_deterministic_algorithms(True)`` and ``n_threads``
+threads during ``fit`` (the previous settings are restored). Ensemble: members
+trained with seeds ``seed, seed + 1, ...``; the point prediction is their mean
+and ``sigma`` their standard deviation.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from contextlib import contextmanager
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from fsi_core.config import ConfigError
+
+from . import io as rom_io
+from .base import GAFModel, families
+from .scaling import AeroSequence, group_by_condition
+
+__all__ = ["NeuralGAF"]
+
+log = logging.getLogger(__name__)
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, cond_hidden: int,
+               linear_skip: bool):
+    torch = _torch()
+    nn = torch.nn
+
+    class _Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            n_in = 2 * m
+            self.conv = nn.Conv1d(n_in, channels, kernel_size=kernel, stride=kernel)
+            self.fc1 = nn.Linear(channels * (n_lags // kernel), hidden)
+            self.fc2 = nn.Linear(hidden, hidden)
+            self.head = nn.Linear(hidden, m)
+            self.cond = nn.Sequential(nn.Linear(2, cond_hidden), nn.Tanh(),
+                                      nn.Linear(cond_hidden, cond_hidden), nn.Tanh())
+            self.film = nn.Linear(cond_hidden, 4 * hidden)
+            self.static = nn.Sequential(nn.Linear(2, cond_hidden), nn.Tanh(),
+                                        nn.Linear(cond_hidden, cond_hidden), nn.Tanh(),
+                                        nn.Linear(cond_hidden, m))
+            self.skip = nn.Linear(cond_hidden, m * n_in * n_lags) if linear_skip else None
+            for lin in (self.head, self.film) + ((self.skip,) if linear_skip else ()):
+                nn.init.zeros_(lin.weight)
+                nn.init.zeros_(lin.bias)
+
+        def condition(self, cond):
+            """Condition-dependent parts (constant along a run): encoder, FiLM, skip weights, static."""
+            hc = self.cond(cond)
+            film = self.film(hc).chunk(4, dim=1)
+            w = self.skip(hc).view(cond.shape[0], m, -1) if self.skip is not None else None
+            return {"film": film, "skip": w, "static": self.static(cond)}
+
+        def dynamic(self, win, cc):
+            g1, b1, g2, b2 = cc["film"]
+            z = torch.nn.functional.gelu(self.conv(win)).flatten(1)
+            h = torch.nn.functional.gelu(self.fc1(z) * (1.0 + g1) + b1)
+            h = torch.nn.functional.gelu(self.fc2(h) * (1.0 + g2) + b2)
+            dyn = self.head(h)
+            if cc["skip"] is not None:
+                dyn = dyn + torch.einsum("bmi,bi->bm", cc["skip"], win.flatten(1))
+            return dyn
+
+        def forward(self, win, ucond, cid):
+            # win (B, 2m, n_lags); ucond (n_cond, 2) distinct conditions, cid (B,) index into them
+            # -> static (B, m), dynamic (B, m); condition parts are computed once per condition
+            cc = self.condition(ucond)
+            cc = {"film": tuple(f[cid] for f in cc["film"]),
+                  "skip": None if cc["skip"] is None else cc["skip"][cid], "static": cc["static"][cid]}
+            return cc["static"], self.dynamic(win, cc)
+
+    return _Net()
+
+
+@contextmanager
+def _deterministic(n_threads: int):
+    """Fixed torch threads, deterministic algorithms, single-threaded numpy BLAS (restored after)."""
+    torch = _torch()
+    old_threads = torch.get_num_threads()
+    old_det = torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(int(n_threads))
+    torch.use_deterministic_algorithms(True)
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            yield
+    finally:
+        torch.use_deterministic_algorithms(old_det)
+        torch.set_num_threads(old_threads)
+
+
+@families.register("neural")
+class NeuralGAF(GAFModel):
+    """Sliding-window temporal-convolution GAF model conditioned on (Mach, alpha).
+
+    Parameters
+    ----------
+    n_lags : int
+        Number of lags in the window (a multiple of ``kernel_size``).
+    window : float
+        Memory of the window in reduced time: lags ``j window / (n_lags - 1)``.
+    channels, kernel_size : int
+        Temporal convolution width and (stride = kernel) size.
+    hidden, cond_hidden : int
+        Widths of the MLP and of the condition encoder.
+    linear_skip : bool
+        Condition-dependent linear skip connection (hypernetwork).
+    max_epochs, batch_size, learning_rate, weight_decay, patience : training settings
+        Adam with early stopping after ``patience`` epochs without a better
+        validation loss (relative improvement > 1e-4).
+    validation_fraction : float
+        Fraction of the runs held out for early stopping.
+    n_members : int
+        Ensemble size (seeds ``seed .. seed + n_members - 1``).
+    seed : int
+    n_threads : int
+        torch threads during ``fit``.
+    max_time_s : float or None
+        Wall-time budget per member (training stops, keeping the best state).
+    extrapolation : str
+        "warn", "error" or "ignore" outside the training hull.
+    """
+
+    name = "neural"
+    file_suffix = ".pt"
+    central = "mean"
+
+    def __init__(self, n_lags=48, window=10.0, channels=8, kernel_size=4, hidden=32, cond_hidden=16,
+                 linear_skip=True, max_epochs=300, batch_size=256, learning_rate=1e-3, weight_decay=0.0,
+                 patience=25, validation_fraction=0.2, n_members=1, seed=0, n_threads=1, max_time_s=None,
+                 extrapolation="warn"):
+        self.n_lags = n_lags
+        self.window = window
+        self.channels = channels
+        self.kernel_size = kernel_size
+        self.hidden = hidden
+        self.cond_hidden = cond_hidden
+        self.linear_skip = linear_skip
+        self.max_epochs = max_epochs
+        self.batch_size = batch_size
+        self.learning_rate = learning_rate
+        self.weight_decay = weight_decay
+        self.patience = patience
+        self.validation_fraction = validation_fraction
+        self.n_members = n_members
+        self.seed = seed
+        self.n_threads = n_threads
+        self.max_time_s = max_time_s
+        self.extrapolation = extrapolation
+
+    # -- validation --------------------------------------------------------------
+    def _validate_params(self):
+        cls = type(self).__name__
+
+        def bad(name, why):
+            raise ConfigError(f"{cls}.{name} = {getattr(self, name)!r}: {why}")
+
+        for name in ("n_lags", "channels", "kernel_size", "hidden", "cond_hidden", "max_epochs",
+                     "batch_size", "patience", "n_members", "n_threads"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                bad(name, "must be an integer >= 1")
+        if self.n_lags % self.kernel_size:
+            bad("n_lags", f"must be a multiple of kernel_size = {self.kernel_size}")
+        if self.n_lags < 2:
+            bad("n_lags", "must be >= 2")
+        if not (np.isfinite(self.window) and self.window > 0):
+            bad("window", "must be finite and > 0")
+        if not (np.isfinite(self.learning_rate) and self.learning_rate > 0):
+            bad("learning_rate", "must be > 0")
+        if not (np.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            bad("weight_decay", "must be >= 0")
+        if not (0.0 < self.validation_fraction < 1.0):
+            bad("validation_fraction", "must lie in (0, 1)")
+        if self.max_time_s is not None and not (self.max_time_s > 0):
+            bad("max_time_s", "must be None or > 0")
+        if not isinstance(self.seed, (int, np.integer)):
+            bad("seed", "must be an integer")
+
+    # -- inputs ------------------------------------------------------------------
+    def _cond(self, mach, alpha_deg) -> np.ndarray:
+        u = self.hull_.to_unit(np.column_stack([np.ravel(mach), np.ravel(alpha_deg)]))
+        return 2.0 * u - 1.0
+
+    def _offsets(self, ds: float):
+        """Integer and fractional sample offsets of the lags j * lag_step at step ds."""
+        o = np.arange(self.n_lags) * self.lag_step_ / ds
+        i = np.floor(o + 1e-9).astype(np.int64)
+        return i, np.clip(o - i, 0.0, 1.0)
+
+    def _inputs(self, sq: AeroSequence) -> np.ndarray:
+        """Scaled inputs (nt, 2m): eta / eta_scale, eta' / eta_dot_scale."""
+        return np.concatenate([sq.eta / self.eta_scale_, sq.eta_dot / self.eta_dot_scale_], axis=1)
+
+    def _windows(self, sq: AeroSequence) -> np.ndarray:
+        """Lag windows (nt, 2m, n_lags) of a sequence, padded with the rest state before s = 0."""
+        u = self._inputs(sq)
+        i, f = self._offsets(sq.ds)
+        pad = int(i[-1]) + 2
+        rest = u[0].copy()
+        rest[self.n_modes_:] = 0.0
+        up = np.concatenate([np.broadcast_to(rest, (pad, u.shape[1])), u])
+        idx = np.arange(sq.n_samples)[:, None] + pad - i[None, :]            # (nt, W)
+        w = up[idx] * (1.0 - f)[None, :, None] + up[idx - 1] * f[None, :, None]
+        return np.ascontiguousarray(w.transpose(0, 2, 1))
+
+    # -- training ------------------------------------------------------------------
+    def _fit(self, seqs):
+        torch = _torch()
+        self._validate_params()
+        self.lag_step_ = float(self.window) / (self.n_lags - 1)
+        m = self.n_modes_
+        Y = np.concatenate([sq.coeff for sq in seqs])
+        means = np.array([sq.coeff.mean(axis=0) for sq in seqs])
+        self.coeff_mean_ = Y.mean(axis=0)
+        sst = means.std(axis=0)
+        self.static_scale_ = np.where(sst > 1e-12 * np.maximum(np.abs(self.coeff_mean_), 1e-300),
+                                      sst, self.coeff_scale_)
+        wins = [self._windows(sq) for sq in seqs]
+        ucond = self._cond(self.conditions_[:, 0], self.conditions_[:, 1])
+        _, groups = group_by_condition(seqs)
+        cid_of = np.empty(len(seqs), dtype=np.int64)
+        for c, g in enumerate(groups):
+            cid_of[g] = c
+        conds = [np.full(sq.n_samples, cid_of[r], dtype=np.int64) for r, sq in enumerate(seqs)]
+        targets = [(sq.coeff - self.coeff_mean_) / self.coeff_scale_ for sq in seqs]
+        rng = np.random.default_rng(self.seed)
+        val = self._validation_runs(cid_of, rng)
+        if val:
+            tr_idx = [r for r in range(len(seqs)) if r not in val]
+            pick = [(tr_idx, None), (sorted(val), None)]
+            self.validation_run_ids_ = [seqs[r].run_id for r in sorted(val)]
+        else:
+            # every condition has a single run: hold out the last part of each run in time
+            pick = None
+            self.validation_run_ids_ = [f"{sq.run_id}[last {round(100 * self.validation_fraction)}%]"
+                                        for sq in seqs]
+        if pick is not None:
+            Xtr, Ctr, Ytr = (np.concatenate([a[r] for r in pick[0][0]]) for a in (wins, conds, targets))
+            Xva, Cva, Yva = (np.concatenate([a[r] for r in pick[1][0]]) for a in (wins, conds, targets))
+        else:
+            cuts = [int(round((1.0 - self.validation_fraction) * sq.n_samples)) for sq in seqs]
+            Xtr, Ctr, Ytr = (np.concatenate([a[r][:c] for r, c in enumerate(cuts)]) for a in (wins, conds, targets))
+            Xva, Cva, Yva = (np.concatenate([a[r][c:] for r, c in enumerate(cuts)]) for a in (wins, conds, targets))
+        ratio = (self.static_scale_ / self.coeff_scale_).astype(np.float32)
+        members, hist = [], []
+        with _deterministic(self.n_threads):
+            data = [torch.as_tensor(a) if a.dtype == np.int64 else torch.as_tensor(a, dtype=torch.float32)
+                    for a in (Xtr, Ctr, Ytr, Xva, Cva, Yva)] + [torch.as_tensor(ucond, dtype=torch.float32)]
+            for k in range(self.n_members):
+                sd, h = self._train_member(self.seed + k, data, torch.as_tensor(ratio), m)
+                members.append(sd)
+                hist.append(h)
+        self.members_ = members
+        self.training_history_ = hist
+        self._nets = None
+
+    def _validation_runs(self, cid_of, rng) -> set:
+        """Runs held out for early stopping, never the last run of a condition.
+
+        About ``validation_fraction`` of the runs, drawn in a seeded random
+        order; every training condition keeps at least one training run (the
+        static head must see every condition). Empty when no condition has two runs.
+        """
+        n_runs = len(cid_of)
+        want = max(1, int(round(self.validation_fraction * n_runs)))
+        left = np.bincount(cid_of).astype(int)
+        val = set()
+        for r in rng.permutation(n_runs):
+            if len(val) == want:
+                break
+            if left[cid_of[r]] >= 2:
+                val.add(int(r))
+                left[cid_of[r]] -= 1
+        return val
+
+    @staticmethod
+    def _linear_init(X, Y, cid, hc):
+        """Least-squares start of the linear skip: the best linear FIR model of each condition.
+
+        For each training condition c a ridge fit ``Y ~ W_c x + b_c`` on its
+        windows (float64); then the hypernetwork's output layer, which is
+        linear in the condition code ``h_c``, is solved (minimum-norm least
+        squares) so that it reproduces ``W_c`` at every training condition
+        (exactly when there are at most ``cond_hidden + 1`` conditions). Training
+        then refines the condition dependence and adds the nonlinearity
+        instead of searching for the linear maps from zero.
+        """
+        Xf = X.reshape(X.shape[0], -1).astype(np.float64)
+        n_cond = hc.shape[0]
+        Ws, bs = [], []
+        for c in range(n_cond):
+            sel = cid == c
+            Xc, Yc = Xf[sel], Y[sel]
+            mu, ym = Xc.mean(axis=0), Yc.mean(axis=0)
+            G = (Xc - mu).T @ (Xc - mu)
+            lam = 1e-6 * np.trace(G) / G.shape[0] + 1e-12
+            W = np.linalg.solve(G + lam * np.eye(G.shape[0]), (Xc - mu).T @ (Yc - ym)).T   # (m, n_in)
+            Ws.append(W.ravel())
+            bs.append(ym - W @ mu)
+        H = np.column_stack([hc, np.ones(n_cond)])                   # (n_cond, cond_hidden + 1)
+        sol = np.linalg.lstsq(H, np.array(Ws), rcond=None)[0]        # (cond_hidden + 1, m n_in)
+        return {"skip_weight": sol[:-1].T.astype(np.float32), "skip_bias": sol[-1].astype(np.float32),
+                "head_bias": np.mean(bs, axis=0).astype(np.float32)}
+
+    def _fit_static(self, net, ucond, cid, Y, ratio):
+        """Stage 1: the static head to each training condition's mean target (L-BFGS, full batch)."""
+        torch = _torch()
+        n_cond = ucond.shape[0]
+        counts = torch.bincount(cid, minlength=n_cond).to(Y.dtype)
+        target = torch.zeros(n_cond, Y.shape[1], dtype=Y.dtype).index_add_(0, cid, Y) / counts[:, None]
+        target = target / ratio
+        w = counts / counts.sum()
+        opt = torch.optim.LBFGS(net.static.parameters(), lr=1.0, max_iter=500, tolerance_grad=1e-12,
+                                tolerance_change=1e-15, history_size=20, line_search_fn="strong_wolfe")
+
+        def closure():
+            opt.zero_grad()
+            loss = torch.sum(w[:, None] * (net.static(ucond) - target) ** 2)
+            loss.backward()
+            return loss
+
+        opt.step(closure)
+        for p in net.static.parameters():
+            p.requires_grad_(False)
+        with torch.no_grad():
+            return float(torch.sum(w[:, None] * (net.static(ucond) - target) ** 2))
+
+    def _train_member(self, seed, data, ratio, m, linear_init=True):
+        torch = _torch()
+        Xtr, Ctr, Ytr, Xva, Cva, Yva, ucond = data
+        torch.manual_seed(int(seed))
+        net = _build_net(m, self.n_lags, self.channels, self.kernel_size, self.hidden, self.cond_hidden,
+                         self.linear_skip)
+        static_loss = self._fit_static(net, ucond, Ctr, Ytr, ratio)
+        if linear_init and self.linear_skip:
+            with torch.no_grad():
+                res = (Ytr - ratio * net.static(ucond)[Ctr]).double().numpy()
+                hc = net.cond(ucond).double().numpy()
+            init = self._linear_init(Xtr.numpy(), res, Ctr.numpy(), hc)
+            with torch.no_grad():
+                net.skip.weight.copy_(torch.as_tensor(init["skip_weight"]))
+                net.skip.bias.copy_(torch.as_tensor(init["skip_bias"]))
+                net.head.bias.copy_(torch.as_tensor(init["head_bias"]))
+        opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=self.learning_rate,
+                               weight_decay=self.weight_decay)
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, self.patience // 4))
+        gen = torch.Generator().manual_seed(int(seed))
+        n = Xtr.shape[0]
+
+        def loss_of(X, C, Y):
+            st, dyn = net(X, ucond, C)
+            return torch.mean((ratio * st + dyn - Y) ** 2)
+
+        best, best_state, bad_epochs, t0 = math.inf, None, 0, time.perf_counter()
+        hist = {"train_loss": [], "val_loss": [], "best_epoch": 0, "stopped": "max_epochs",
+                "static_loss": static_loss}
+        for epoch in range(self.max_epochs):
+            net.train()
+            perm = torch.randperm(n, generator=gen)
+            tot = 0.0
+            for a in range(0, n, self.batch_size):
+                b = perm[a:a + self.batch_size]
+                opt.zero_grad()
+                loss = loss_of(Xtr[b], Ctr[b], Ytr[b])
+                loss.backward()
+                opt.step()
+                tot += loss.item() * b.shape[0]
+            net.eval()
+            with torch.no_grad():
+                vl = float(loss_of(Xva, Cva, Yva))
+            sched.step(vl)
+            hist["train_loss"].append(tot / n)
+            hist["val_loss"].append(vl)
+            if vl < best * (1.0 - 1e-4):
+                best, bad_epochs = vl, 0
+                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+                hist["best_epoch"] = epoch
+            else:
+                bad_epochs += 1
+            if bad_epochs >= self.patience:
+                hist["stopped"] = "early_stopping"
+                break
+            if self.max_time_s is not None and time.perf_counter() - t0 > self.max_time_s:
+                hist["stopped"] = "max_time_s"
+                break
+        hist["best_val_loss"] = best
+        hist["epochs"] = len(hist["val_loss"])
+        log.info("neural member seed %d: %d epochs, best val loss %.3g (%s)", seed, hist["epochs"], best,
+                 hist["stopped"])
+        return best_state, hist
+
+    # -- evaluation --------------------------------------------------------------------
+    def _n_members(self) -> int:
+        return len(self.members_)
+
+    def _networks(self):
+        if getattr(self, "_nets", None) is None:
+            nets = []
+            for sd in self.members_:
+                net = _build_net(self.n_modes_, self.n_lags, self.channels, self.kernel_size, self.hidden,
+                                 self.cond_hidden, self.linear_skip)
+                net.load_state_dict(sd)
+                net.eval()
+                nets.append(net)
+            self._nets = nets
+        return self._nets
+
+    def _condition_parts(self, k: int, mach, alpha_deg) -> dict:
+        """Member k's condition-dependent parts for conditions (B,), computed once."""
+        torch = _torch()
+        with torch.no_grad():
+            return self._networks()[k].condition(torch.as_tensor(self._cond(mach, alpha_deg),
+                                                                 dtype=torch.float32))
+
+    def _forward_member(self, k: int, win: np.ndarray, cc: dict) -> np.ndarray:
+        """Coefficients (N, m) of member k for windows (N, 2m, W) and condition parts of N rows."""
+        torch = _torch()
+        with torch.no_grad():
+            dyn = self._networks()[k].dynamic(torch.as_tensor(win, dtype=torch.float32), cc)
+        return (self.coeff_mean_ + self.static_scale_ * cc["static"].double().numpy()
+                + self.coeff_scale_ * dyn.double().numpy())
+
+    def _predict(self, sq: AeroSequence) -> np.ndarray:
+        torch = _torch()
+        win = self._windows(sq)
+        out = []
+        for k in range(self._n_members()):
+            cc = self._condition_parts(k, [sq.mach], [sq.alpha_deg])
+            idx = torch.zeros(sq.n_samples, dtype=torch.int64)
+            cc = {"film": tuple(f[idx] for f in cc["film"]),
+                  "skip": None if cc["skip"] is None else cc["skip"][idx], "static": cc["static"][idx]}
+            out.append(self._forward_member(k, win, cc))
+        return np.array(out)
+
+    def _stepper(self, mach, alpha_deg, ds):
+        return _NeuralStepper(self, mach, alpha_deg, ds)
+
+    # -- files ------------------------------------------------------------------------------
+    def _get_state(self):
+        meta = {"lag_step": self.lag_step_, "validation_run_ids": self.validation_run_ids_,
+                "training_history": self.training_history_}
+        return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_}
+
+    def _write(self, path, meta, arrays):
+        m2, a2 = self._get_state()
+        meta.update(m2)
+        arrays.update(a2)
+        return rom_io.write_pt(path, meta, arrays, self.members_)
+
+    @classmethod
+    def _read(cls, path):
+        meta, arrays, members = rom_io.read_pt(path)
+        obj = cls(**meta["hyper_parameters"])
+        obj._validate_params()
+        obj._set_common_state(meta, arrays)
+        obj.lag_step_ = float(meta["lag_step"])
+        obj.validation_run_ids_ = list(meta["validation_run_ids"])
+        obj.training_history_ = meta["training_history"]
+        obj.coeff_mean_ = arrays["coeff_mean"]
+        obj.static_scale_ = arrays["static_scale"]
+        if not members:
+            raise ConfigError(f"ROM file {str(path)!r}: no network members")
+        obj.members_ = members
+        obj._nets = None
+        obj._networks()  # load_state_dict checks every tensor's name and shape
+        return obj
+
+
+class _NeuralStepper:
+    """Batched step-by-step evaluation: a ring buffer of scaled inputs per row."""
+
+    def __init__(self, model: NeuralGAF, mach, alpha_deg, ds):
+        self.model = model
+        self.n_members = model.n_members_
+        B = mach.shape[0]
+        offs = [model._offsets(float(h)) for h in ds]
+        self.i = np.array([o[0] for o in offs])                     # (B, W)
+        self.f = np.array([o[1] for o in offs])                     # (B, W)
+        self.nbuf = int(self.i.max()) + 2
+        self.cc = [model._condition_parts(k, mach, alpha_deg) for k in range(self.n_members)]
+        self.B = B
+        self.buf = None
+        self.n = 0
+        self.scale = np.concatenate([model.eta_scale_, model.eta_dot_scale_])
+
+    def _push_and_eval(self, eta, etad):
+        u = np.concatenate([eta, etad], axis=-1) / self.scale       # (K, B, 2m)
+        self.buf[:, :, self.n % self.nbuf, :] = u
+        K, B = u.shape[:2]
+        j0 = (self.n - self.i) % self.nbuf                          # (B, W)
+        j1 = (self.n - self.i - 1) % self.nbuf
+        rows = np.arange(B)[:, None]
+        w = (self.buf[:, rows, j0, :] * (1.0 - self.f)[None, :, :, None]
+             + self.buf[:, rows, j1, :] * self.f[None, :, :, None])  # (K, B, W, 2m)
+        win = w.transpose(0, 1, 3, 2)
+        out = np.empty((K, B, self.model.n_modes_))
+        for k in range(K):
+            # member k sees its own trajectory; its network is the k-th
+            out[k] = self.model._forward_member(k, win[k], self.cc[k])
+        return out
+
+    def start(self, eta, etad):
+        eta = np.asarray(eta, dtype=float)
+        K = eta.shape[0]
+        rest = np.concatenate([eta, np.zeros_like(eta)], axis=-1) / self.scale
+        self.buf = np.repeat(rest[:, :, None, :], self.nbuf, axis=2)  # at rest before s = 0
+        self.n = 0
+        if K != self.n_members:
+            raise ConfigError(f"neural stepper: got {K} member trajectories for {self.n_members} members")
+        return self._push_and_eval(eta, np.asarray(etad, dtype=float))
+
+    def step(self, eta, etad):
+        self.n += 1
+        return self._push_and_eval(np.asarray(eta, dtype=float), np.asarray(etad, dtype=float))
+

@@ -1,0 +1,676 @@
+r"""A known aerodynamic system for developing and testing the ROMs without CFD.
+
+Everything here is *dimensional* and built the way the full solver builds its
+loads, so that the non-dimensional scaling of :mod:`rom.scaling` is a
+prediction that the tests check, not an assumption:
+
+* :func:`synthetic_shell` - a half-cylinder shell (axis +x, nose at x = 0,
+  half-shell on y <= 0 as in interfaces.md) with lumped masses and smooth,
+  mass-orthonormalised vector mode shapes at the paper's frequencies
+  (2.2, 5.8, 9.1, 11.5 Hz ...): a :class:`~fsi_core.structure.modal.ModalModel`
+  plus the wetted panels (node areas and normals).
+* :class:`SyntheticAero` - panel aerodynamics. The local normal displacement
+  and velocity of panel f are :math:`w_f = n_f \cdot z_f / L` and
+  :math:`w'_f = n_f \cdot \dot z_f / V` (reduced time :math:`s = tV/L`); the
+  pressure coefficient is
+
+  .. math:: c_{p,f} = c_{p0,f} + k_0 (G_s w)_f + k_1 w'_f
+            + \sum_k k_{2,k} (G_l \xi_k)_f + \kappa\, w_f^2, \qquad
+            \xi_k' = -b_k \xi_k + w'
+
+  (static part, advective quasi-steady stiffness, local piston-like damping,
+  Roger-type aerodynamic lags :math:`p/(p+b_k)`, a mild local quadratic term),
+  with gains smooth in (Mach, alpha): a Prandtl-Glauert factor, and a loss of
+  damping near Mach 0.4 at alpha <= 45 deg and near Mach 0.6-0.8 at alpha >= 45
+  deg (mimicking the paper's danger zones). :math:`G_s, G_l` are Gaussian
+  panel-coupling kernels skewed downstream along the flow direction, so the
+  modal GAF matrices are coupled and non-symmetric. The wall pressure
+  :math:`p = q_\infty c_p` is turned into GAFs by Eq. 9 with
+  :class:`fsi_core.structure.loads.GeneralizedForceOperator` (normals into the
+  structure).
+* Its exact non-dimensional modal form (:meth:`SyntheticAero.modal_system`):
+  :math:`C = C_0 + D\eta + E\eta' + \sum_k R_k \chi_k + N(\eta,\eta)`,
+  :math:`\chi_k' = -b_k\chi_k + \eta'`, and the GAF matrix
+  :math:`H(ik) = D + ikE + \sum_k R_k\, ik/(ik + b_k)`.
+* Forced-motion signals (:func:`excitation`: band-limited random multisine,
+  swept sine, smoothed 3211; all modes at once, mutually uncorrelated) and
+  run records (:func:`forced_motion_record`, :func:`free_response_record`,
+  :func:`synthetic_records`) in the full solver's RunRecord layout, marked
+  ``solver.kind = "synthetic"`` so they are never mistaken for CFD.
+
+Time stepping follows the full solver: the aerodynamic state advances once
+per physical step with the surface motion linear in time over the step (the
+exact first-order-hold update of the lag states), and in free response the
+loads of step n use the structure at step n (weak coupling, interfaces.md).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from fsi_core.config import ConfigError
+from fsi_core.coupling.record import RunRecord
+from fsi_core.structure.loads import GeneralizedForceOperator
+from fsi_core.structure.modal import ModalModel
+from fsi_core.structure.thickness import scale_thickness
+
+from .coupled import classify_histories, default_qdot0, simulate_coupled
+from .scaling import flight_reference, mode_scale
+
+__all__ = [
+    "SyntheticShell",
+    "SyntheticAero",
+    "synthetic_shell",
+    "excitation",
+    "EXCITATIONS",
+    "forced_motion_record",
+    "free_response_record",
+    "synthetic_records",
+    "default_qdot0",
+]
+
+#: Names of the forced-motion signals of :func:`excitation`.
+EXCITATIONS = ("random", "chirp", "3211")
+
+
+# ---------------------------------------------------------------------------
+# Structure
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SyntheticShell:
+    """A synthetic half-shell: modal model plus wetted panels at its nodes.
+
+    Attributes
+    ----------
+    model : ModalModel
+        Reference structure (thickness factor 1), mass-normalised shapes.
+    normal_out : (n, 3) ndarray
+        Outward unit normals of the shell at the nodes.
+    panel_area : (n, 3) ndarray
+        Wetted area per node [m^2].
+    length, ref_area : float
+        Reference length and area of the aerodynamic coefficients.
+    """
+
+    model: ModalModel
+    normal_out: np.ndarray
+    panel_area: np.ndarray
+    length: float
+    ref_area: float
+
+    @property
+    def nodes(self) -> np.ndarray:
+        return self.model.node_coords
+
+
+def synthetic_shell(n_modes: int = 4, *, n_x: int = 9, n_theta: int = 8, radius: float = 1.5,
+                    length: float = 9.0, mass: float = 900.0,
+                    frequencies_hz=(2.2, 5.8, 9.1, 11.5, 14.3, 17.6), damping_ratio: float = 0.01,
+                    ref_area: float | None = None) -> SyntheticShell:
+    """Half-cylinder shell with smooth, mass-orthonormal vector modes.
+
+    Nodes: x in [0, length] (axis +x), angle theta in [0, pi] with
+    y = -R sin(theta), z = R cos(theta) (half-shell on y <= 0). Lumped nodal
+    masses ``mass / n``. Mode shapes are smooth normal/tangential patterns
+    (torsion-like, breathing, bending ...) made orthonormal in the mass inner
+    product by Gram-Schmidt. ``ref_area`` defaults to the projected area
+    ``2 R L``.
+    """
+    if not (1 <= n_modes <= len(frequencies_hz)):
+        raise ConfigError(f"n_modes = {n_modes!r}: must be in [1, {len(frequencies_hz)}]")
+    xi = np.linspace(0.0, 1.0, n_x)
+    th = np.linspace(0.0, np.pi, n_theta)
+    X, T = np.meshgrid(xi, th, indexing="ij")
+    X, T = X.ravel(), T.ravel()
+    nodes = np.column_stack([X * length, -radius * np.sin(T), radius * np.cos(T)])
+    n_out = np.column_stack([np.zeros_like(T), -np.sin(T), np.cos(T)])
+    t_hat = np.column_stack([np.zeros_like(T), -np.cos(T), -np.sin(T)])
+    # trapezoidal nodal areas on the (x, theta) grid
+    wx = np.full(n_x, 1.0 / (n_x - 1))
+    wx[[0, -1]] *= 0.5
+    wt = np.full(n_theta, np.pi / (n_theta - 1))
+    wt[[0, -1]] *= 0.5
+    area = (np.outer(wx, wt).ravel()) * length * radius
+    patterns = [
+        ((X - 0.5) * np.cos(T) * 0.8, (X - 0.5)),             # torsion-like
+        (np.cos(2 * T) * (1.0 - 0.3 * X), 0.2 * np.sin(2 * T)),  # breathing
+        (np.sin(np.pi * X) * (1.0 + 0.5 * np.cos(T)), 0.1 * X),
+        (np.cos(np.pi * X) * np.cos(2 * T), 0.15 * np.cos(T)),
+        (np.sin(2 * np.pi * X) * np.cos(T), 0.1 * np.sin(T)),
+        (np.cos(2 * np.pi * X) * np.cos(3 * T), 0.1 * X * np.cos(T)),
+    ][:n_modes]
+    m_node = mass / nodes.shape[0]
+    shapes = []
+    for w, u in patterns:
+        v = w[:, None] * n_out + u[:, None] * t_hat
+        for s in shapes:  # mass-weighted Gram-Schmidt
+            v = v - m_node * np.sum(v * s) * s
+        v = v / math.sqrt(m_node * np.sum(v * v))
+        shapes.append(v)
+    model = ModalModel(node_coords=nodes, frequencies_hz=np.asarray(frequencies_hz[:n_modes], float),
+                       damping_ratios=damping_ratio, mode_shapes=np.array(shapes),
+                       mode_names=tuple(["torsion", "breathing", "bending-1", "mixed-1", "bending-2",
+                                         "mixed-2"][:n_modes]),
+                       metadata={"source": "rom.synthetic.synthetic_shell", "tau": 1.0})
+    return SyntheticShell(model=model, normal_out=n_out, panel_area=area, length=float(length),
+                          ref_area=float(2 * radius * length if ref_area is None else ref_area))
+
+
+# ---------------------------------------------------------------------------
+# Aerodynamics
+# ---------------------------------------------------------------------------
+
+
+def _flow_direction(alpha_deg) -> np.ndarray:
+    a = np.deg2rad(alpha_deg)
+    return np.array([np.cos(a), np.sin(a), 0.0])
+
+
+class SyntheticAero:
+    """Panel-level synthetic aerodynamics of a :class:`SyntheticShell` (module docstring).
+
+    Parameters
+    ----------
+    shell : SyntheticShell
+    lag_poles : sequence of float
+        Reduced-frequency poles ``b_k`` of the aerodynamic lags.
+    damping_gain : float
+        Positive (damping) part of the local damping gain ``k1``.
+    damping_loss : float
+        Depth of the loss of damping in the danger zones (``k1`` drops by this).
+    stiffness_gain : float
+        Quasi-steady stiffness gain ``k0``.
+    lag_gains : sequence of float
+        Gains ``k2`` of the lags (scaled with Mach/alpha, see :meth:`gains`).
+    quadratic_gain : float
+        Gain ``kappa`` of the local quadratic term (``kappa w^2`` is a few per
+        cent of ``k0 w`` at ``w ~ 1e-3``).
+    coupling_length, lag_coupling_length : float
+        Widths [m] of the panel-coupling kernels.
+    """
+
+    def __init__(self, shell: SyntheticShell, *, lag_poles=(0.25, 1.2), damping_gain: float = 1.2,
+                 damping_loss: float = 8.0, stiffness_gain: float = 1.5, lag_gains=(-0.8, 0.5),
+                 quadratic_gain: float = 40.0, coupling_length: float = 2.0,
+                 lag_coupling_length: float = 1.5):
+        if len(lag_poles) != len(lag_gains):
+            raise ConfigError(f"lag_poles {lag_poles!r} and lag_gains {lag_gains!r} differ in length")
+        self.shell = shell
+        self.lag_poles = np.asarray(lag_poles, dtype=float)
+        self.damping_gain = float(damping_gain)
+        self.damping_loss = float(damping_loss)
+        self.stiffness_gain = float(stiffness_gain)
+        self.lag_gains = np.asarray(lag_gains, dtype=float)
+        self.quadratic_gain = float(quadratic_gain)
+        self.coupling_length = float(coupling_length)
+        self.lag_coupling_length = float(lag_coupling_length)
+
+    # -- parameters of (Mach, alpha) --------------------------------------------
+    def gains(self, mach: float, alpha_deg: float) -> dict:
+        """Panel-model gains at a condition (smooth in Mach and alpha)."""
+        if not (0.0 < mach < 0.95):
+            raise ConfigError(f"mach = {mach!r}: the synthetic aerodynamics is defined for 0 < M < 0.95")
+        pg = 1.0 / math.sqrt(1.0 - mach**2)          # Prandtl-Glauert factor
+        sa = math.sin(math.radians(alpha_deg))
+        lo = math.exp(-((mach - 0.4) / 0.12) ** 2) / (1.0 + math.exp((alpha_deg - 50.0) / 8.0))
+        hi = math.exp(-((mach - 0.7) / 0.15) ** 2) / (1.0 + math.exp(-(alpha_deg - 40.0) / 8.0))
+        return {
+            "k0": self.stiffness_gain * pg * (0.6 + 0.4 * sa),
+            "k1": self.damping_gain * pg * (1.0 + 0.5 * sa) - self.damping_loss * (lo + hi),
+            "k2": self.lag_gains * pg * np.array([1.0 + 0.3 * mach, sa + 0.2][: self.lag_gains.size]
+                                                 + [1.0] * max(0, self.lag_gains.size - 2)),
+            "kappa": self.quadratic_gain * pg,
+            "cp0": -0.8 * pg * (self.shell.normal_out @ _flow_direction(alpha_deg)) - 0.2 * mach,
+        }
+
+    def _kernel(self, alpha_deg, width) -> np.ndarray:
+        x = self.shell.nodes
+        d = x[:, None, :] - x[None, :, :]
+        along = d @ _flow_direction(alpha_deg)
+        g = np.exp(-np.sum(d * d, axis=2) / width**2) * (1.0 + 0.6 * np.tanh(along / width))
+        return g / g.sum(axis=1, keepdims=True)
+
+    def kernels(self, alpha_deg) -> tuple[np.ndarray, np.ndarray]:
+        """Panel-coupling kernels (G_s, G_l) for the flow direction at ``alpha_deg``."""
+        return self._kernel(alpha_deg, self.coupling_length), self._kernel(alpha_deg, self.lag_coupling_length)
+
+    # -- dimensional evaluation ----------------------------------------------------
+    def _operators(self, model: ModalModel):
+        if model.n_nodes != self.shell.nodes.shape[0] or not np.allclose(model.node_coords, self.shell.nodes):
+            raise ConfigError("SyntheticAero: the modal model's nodes are not the shell's panels")
+        if not model.is_mass_normalised:
+            raise ConfigError("SyntheticAero: the modal model must have mass-normalised shapes")
+        pn = np.einsum("mfk,fk->mf", model.mode_shapes, self.shell.normal_out)   # (m, nf)
+        gfo = GeneralizedForceOperator(model.mode_shapes, self.shell.panel_area, normal=-self.shell.normal_out)
+        return pn, gfo.pressure_matrix
+
+    def gaf(self, t, q, qdot, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
+        """GAF history (nt, m) of a prescribed motion (forced motion), Eq. 9.
+
+        The lag states start at rest (the flow converged with the structure
+        frozen at ``q[0]``) and follow the motion linearly interpolated
+        between samples.
+        """
+        t = np.asarray(t, dtype=float)
+        L = self.shell.length
+        pn, gp = self._operators(model)
+        w = np.asarray(q) @ pn / L                       # local normal displacement / L
+        wd = np.asarray(qdot) @ pn / velocity            # d w / d s
+        g = self.gains(mach, alpha_deg)
+        gs, gl = self.kernels(alpha_deg)
+        ds = float(t[1] - t[0]) * velocity / L
+        cp = g["cp0"][None, :] + g["k0"] * w @ gs.T + g["k1"] * wd + g["kappa"] * w**2
+        for b, k2 in zip(self.lag_poles, g["k2"]):
+            phi = math.exp(-b * ds)
+            # exact FOH update of xi' = -b xi + w' over one step: xi_n = phi xi_{n-1} + g0 u_{n-1} + g1 u_n
+            g1 = (1.0 - (1.0 - phi) / (b * ds)) / b
+            g0 = (1.0 - phi) / b - g1
+            # lfilter starts from xi_{-1} = 0, u_{-1} = 0 (so xi_0 = g1 u_0); at rest xi_0 = 0
+            xi = lfilter([g1, g0], [1.0, -phi], wd, axis=0) - _impulse_start(phi, g1, wd[0], t.shape[0])
+            cp = cp + k2 * xi @ gl.T
+        return q_dyn * cp @ gp.T
+
+    def stepper(self, models, *, mach, alpha_deg, q_dyn, velocity, dt) -> "_SyntheticStepper":
+        """Dimensional step-by-step loads for a batch of conditions (free response)."""
+        return _SyntheticStepper(self, models, mach, alpha_deg, q_dyn, velocity, dt)
+
+    # -- exact non-dimensional modal form -------------------------------------------
+    def modal_system(self, mach: float, alpha_deg: float, model: ModalModel) -> dict:
+        """Non-dimensional modal system: C0 (m,), D, E (m, m), R (nlag, m, m), b (nlag,), N (m, m, m).
+
+        ``C = C0 + D eta + E eta' + sum_k R_k chi_k + sum_ab N_iab eta_a eta_b``,
+        ``chi_k' = -b_k chi_k + eta'``, with ``eta = s q / L`` and ``C = F/(q_dyn S s)``.
+        """
+        pn, _ = self._operators(model)
+        s = mode_scale(model)
+        P = pn / s[:, None]                                # unit-shape normal components
+        a = self.shell.panel_area
+        S = self.shell.ref_area
+        g = self.gains(mach, alpha_deg)
+        gs, gl = self.kernels(alpha_deg)
+        PA = P * a[None, :]
+        return {
+            "C0": -(PA @ g["cp0"]) / S,
+            "D": -g["k0"] * (PA @ gs @ P.T) / S,
+            "E": -g["k1"] * (PA @ P.T) / S,
+            "R": np.array([-k2 * (PA @ gl @ P.T) / S for k2 in g["k2"]]),
+            "b": self.lag_poles.copy(),
+            "N": -g["kappa"] * np.einsum("if,af,bf->iab", PA, P, P) / S,
+        }
+
+    def frequency_response(self, mach, alpha_deg, model, k) -> np.ndarray:
+        """Exact GAF matrix ``H(ik) = D + ik E + sum_k R_k ik/(ik + b_k)``: (nk, m, m)."""
+        sysm = self.modal_system(mach, alpha_deg, model)
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        H = sysm["D"][None].astype(complex) + 1j * k[:, None, None] * sysm["E"][None]
+        for R, b in zip(sysm["R"], sysm["b"]):
+            H = H + R[None] * (1j * k / (1j * k + b))[:, None, None]
+        return H
+
+    def coupled_eigenvalues(self, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
+        """Eigenvalues [1/s] of the linearised coupled system (Eq. 8 with this aerodynamics).
+
+        State ``(q, qdot, chi_1..chi_K)``; ``eta = s q / L``, ``eta' = s qdot / V``,
+        ``d chi / dt = (V / L)(-b chi + eta')``.
+        """
+        sysm = self.modal_system(mach, alpha_deg, model)
+        m = model.n_modes
+        L, S = self.shell.length, self.shell.ref_area
+        s = mode_scale(model)
+        Sd = np.diag(s)
+        Fq = q_dyn * S * Sd                                 # F = Fq C
+        nl = sysm["b"].shape[0]
+        n = 2 * m + nl * m
+        A = np.zeros((n, n))
+        A[:m, m:2 * m] = np.eye(m)
+        A[m:2 * m, :m] = -np.diag(model.stiffness) + Fq @ sysm["D"] @ Sd / L
+        A[m:2 * m, m:2 * m] = -np.diag(model.damping) + Fq @ sysm["E"] @ Sd / velocity
+        for k, (R, b) in enumerate(zip(sysm["R"], sysm["b"])):
+            sl = slice(2 * m + k * m, 2 * m + (k + 1) * m)
+            A[m:2 * m, sl] = Fq @ R
+            A[sl, sl] = -(velocity / L) * b * np.eye(m)
+            A[sl, m:2 * m] = (velocity / L) * Sd / velocity
+        return np.linalg.eigvals(A)
+
+    def exact_delta(self, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
+        """Log decay rate per cycle of each structural mode from the coupled eigenvalues.
+
+        For the eigenvalue ``lambda = sigma + i omega_d`` nearest to mode i's
+        natural frequency, ``delta = 2 pi sigma / omega_d`` (Eq. 23 for one
+        damped sinusoid).
+        """
+        lam = self.coupled_eigenvalues(model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=velocity)
+        osc = lam[lam.imag > 1e-9]
+        out = np.empty(model.n_modes)
+        for i, w in enumerate(model.omega):
+            j = np.argmin(np.abs(osc.imag - w))
+            out[i] = 2 * np.pi * osc[j].real / osc[j].imag
+        return out
+
+
+def _impulse_start(phi, g1, u0, nt):
+    """Correction making ``lfilter`` start from rest at sample 0.
+
+    ``lfilter`` with zero initial conditions gives ``xi_0 = g1 u_0``; the
+    state at rest is ``xi_0 = 0``, so subtract the free response of that
+    initial value, ``phi^n g1 u_0``.
+    """
+    return (phi ** np.arange(nt))[:, None] * (g1 * u0)[None, :]
+
+
+class _SyntheticStepper:
+    """Batched dimensional loads of :class:`SyntheticAero` for the coupling loop (K = 1)."""
+
+    n_members = 1
+
+    def __init__(self, aero: SyntheticAero, models, mach, alpha_deg, q_dyn, velocity, dt):
+        mach, alpha_deg, q_dyn, velocity = (np.atleast_1d(np.asarray(v, dtype=float))
+                                            for v in (mach, alpha_deg, q_dyn, velocity))
+        B = mach.shape[0]
+        models = list(models) if isinstance(models, (list, tuple)) else [models] * B
+        if len(models) != B:
+            raise ConfigError(f"{len(models)} modal models for {B} conditions")
+        self.aero = aero
+        L = aero.shell.length
+        ops = [aero._operators(mm) for mm in models]
+        self.pn = np.array([o[0] for o in ops])           # (B, m, nf)
+        self.gp = np.array([o[1] for o in ops])           # (B, m, nf)
+        gains = [aero.gains(float(mm), float(aa)) for mm, aa in zip(mach, alpha_deg)]
+        kern = [aero.kernels(float(aa)) for aa in alpha_deg]
+        self.cp0 = np.array([g["cp0"] for g in gains])    # (B, nf)
+        self.k0 = np.array([g["k0"] for g in gains])
+        self.k1 = np.array([g["k1"] for g in gains])
+        self.k2 = np.array([g["k2"] for g in gains])      # (B, nl)
+        self.kappa = np.array([g["kappa"] for g in gains])
+        self.gs = np.array([k[0] for k in kern])          # (B, nf, nf)
+        self.gl = np.array([k[1] for k in kern])
+        self.q_dyn = q_dyn
+        self.L = L
+        self.V = velocity
+        ds = dt * velocity / L                             # (B,)
+        b = aero.lag_poles[None, :]                         # (1, nl)
+        self.phi = np.exp(-b * ds[:, None])
+        self.g1 = (1.0 - (1.0 - self.phi) / (b * ds[:, None])) / b
+        self.g0 = (1.0 - self.phi) / b - self.g1
+        self.xi = None
+        self.wd_prev = None
+
+    def _loads(self, q, qdot):
+        # q, qdot: (1, B, m)
+        w = np.einsum("kbm,bmf->kbf", q, self.pn) / self.L
+        wd = np.einsum("kbm,bmf->kbf", qdot, self.pn) / self.V[None, :, None]
+        return w, wd
+
+    def _force(self, w, wd):
+        cp = (self.cp0[None] + self.k0[None, :, None] * np.einsum("bfg,kbg->kbf", self.gs, w)
+              + self.k1[None, :, None] * wd + self.kappa[None, :, None] * w**2)
+        lag = np.einsum("bl,kblf->kbf", self.k2, np.einsum("bfg,kblg->kblf", self.gl, self.xi))
+        cp = cp + lag
+        return self.q_dyn[None, :, None] * np.einsum("kbf,bmf->kbm", cp, self.gp)
+
+    def start(self, q, qdot):
+        w, wd = self._loads(q, qdot)
+        self.xi = np.zeros(w.shape[:2] + (self.phi.shape[1],) + w.shape[2:])   # (1, B, nl, nf)
+        self.wd_prev = wd
+        return self._force(w, wd)
+
+    def step(self, q, qdot):
+        w, wd = self._loads(q, qdot)
+        ph, g0, g1 = (a[None, :, :, None] for a in (self.phi, self.g0, self.g1))
+        self.xi = ph * self.xi + g0 * self.wd_prev[:, :, None, :] + g1 * wd[:, :, None, :]
+        self.wd_prev = wd
+        return self._force(w, wd)
+
+
+# ---------------------------------------------------------------------------
+# Forced-motion signals
+# ---------------------------------------------------------------------------
+
+
+def _ramp(t, t_ramp):
+    """Raised-cosine start envelope and its derivative (0 -> 1 over t_ramp)."""
+    u = np.clip(t / t_ramp, 0.0, 1.0)
+    e = 0.5 * (1.0 - np.cos(np.pi * u))
+    de = np.where((t > 0) & (t < t_ramp), 0.5 * np.pi / t_ramp * np.sin(np.pi * u), 0.0)
+    return e, de
+
+
+def _smooth_step(t, width):
+    """0 -> 1 over [-width/2, width/2] (half sine) and its derivative."""
+    u = np.clip(t / width, -0.5, 0.5)
+    return 0.5 * (1.0 + np.sin(np.pi * u)), np.where(np.abs(t) < width / 2, 0.5 * np.pi / width
+                                                       * np.cos(np.pi * u), 0.0)
+
+
+def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fraction: float = 0.1):
+    """Forced-motion signals for all modes at once, unit peak, with exact derivatives.
+
+    Parameters
+    ----------
+    kind : {"random", "chirp", "3211"}
+        ``"random"``: band-limited random multisine (frequencies ``j / T`` in
+        the band, random phases, the frequency lines dealt round-robin to the
+        modes so the inputs are uncorrelated); ``"chirp"``: swept sines whose
+        frequency moves through the band as ``omega_c - d_omega cos(pi (i + 1) t / T)``
+        (mode i sweeps i + 1 times); ``"3211"``: 3-2-1-1 pulse trains with
+        smoothed edges, unit ``T0 = pi / sqrt(omega_lo omega_hi)`` (shorter if
+        needed to fit the run), staggered by ``T0 / 2`` between modes and
+        repeated every ``8 T0`` with random signs.
+    t : (nt,) array_like
+        Times [s], starting at 0.
+    omega_band : (float, float)
+        Circular frequency band [rad/s].
+    ramp_fraction : float
+        Raised-cosine start-up over this fraction of the run (random, chirp),
+        so that motion and velocity start from rest.
+
+    Returns
+    -------
+    x, xdot : (nt, n_modes) ndarray
+    """
+    t = np.asarray(t, dtype=float)
+    T = float(t[-1] - t[0])
+    lo, hi = map(float, omega_band)
+    if not (0 < lo < hi):
+        raise ConfigError(f"omega_band = {omega_band!r}: need 0 < low < high")
+    rng = np.random.default_rng(seed)
+    x = np.zeros((t.shape[0], n_modes))
+    xd = np.zeros_like(x)
+    if kind in ("random", "chirp"):
+        e, de = _ramp(t, ramp_fraction * T)
+    if kind == "random":
+        j = np.arange(max(1, math.ceil(lo * T / (2 * np.pi))), math.floor(hi * T / (2 * np.pi)) + 1)
+        if j.size < n_modes:
+            raise ConfigError(f"omega_band = {omega_band!r} holds {j.size} frequency lines for a "
+                              f"{T:g} s run; need at least {n_modes}")
+        w = 2 * np.pi * j / T
+        ph = rng.uniform(0, 2 * np.pi, size=w.size)
+        for i in range(n_modes):
+            sel = np.arange(i, w.size, n_modes)
+            arg = np.outer(t, w[sel]) + ph[sel]
+            s, c = np.sin(arg).sum(axis=1), (np.cos(arg) * w[sel]).sum(axis=1)
+            x[:, i], xd[:, i] = e * s, de * s + e * c
+    elif kind == "chirp":
+        wc, dw = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        for i in range(n_modes):
+            nu = np.pi * (i + 1) / T
+            ph = rng.uniform(0, 2 * np.pi)
+            theta = wc * t - dw / nu * np.sin(nu * t) + ph
+            omega = wc - dw * np.cos(nu * t)
+            x[:, i], xd[:, i] = e * np.sin(theta), de * np.sin(theta) + e * omega * np.cos(theta)
+    elif kind == "3211":
+        # unit from the band centre, shortened if one staggered sequence would not fit the run
+        t0 = min(np.pi / math.sqrt(lo * hi), T / (7.5 + 0.5 * (n_modes - 1)))
+        width = t0 / 3.0
+        period = 8.0 * t0
+        # steps (time in units of T0, jump): 0 -> +1 -> -1 -> +1 -> -1 -> 0
+        pattern = [(0.0, 1.0), (3.0, -2.0), (5.0, 2.0), (6.0, -2.0), (7.0, 1.0)]
+        for i in range(n_modes):
+            # staggered by half a unit per mode, repeated with random signs (uncorrelated modes)
+            start = width + 0.5 * i * t0
+            while start + 7 * t0 + width / 2 <= t[-1]:
+                sign = rng.choice((-1.0, 1.0))
+                for at, jump in pattern:
+                    s, ds_ = _smooth_step(t - (start + at * t0), width)
+                    x[:, i] += sign * jump * s
+                    xd[:, i] += sign * jump * ds_
+                start += period
+    else:
+        raise ConfigError(f"excitation kind = {kind!r}: must be one of {list(EXCITATIONS)}")
+    peak = np.abs(x).max(axis=0)
+    if np.any(peak == 0):
+        raise ConfigError(f"excitation {kind!r}: run of {T:g} s too short for the band {omega_band!r}")
+    return x / peak, xd / peak
+
+
+# ---------------------------------------------------------------------------
+# Run records
+# ---------------------------------------------------------------------------
+
+
+def _run_id(config: dict) -> str:
+    return "syn-" + hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _config(kind, shell, model, *, mach, q_dyn, temperature, alpha_deg, tau, dt, n_steps, run_extra,
+            aero: SyntheticAero):
+    return {
+        "flight": {"mach": float(mach), "q_dyn": float(q_dyn), "temperature": float(temperature),
+                   "alpha_deg": float(alpha_deg), "beta_deg": 0.0},
+        "structure": {"tau": float(tau), "n_modes": int(model.n_modes), "source": "synthetic"},
+        "mesh": {"preset": "synthetic"},
+        "solver": {"kind": "synthetic", "model": "rom.synthetic.SyntheticAero",
+                   "lag_poles": aero.lag_poles.tolist(), "damping_gain": aero.damping_gain,
+                   "damping_loss": aero.damping_loss, "stiffness_gain": aero.stiffness_gain,
+                   "lag_gains": aero.lag_gains.tolist(), "quadratic_gain": aero.quadratic_gain},
+        "run": {"kind": kind, "dt": float(dt), "n_steps": int(n_steps), **run_extra},
+    }
+
+
+def _summary(shell, model, ref, wall_s, extra=None):
+    out = {"reference": ref, "mode_scale": mode_scale(model).tolist(),
+           "mode_frequencies_hz": model.frequencies_hz.tolist(), "mode_names": list(model.mode_names),
+           "wall_s": float(wall_s), "synthetic": True}
+    out.update(extra or {})
+    return out
+
+
+def forced_motion_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alpha_deg: float,
+                         temperature: float = 220.0, tau: float = 1.0, duration: float = 5.0,
+                         dt: float = 0.005, signal: str = "random", amplitude: float = 2e-3,
+                         band=(0.05, 8.0), seed: int = 0, noise: float = 0.0,
+                         n_modes: int | None = None) -> RunRecord:
+    """A forced-motion run of the synthetic system.
+
+    ``amplitude`` is the peak of ``eta = s q / L`` per mode (so the physical
+    motion is the same for every tau and dynamic pressure); ``band`` is the
+    excitation band in reduced frequency ``omega L / V``. ``noise`` adds white
+    noise of that fraction of each mode's GAF standard deviation (the CFD's
+    own unsteadiness), seeded.
+    """
+    shell = aero.shell
+    model = scale_thickness(shell.model, tau) if tau != 1.0 else shell.model
+    if n_modes is not None:
+        model = model.select(range(n_modes))
+    t0 = time.perf_counter()
+    ref = flight_reference(mach, q_dyn, temperature, length=shell.length, area=shell.ref_area)
+    V, L = ref["velocity"], shell.length
+    n_steps = int(round(duration / dt))
+    t = np.arange(n_steps + 1) * dt
+    x, xd = excitation(signal, t, model.n_modes, (band[0] * V / L, band[1] * V / L), seed=seed)
+    s = mode_scale(model)
+    q = x * (amplitude * L / s)
+    qdot = xd * (amplitude * L / s)
+    gaf = aero.gaf(t, q, qdot, model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=V)
+    if noise > 0:
+        rng = np.random.default_rng(seed + 7919)
+        gaf = gaf + noise * gaf.std(axis=0) * rng.standard_normal(gaf.shape)
+    extra = {"excitation": {"signal": signal, "amplitude_eta": amplitude, "band_reduced": list(band),
+                            "seed": seed, "noise": noise}}
+    cfg = _config("forced_motion", shell, model, mach=mach, q_dyn=q_dyn, temperature=temperature,
+                  alpha_deg=alpha_deg, tau=tau, dt=dt, n_steps=n_steps, run_extra=extra, aero=aero)
+    return RunRecord(run_id=_run_id(cfg), kind="forced_motion", config=cfg, mesh_hash="synthetic",
+                     code_version="synthetic", histories={"t": t, "q": q, "qdot": qdot, "gaf": gaf},
+                     summary=_summary(shell, model, ref, time.perf_counter() - t0))
+
+
+def free_response_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alpha_deg: float,
+                         temperature: float = 220.0, tau: float = 1.0, duration: float = 5.0,
+                         dt: float = 0.005, qdot0=None, scheme: str = "rk4", hold: str = "zero",
+                         n_modes: int | None = None, amplitude_limit: float = 0.05,
+                         **decay_kw) -> RunRecord:
+    """A free-response run of the synthetic system coupled with the modal equations.
+
+    The coupling loop is :func:`rom.coupled.simulate_coupled` (the same weak
+    scheme and integrator as the full solver and the ROM); delta and class per
+    mode come from ``fsi_core.analysis.decay_rate`` (``decay_kw`` passed on).
+    """
+    shell = aero.shell
+    model = scale_thickness(shell.model, tau) if tau != 1.0 else shell.model
+    if n_modes is not None:
+        model = model.select(range(n_modes))
+    t0 = time.perf_counter()
+    ref = flight_reference(mach, q_dyn, temperature, length=shell.length, area=shell.ref_area)
+    n_steps = int(round(duration / dt))
+    t = np.arange(n_steps + 1) * dt
+    qd0 = default_qdot0(model, shell.length) if qdot0 is None else np.broadcast_to(
+        np.asarray(qdot0, dtype=float), (model.n_modes,))
+    st = aero.stepper(model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=ref["velocity"], dt=dt)
+    # stop at |eta| = amplitude_limit (a physical displacement of that fraction of L): the
+    # analogue of the full solver's mesh inversion, ending a divergent run as a result
+    q_limit = amplitude_limit * shell.length / mode_scale(model)
+    res = simulate_coupled(st, model.stiffness[None], model.damping[None], t,
+                           q0=np.zeros((1, model.n_modes)), qdot0=qd0[None], scheme=scheme, hold=hold,
+                           mass=model.generalized_masses[None], q_limit=q_limit)
+    wall = time.perf_counter() - t0
+    n_ok = int(res.n_valid[0, 0])
+    dec = classify_histories(t, res.q[:, 0, 0], n_valid=[n_ok], tripped=res.tripped[0], **decay_kw)[0]
+    status = "completed" if res.status[0, 0] == "completed" else "mesh_inverted"
+    extra = {"delta": dec["delta"], "delta_stderr": dec["delta_stderr"], "class": dec["class"],
+             "window": dec["window"]}
+    run_extra = {"excitation": {"qdot0": qd0.tolist()}, "scheme": scheme, "hold": hold}
+    cfg = _config("free_response", shell, model, mach=mach, q_dyn=q_dyn, temperature=temperature,
+                  alpha_deg=alpha_deg, tau=tau, dt=dt, n_steps=n_steps, run_extra=run_extra, aero=aero)
+    hist = {"t": t[:n_ok], "q": res.q[:n_ok, 0, 0], "qdot": res.qdot[:n_ok, 0, 0],
+            "gaf": res.force[:n_ok, 0, 0]}
+    return RunRecord(run_id=_run_id(cfg), kind="free_response", config=cfg, mesh_hash="synthetic",
+                     code_version="synthetic", status=status,
+                     reason="" if status == "completed" else "synthetic: |eta| exceeded amplitude_limit (the analogue of a mesh inversion)",
+                     histories=hist, summary=_summary(shell, model, ref, wall, extra))
+
+
+def synthetic_records(aero: SyntheticAero, conditions, *, q_dyn=(800.0,), taus=(1.0,),
+                      signals=("random",), temperature: float = 220.0, duration: float = 5.0,
+                      dt: float = 0.005, free_response: bool = False, seed: int = 0, noise: float = 0.0,
+                      amplitude: float = 2e-3, band=(0.05, 8.0), n_modes: int | None = None) -> list[RunRecord]:
+    """Forced-motion (and optionally free-response) records over a grid.
+
+    One forced-motion run per (condition, q_dyn, tau, signal) with seeds that
+    differ between runs; with ``free_response`` also one free response per
+    (condition, q_dyn, tau).
+    """
+    recs = []
+    k = 0
+    for mach, alpha in conditions:
+        for q in q_dyn:
+            for tau in taus:
+                for sig in signals:
+                    recs.append(forced_motion_record(aero, mach=mach, q_dyn=q, alpha_deg=alpha,
+                                                     temperature=temperature, tau=tau, duration=duration,
+                                                     dt=dt, signal=sig, seed=seed + k, noise=noise,
+                                                     amplitude=amplitude, band=band, n_modes=n_modes))
+                    k += 1
+                if free_response:
+                    recs.append(free_response_record(aero, mach=mach, q_dyn=q, alpha_deg=alpha,
+                                                     temperature=temperature, tau=tau, duration=duration,
+                                                     dt=dt, n_modes=n_modes))
+    return recs

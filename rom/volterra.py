@@ -1,0 +1,505 @@
+r"""Volterra GAF model: first- and second-order kernels on a continuous-time basis.
+
+Model (per flight condition, reduced time :math:`s`, MIMO: every output sees every input)
+
+.. math::
+    C_i(s) = C_{0,i} + \sum_j \Big[ D_{ij}\,\eta_j + E_{ij}\,\eta'_j
+             + \sum_{k<n} c_{ijk}\, x_{jk}(s) \Big]
+             + \sum_{a \le b} N_{iab}\, z_a(s) z_b(s),
+
+* :math:`C_0` is the static (mean) part at :math:`\eta = 0`;
+* the first-order kernel of input ``j`` is
+  :math:`h_{1,ij}(\sigma) = D_{ij}\delta(\sigma) + E_{ij}\delta'(\sigma) + \sum_k c_{ijk} l_k(\sigma)`
+  with basis functions :math:`l_k` (Laguerre by default, :mod:`rom.basis`), whose
+  convolutions with :math:`\eta_j` are the filter states
+  :math:`x_{jk} = (l_k * \eta_j)(s)`: quasi-steady stiffness, damping and
+  aerodynamic lag, like a Roger / Karpel rational approximation but linear in
+  the parameters;
+* the second-order kernel is expanded on the tensor product of the
+  instantaneous term and the first ``n_basis2`` basis functions:
+  :math:`z = [\eta_j, x_{jk}]_{k < n_2}`, so
+  :math:`h_2(\sigma_1, \sigma_2) = \sum_{ab} N_{ab}\, g_a(\sigma_1) g_b(\sigma_2)`
+  with :math:`g \in \{\delta, l_0, \dots, l_{n_2-1}\}` (the cross terms between
+  modes are included). This keeps the quadratic parameter count at
+  :math:`p_2 (p_2+1)/2` per output, :math:`p_2 = m (1 + n_2)`.
+
+Identification is ridge regression on standardised features, with the penalty
+chosen per output by generalized cross-validation (Golub, Heath & Wahba 1979:
+:math:`GCV(\lambda) = N \|(I - H_\lambda) y\|^2 / (N - \mathrm{tr} H_\lambda)^2`,
+evaluated through one SVD of the design matrix), from all runs at a condition
+pooled (any dynamic pressure and thickness: :mod:`rom.scaling`). The basis
+pole, common to all conditions so that the kernels can be interpolated, is
+chosen from ``pole_grid`` by the summed normalised GCV score.
+
+Parametric use: the coefficients identified at the training conditions are
+interpolated over (Mach, alpha) with :mod:`rom.hull` (Delaunay-linear or RBF);
+because the model is linear in its coefficients this is the same as blending
+the neighbouring conditions' predictions.
+
+Uncertainty: ``n_bootstrap`` refits on resampled data. The resampling unit is
+the run where a condition has at least three runs, otherwise contiguous blocks
+of each run (``bootstrap_blocks`` per run; features are computed on whole runs
+first, so block edges do not cut the kernels' memory). Member 0 is the fit to
+all data (the point prediction); ``sigma`` is the standard deviation over the
+bootstrap members.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from fsi_core.config import ConfigError
+
+from .base import GAFModel, families
+from .basis import (basis_frequency_response, discretize_foh, kernel_bases, make_basis,
+                    steady_state_gain)
+from .hull import condition_interpolators, interpolation_weights
+from .kernels import filter_sequence
+from .scaling import AeroSequence, group_by_condition
+
+__all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv"]
+
+#: Default candidate basis poles (reduced frequency): the fairing's structural
+#: reduced frequencies omega L / V lie between about 0.3 and 8.
+DEFAULT_POLE_GRID = (0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
+#: Default relative ridge penalties: lambda = r N on unit-variance features.
+DEFAULT_RIDGE_GRID = tuple(np.logspace(-10, 1, 23))
+#: Candidate scales g of the second-order block (its penalty is lambda / g^2):
+#: the quadratic kernels are smaller and harder to pin down than the linear ones.
+QUADRATIC_PENALTY_SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
+
+
+def _standardise(X):
+    mu = X.mean(axis=0)
+    sd = X.std(axis=0)
+    sd = np.where(sd > 0, sd, 1.0)
+    return (X - mu) / sd, mu, sd
+
+
+def ridge_gcv(X, Y, rel_grid, *, n_first=None, block_scales=(1.0,)):
+    """Ridge regression of ``Y`` (N, m) on ``X`` (N, P), penalties per output chosen by GCV.
+
+    Features are standardised (the intercept is not penalised). The penalty is
+    ``lambda = r N`` for ``r`` in ``rel_grid`` on the first ``n_first`` columns
+    (the first-order kernel) and ``lambda / g^2`` on the rest (second-order
+    kernel) for ``g`` in ``block_scales``: both chosen per output by
+    generalized cross-validation (Golub, Heath & Wahba 1979),
+    ``GCV = N ||(I - H) y||^2 / (N - tr H)^2``, evaluated for every ``r`` at
+    once from one eigendecomposition of the Gram matrix per ``g``
+    (``X = U S V^T``: ``X^T X = V S^2 V^T``, ``U^T y = S^-1 V^T X^T y``).
+
+    Returns raw-unit coefficients (m, P), intercepts (m,), the chosen
+    ``(r, g)`` (m, 2) and the GCV score divided by the output variance (m,).
+    """
+    n, p = X.shape
+    n_first = p if n_first is None else int(n_first)
+    Xs, mu, sd = _standardise(X)
+    ym = Y.mean(axis=0)
+    Yc = Y - ym
+    G0 = Xs.T @ Xs
+    XtY0 = Xs.T @ Yc
+    yy = np.sum(Yc**2, axis=0)
+    rel = np.asarray(rel_grid, dtype=float)
+    lam = rel[:, None] * n                                       # (nl, 1)
+    best = None
+    for g in block_scales:
+        d = np.ones(p)
+        d[n_first:] = g
+        ev, V = np.linalg.eigh(G0 * d[:, None] * d[None, :])
+        S2 = np.clip(ev, 0.0, None)
+        keep = S2 > 1e-13 * max(S2.max(), 1e-300)
+        VtXty = V.T @ (XtY0 * d[:, None])                        # = S U^T y
+        Uty = np.where(keep[:, None], VtXty / np.sqrt(np.where(keep, S2, 1.0))[:, None], 0.0)
+        F = S2[None, :] / (S2[None, :] + lam)                    # (nl, p) shrinkage factors
+        proj = np.sum(Uty**2, axis=0)
+        # ||(I - H) y||^2 = ||y||^2 - ||U^T y||^2 + ||(1 - F) U^T y||^2
+        resid = yy[None, :] - proj[None, :] + np.einsum("lr,rm->lm", (1.0 - F) ** 2, Uty**2)
+        df = F.sum(axis=1)[:, None]
+        gcv = n * np.maximum(resid, 0.0) / np.maximum(n - df, 1e-12) ** 2   # (nl, m)
+        ib = np.argmin(gcv, axis=0)
+        score = gcv[ib, np.arange(Y.shape[1])]
+        if best is None:
+            best = [score, np.zeros(Y.shape[1]), np.zeros(Y.shape[1]), np.zeros((Y.shape[1], p))]
+        for j in range(Y.shape[1]):
+            if g == block_scales[0] or score[j] < best[0][j]:
+                w = np.where(keep, 1.0 / (S2 + lam[ib[j], 0]), 0.0)
+                best[0][j] = score[j]
+                best[1][j] = rel[ib[j]]
+                best[2][j] = g
+                best[3][j] = d * (V @ (w * VtXty[:, j]))
+    score, r_best, g_best, coef_s = best
+    coef = coef_s / sd[None, :]
+    intercept = ym - coef @ mu
+    var = np.where(yy > 0, yy / n, 1.0)
+    return coef, intercept, np.column_stack([r_best, g_best]), score / var
+
+
+def _ridge_fixed(X, Y, pen, n_first):
+    """Ridge with given ``(r, g)`` per output (rows of ``pen``), for bootstrap refits."""
+    n, p = X.shape
+    Xs, mu, sd = _standardise(X)
+    ym = Y.mean(axis=0)
+    G = Xs.T @ Xs
+    XtY = Xs.T @ (Y - ym)
+    coef = np.empty((Y.shape[1], p))
+    for j, (r, g) in enumerate(pen):
+        reg = np.full(p, r * n)
+        reg[n_first:] /= g**2
+        coef[j] = np.linalg.solve(G + np.diag(reg), XtY[:, j]) / sd
+    return coef, ym - coef @ mu
+
+
+@families.register("volterra")
+class VolterraGAF(GAFModel):
+    """Second-order Volterra model of the GAF coefficients (see the module docstring).
+
+    Parameters
+    ----------
+    n_basis : int
+        Basis functions per input for the first-order kernel (0: quasi-steady).
+    basis : str
+        Key of :data:`rom.basis.kernel_bases` ("laguerre" or "exponential").
+    pole : float or None
+        Basis time scale (reduced frequency); None selects it from ``pole_grid`` by GCV.
+    pole_grid : sequence of float or None
+        Candidates for ``pole`` (default :data:`DEFAULT_POLE_GRID`).
+    quadratic : bool
+        Include the second-order kernels.
+    n_basis2 : int
+        Basis functions (besides the instantaneous term) in the second-order kernel.
+    velocity : bool
+        Include the ``eta'`` (quasi-steady damping) term.
+    ridge_grid : sequence of float or None
+        Relative ridge penalties ``r`` (``lambda = r N`` on unit-variance features).
+    n_bootstrap : int
+        Bootstrap refits for the uncertainty estimate (0: none, sigma = 0).
+    bootstrap_blocks : int
+        Blocks per run when a condition has fewer than three runs.
+    interpolation : str
+        Key of :data:`rom.hull.condition_interpolators` ("linear", "rbf", "nearest").
+    random_state : int
+        Seed of the bootstrap.
+    extrapolation : str
+        "warn", "error" or "ignore" outside the training hull.
+    """
+
+    name = "volterra"
+    file_suffix = ".npz"
+    central = "first"
+
+    def __init__(self, n_basis=6, basis="laguerre", pole=None, pole_grid=None, quadratic=True,
+                 n_basis2=1, velocity=True, ridge_grid=None, n_bootstrap=0, bootstrap_blocks=4,
+                 interpolation="linear", random_state=0, extrapolation="warn"):
+        self.n_basis = n_basis
+        self.basis = basis
+        self.pole = pole
+        self.pole_grid = pole_grid
+        self.quadratic = quadratic
+        self.n_basis2 = n_basis2
+        self.velocity = velocity
+        self.ridge_grid = ridge_grid
+        self.n_bootstrap = n_bootstrap
+        self.bootstrap_blocks = bootstrap_blocks
+        self.interpolation = interpolation
+        self.random_state = random_state
+        self.extrapolation = extrapolation
+
+    # -- hyper-parameter validation ------------------------------------------------
+    def _validate_params(self):
+        cls = type(self).__name__
+
+        def bad(name, why):
+            raise ConfigError(f"{cls}.{name} = {getattr(self, name)!r}: {why}")
+
+        if not (isinstance(self.n_basis, (int, np.integer)) and self.n_basis >= 0):
+            bad("n_basis", "must be an integer >= 0")
+        if self.basis not in kernel_bases:
+            bad("basis", f"must be one of {kernel_bases.names()}")
+        if self.pole is not None and not (np.isfinite(self.pole) and self.pole > 0):
+            bad("pole", "must be None or finite and > 0")
+        grid = DEFAULT_POLE_GRID if self.pole_grid is None else tuple(self.pole_grid)
+        if not grid or not all(np.isfinite(g) and g > 0 for g in grid):
+            bad("pole_grid", "must be a non-empty sequence of positive numbers")
+        if not (isinstance(self.n_basis2, (int, np.integer)) and 0 <= self.n_basis2 <= self.n_basis):
+            bad("n_basis2", f"must be an integer in [0, n_basis = {self.n_basis}]")
+        rg = DEFAULT_RIDGE_GRID if self.ridge_grid is None else tuple(self.ridge_grid)
+        if not rg or not all(np.isfinite(r) and r >= 0 for r in rg):
+            bad("ridge_grid", "must be a non-empty sequence of numbers >= 0")
+        if not (isinstance(self.n_bootstrap, (int, np.integer)) and self.n_bootstrap >= 0):
+            bad("n_bootstrap", "must be an integer >= 0")
+        if self.n_bootstrap == 1:
+            bad("n_bootstrap", "must be 0 or >= 2 (a spread needs two members)")
+        if not (isinstance(self.bootstrap_blocks, (int, np.integer)) and self.bootstrap_blocks >= 2):
+            bad("bootstrap_blocks", "must be an integer >= 2")
+        if self.interpolation not in condition_interpolators:
+            bad("interpolation", f"must be one of {condition_interpolators.names()}")
+        return grid, rg
+
+    # -- features -------------------------------------------------------------------
+    def _n_linear(self, m: int) -> int:
+        return m * (1 + int(bool(self.velocity)) + self.n_basis)
+
+    def _n_features(self, m: int) -> int:
+        p2 = m * (1 + self.n_basis2)
+        return self._n_linear(m) + (p2 * (p2 + 1) // 2 if self.quadratic else 0)
+
+    def feature_names(self) -> list[str]:
+        """Names of the regression features, in coefficient order."""
+        m, n, n2 = self.n_modes_, self.n_basis, self.n_basis2
+        names = [f"eta[{j}]" for j in range(m)]
+        if self.velocity:
+            names += [f"eta'[{j}]" for j in range(m)]
+        names += [f"x[{j},{k}]" for j in range(m) for k in range(n)]
+        if self.quadratic:
+            z = [f"eta[{j}]" for j in range(m)] + [f"x[{j},{k}]" for j in range(m) for k in range(n2)]
+            iu = np.triu_indices(len(z))
+            names += [f"{z[a]}*{z[b]}" for a, b in zip(*iu)]
+        return names
+
+    def _features(self, eta, etad, x):
+        """Features (..., P) from eta, eta' (..., m) and filter states (..., m, n)."""
+        parts = [eta]
+        if self.velocity:
+            parts.append(etad)
+        lead = eta.shape[:-1]
+        m = eta.shape[-1]
+        if self.n_basis:
+            parts.append(x.reshape(lead + (m * self.n_basis,)))
+        if self.quadratic:
+            z = [eta]
+            if self.n_basis2:
+                z.append(x[..., : self.n_basis2].reshape(lead + (m * self.n_basis2,)))
+            z = np.concatenate(z, axis=-1)
+            a, b = np.triu_indices(z.shape[-1])
+            parts.append(z[..., a] * z[..., b])
+        return np.concatenate(parts, axis=-1)
+
+    def _seq_states(self, sq: AeroSequence, A, B):
+        n = A.shape[0]
+        out = np.zeros((sq.n_samples, sq.n_modes, n))
+        if n:
+            phi, g0, g1 = discretize_foh(A, B, sq.ds)
+            x0 = np.outer(sq.eta[0], steady_state_gain(A, B))
+            filter_sequence(phi, g0, g1, np.ascontiguousarray(sq.eta), x0, out)
+        return out
+
+    def _seq_features(self, sq: AeroSequence, A, B):
+        return self._features(sq.eta, sq.eta_dot, self._seq_states(sq, A, B))
+
+    # -- identification -----------------------------------------------------------------
+    def _fit(self, seqs):
+        # small dense problems: BLAS threads only add overhead (and contention on shared cores)
+        with threadpool_limits(limits=1, user_api="blas"):
+            self._fit_single_thread(seqs)
+
+    def _fit_single_thread(self, seqs):
+        grid, rgrid = self._validate_params()
+        conds, groups = group_by_condition(seqs)
+        poles = [self.pole] if (self.pole is not None or self.n_basis == 0) else list(grid)
+        n_first = self._n_linear(self.n_modes_)
+        best = None
+        for pole in poles:
+            A, B = make_basis(self.basis, self.n_basis, pole if pole is not None else 1.0)
+            feats = [self._seq_features(sq, A, B) for sq in seqs]
+            fits, score = [], 0.0
+            for g in groups:
+                X = np.concatenate([feats[i] for i in g])
+                Y = np.concatenate([seqs[i].coeff for i in g])
+                fit = ridge_gcv(X, Y, rgrid, n_first=n_first,
+                                block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic else (1.0,))
+                fits.append(fit)
+                score += float(np.sum(fit[3])) * X.shape[0]
+            if best is None or score < best[0]:
+                best = (score, pole, feats, fits, (A, B))
+        score, pole, feats, fits, (A, B) = best
+        m, P = self.n_modes_, feats[0].shape[1]
+        K = 1 + self.n_bootstrap
+        coef = np.empty((K, len(groups), m, P))
+        icpt = np.empty((K, len(groups), m))
+        rel = np.empty((len(groups), m, 2))
+        for c, (g, fit) in enumerate(zip(groups, fits)):
+            coef[0, c], icpt[0, c], rel[c] = fit[0], fit[1], fit[2]
+        rng = np.random.default_rng(self.random_state)
+        for c, g in enumerate(groups):
+            X = np.concatenate([feats[i] for i in g])
+            Y = np.concatenate([seqs[i].coeff for i in g])
+            units = self._bootstrap_units([seqs[i].n_samples for i in g])
+            for b in range(1, K):
+                pick = rng.integers(0, len(units), size=len(units))
+                rows = np.concatenate([units[u] for u in pick])
+                coef[b, c], icpt[b, c] = _ridge_fixed(X[rows], Y[rows], rel[c], n_first)
+        self.pole_ = None if self.n_basis == 0 else float(pole)
+        self.coef_ = coef
+        self.intercept_ = icpt
+        self.ridge_penalty_ = rel
+        self.gcv_score_ = float(score / sum(sq.n_samples for sq in seqs))
+        self.n_features_ = P
+
+    def _bootstrap_units(self, lengths):
+        """Row-index units for resampling: whole runs (>= 3 runs) or contiguous blocks."""
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        if len(lengths) >= 3:
+            return [np.arange(s, s + n) for s, n in zip(starts, lengths)]
+        units = []
+        for s, n in zip(starts, lengths):
+            edges = np.linspace(0, n, self.bootstrap_blocks + 1).astype(int)
+            units += [np.arange(s + a, s + b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+        return units
+
+    # -- evaluation ----------------------------------------------------------------------
+    def _n_members(self) -> int:
+        return self.coef_.shape[0]
+
+    def _basis(self):
+        return make_basis(self.basis, self.n_basis, self.pole_ if self.pole_ is not None else 1.0)
+
+    def coefficients_at(self, mach, alpha_deg):
+        """Interpolated coefficients at B conditions: (K, B, m, P) and intercepts (K, B, m)."""
+        w = interpolation_weights(self.hull_, mach, alpha_deg, self.interpolation)  # (B, n_cond)
+        return (np.einsum("bc,kcmp->kbmp", w, self.coef_),
+                np.einsum("bc,kcm->kbm", w, self.intercept_))
+
+    def _predict(self, sq: AeroSequence) -> np.ndarray:
+        A, B = self._basis()
+        f = self._seq_features(sq, A, B)                       # (nt, P)
+        coef, icpt = self.coefficients_at(sq.mach, sq.alpha_deg)
+        return icpt[:, 0, None, :] + np.einsum("tp,kmp->ktm", f, coef[:, 0])
+
+    def predict_terms(self, X) -> dict:
+        """Central prediction split into ``static``, ``linear`` and ``quadratic`` parts (nt, m)."""
+        self.n_members_  # noqa: B018 - refuses an unfitted model
+        seqs, single = self._as_sequences(X)
+        A, B = self._basis()
+        m = self.n_modes_
+        n_lin = self._n_linear(m)
+        out = []
+        for sq in seqs:
+            self._check_conditions(sq.mach, sq.alpha_deg)
+            f = self._seq_features(sq, A, B)
+            coef, icpt = self.coefficients_at(sq.mach, sq.alpha_deg)
+            c = coef[0, 0]
+            out.append({"static": np.broadcast_to(icpt[0, 0], (sq.n_samples, m)).copy(),
+                        "linear": f[:, :n_lin] @ c[:, :n_lin].T,
+                        "quadratic": f[:, n_lin:] @ c[:, n_lin:].T})
+        return out[0] if single else out
+
+    def frequency_response(self, mach, alpha_deg, k, *, member: int = 0) -> np.ndarray:
+        """Linear part's transfer matrix ``H(ik) = dC/d(eta)`` at reduced frequencies ``k``.
+
+        ``H_ij(ik) = D_ij + ik E_ij + sum_k c_ijk L_k(ik)``: (nk, m, m) complex,
+        the Fourier transform of the first-order kernels (the classical GAF
+        matrix ``Q(ik)`` in these units).
+        """
+        self.n_members_  # noqa: B018
+        self._check_conditions(mach, alpha_deg)
+        coef, _ = self.coefficients_at(mach, alpha_deg)
+        c = coef[member, 0]
+        m, n = self.n_modes_, self.n_basis
+        k = np.atleast_1d(np.asarray(k, dtype=float))
+        D = c[:, :m]
+        off = m
+        E = np.zeros((m, m))
+        if self.velocity:
+            E = c[:, off:off + m]
+            off += m
+        H = D[None].astype(complex) + 1j * k[:, None, None] * E[None]
+        if n:
+            A, B = self._basis()
+            L = basis_frequency_response(A, B, k)               # (nk, n)
+            Cx = c[:, off:off + m * n].reshape(m, m, n)
+            H = H + np.einsum("ijn,kn->kij", Cx, L)
+        return H
+
+    def _stepper(self, mach, alpha_deg, ds):
+        return _VolterraStepper(self, mach, alpha_deg, ds)
+
+    # -- files ------------------------------------------------------------------------------
+    def _get_state(self):
+        meta = {"pole": self.pole_, "gcv_score": self.gcv_score_, "n_features": self.n_features_}
+        return meta, {"coef": self.coef_, "intercept": self.intercept_,
+                      "ridge_penalty": self.ridge_penalty_}
+
+    def _set_state(self, meta, arrays):
+        self._validate_params()
+        self.pole_ = None if meta["pole"] is None else float(meta["pole"])
+        self.gcv_score_ = float(meta["gcv_score"])
+        self.n_features_ = int(meta["n_features"])
+        self.coef_ = arrays["coef"]
+        self.intercept_ = arrays["intercept"]
+        self.ridge_penalty_ = arrays["ridge_penalty"]
+        want = (self.conditions_.shape[0], self.n_modes_, self._n_features(self.n_modes_))
+        if self.coef_.ndim != 4 or self.coef_.shape[1:] != want:
+            raise ConfigError(f"Volterra ROM file: coef has shape {self.coef_.shape}, expected (K,) + {want}")
+
+
+class _VolterraStepper:
+    """Batched step-by-step Volterra evaluation (rows = members x conditions)."""
+
+    def __init__(self, model: VolterraGAF, mach, alpha_deg, ds):
+        self.model = model
+        self.coef, self.icpt = model.coefficients_at(mach, alpha_deg)   # (K,B,m,P), (K,B,m)
+        self.n_members = self.coef.shape[0]
+        A, B = model._basis()
+        n = A.shape[0]
+        nb = mach.shape[0]
+        self.phi = np.zeros((nb, n, n))
+        self.g0 = np.zeros((nb, n))
+        self.g1 = np.zeros((nb, n))
+        if n:
+            uniq, inv = np.unique(ds, return_inverse=True)
+            for u_i, h in enumerate(uniq):
+                p, a, b = discretize_foh(A, B, float(h))
+                sel = inv == u_i
+                self.phi[sel], self.g0[sel], self.g1[sel] = p, a, b
+        self.gain = steady_state_gain(A, B)
+        self.x = None
+        self.eta_prev = None
+
+    def _output(self, eta, etad):
+        f = self.model._features(eta, etad, self.x)               # (K, B, P)
+        return self.icpt + np.einsum("kbmp,kbp->kbm", self.coef, f)
+
+    def start(self, eta, etad):
+        eta = np.asarray(eta, dtype=float)
+        self.x = eta[..., None] * self.gain                       # at rest at eta0
+        self.eta_prev = eta.copy()
+        return self._output(eta, np.asarray(etad, dtype=float))
+
+    def step(self, eta, etad):
+        eta = np.asarray(eta, dtype=float)
+        if self.phi.shape[1]:
+            # x_n = Phi x_{n-1} + g0 eta_{n-1} + g1 eta_n (exact first-order hold)
+            self.x = (np.einsum("bij,kbmj->kbmi", self.phi, self.x)
+                      + self.g0[None, :, None, :] * self.eta_prev[..., None]
+                      + self.g1[None, :, None, :] * eta[..., None])
+        self.eta_prev = eta.copy()
+        return self._output(eta, np.asarray(etad, dtype=float))
+
+
+@families.register("quasi_steady")
+class QuasiSteadyGAF(VolterraGAF):
+    """Quasi-steady baseline ``C = C_0 + D eta + E eta'`` fitted by least squares.
+
+    The trivial model the Volterra and neural families must beat (issue 7's
+    CI check): no memory and no quadratic terms; the same ridge/GCV fit (which
+    picks a negligible penalty on well-posed data), interpolation and trust
+    region as :class:`VolterraGAF`.
+    """
+
+    name = "quasi_steady"
+    n_basis = 0
+    basis = "laguerre"
+    pole = None
+    pole_grid = None
+    quadratic = False
+    n_basis2 = 0
+    velocity = True
+    n_bootstrap = 0
+    bootstrap_blocks = 4
+    random_state = 0
+
+    def __init__(self, ridge_grid=None, interpolation="linear", extrapolation="warn"):
+        self.ridge_grid = ridge_grid
+        self.interpolation = interpolation
+        self.extrapolation = extrapolation

@@ -333,6 +333,7 @@ class FlowSolver:
         if not converged:
             norm = self._inner_residual(None)  # loads consistent with the final state
             self._check(self.rstar, norm, -1, self._payload_current)
+        self._outputs_due(final=True)
         wall = _time.perf_counter() - t0
         log.info("steady: %d iterations, residual drop %.2f orders, %.1f s", self.iteration, drop, wall)
         return SteadyResult(converged, self.iteration, drop, wall, res_list)
@@ -432,6 +433,7 @@ class FlowSolver:
         self.history["time"].append(self.time)
         self.history["inner_iterations"].append(k)
         self.history["inner_drop"].append(drop)
+        self._outputs_due()
         if not converged:
             log.debug("step %d: inner residual dropped %.2f orders in %d iterations (target %.1f)",
                       self.step_count, drop, k, ts.inner_orders)
@@ -483,6 +485,7 @@ class FlowSolver:
         self.history["time"].append(self.time)
         self.history["inner_iterations"].append(3)
         self.history["inner_drop"].append(0.0)
+        self._outputs_due()
         return StepResult(self.step_count, self.time, 3, 0.0, True, wall)
 
     def advance_to(self, t_end: float, *, show_progress: bool | None = None) -> list[StepResult]:
@@ -582,6 +585,26 @@ class FlowSolver:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.to_meshio().write(path)
         return path
+
+    def snapshot_writer(self):
+        """The :class:`~fsi_core.cfd.outputs.SnapshotWriter` of ``output.directory`` (lazy)."""
+        if getattr(self, "_snapshots", None) is None:
+            from .outputs import SnapshotWriter
+            if self.settings.output.directory is None:
+                raise ConfigError("OutputSettings.directory = None: set it to write snapshots")
+            self._snapshots = SnapshotWriter(self.settings.output.directory)
+        return self._snapshots
+
+    def _outputs_due(self, final: bool = False) -> None:
+        """Snapshots / checkpoints every ``vtk_every`` / ``checkpoint_every`` steps (0: never)."""
+        out = self.settings.output
+        if out.directory is None:
+            return
+        n = self.iteration if final else self.step_count
+        if out.vtk_every and (final or n % out.vtk_every == 0):
+            self.snapshot_writer().write(self)
+        if out.checkpoint_every and (final or n % out.checkpoint_every == 0):
+            self.save_checkpoint(Path(out.directory) / f"checkpoint_{self.step_count:06d}.npz")
 
     def memory_bytes(self) -> dict:
         """Bytes held by the solver, its discretisation and the mesh arrays."""

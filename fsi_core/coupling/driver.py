@@ -28,14 +28,19 @@ Per step and mode the driver books
   (qf_{n+1} - qf_n)``: the fluid sees its wall move linearly from ``qf_n`` to
   ``qf_{n+1}`` over the step (``qf`` the position of the mesh), with its
   forces at both ends, the trapezoidal rule of its own time integration;
+* the work of the force the structure was given, ``W_in = (f0 + f1) / 2 .
+  (q_{n+1} - q_n)`` (same trapezoidal rule, structure side);
 * the energy the structure received, ``W_s = Delta E + D`` with
   ``E = mu (qdot^2 + omega^2 q^2) / 2`` and the damper dissipation
   ``D = h mu c (qdot_n^2 + qdot_{n+1}^2) / 2``.
 
-``W_s - W_f`` is the energy the coupling scheme creates at the interface: of
+``W_in - W_f`` is the energy the coupling scheme creates at the interface: of
 first order in ``h`` for the zero-order hold (``-(F_{n+1} - F_n) Delta q / 2``
 per step), of second order with a predictor, zero to the sub-iteration
-tolerance in the strong mode.
+tolerance in the strong mode. ``W_s - W_in`` is the structural integrator's
+own quadrature error (``O(h^2)`` overall even for the exact integrator, which
+integrates ``f q'`` exactly rather than by the trapezoidal rule), so
+``W_s - W_f`` is the total energy error of the coupled discretisation.
 
 Ends of a run
 -------------
@@ -128,6 +133,7 @@ class CouplingDriver:
         self.loads = None
         self.hist = History()
         self.work_fluid = np.zeros(m)
+        self.work_input = np.zeros(m)
         self.work_structure = np.zeros(m)
         self.f_scale = 0.0
         self.n_unconverged = 0
@@ -146,7 +152,8 @@ class CouplingDriver:
                "monitor_displacement": self.fluid.monitor(self.q),
                "q_fluid": self.q_fluid.copy(),
                "energy_structure": self.energy(self.q, self.qdot),
-               "work_fluid": self.work_fluid.copy(), "work_structure": self.work_structure.copy()}
+               "work_fluid": self.work_fluid.copy(), "work_input": self.work_input.copy(),
+               "work_structure": self.work_structure.copy()}
         for k in ("inner_iterations", "inner_drop", "subiterations", "coupling_residual"):
             row[k] = float(info.get(k, 0.0))
         for k in COST_KEYS:
@@ -165,11 +172,12 @@ class CouplingDriver:
         if not np.isfinite(amp) or amp > self.max_displacement:
             raise AmplitudeLimitReached(step, amp, self.max_displacement, q)
 
-    def _accept(self, q1, v1, qf1, loads1, info, *, structure: bool = True) -> None:
+    def _accept(self, q1, v1, qf1, loads1, info, *, f1=None, structure: bool = True) -> None:
         F0, F1 = self.loads.gaf, loads1.gaf
         # work of the fluid on the interface motion (trapezoid, linear motion over the step)
         self.work_fluid += 0.5 * (F0 + F1) * (qf1 - self.q_fluid)
         if structure:
+            self.work_input += 0.5 * (F0 + f1) * (q1 - self.q)
             dE = self.energy(q1, v1) - self.energy(self.q, self.qdot)
             diss = 0.5 * self.dt * self.mu * self.c * (self.qdot ** 2 + v1 ** 2)
             self.work_structure += dE + diss
@@ -199,6 +207,7 @@ class CouplingDriver:
         self.hist.push(self.t, self.q, self.qdot, self.loads.gaf)
         self.rec = {}
         self.work_fluid[:] = 0.0
+        self.work_input[:] = 0.0
         self.work_structure[:] = 0.0
         self.released = True
         self._record({"interpolation": self.loads.wall_s})
@@ -234,7 +243,7 @@ class CouplingDriver:
             loads1 = self.fluid.loads()
             q1, v1 = self._timed_integrate(loads1.gaf, info)
             self._check_amplitude(q1, step)
-            self._accept(q1, v1, qp, loads1, info)
+            self._accept(q1, v1, qp, loads1, info, f1=loads1.gaf)
             return info
         t0 = time.perf_counter()
         x = self.predictor.force(t_next, self.hist)
@@ -244,7 +253,7 @@ class CouplingDriver:
             self._check_amplitude(q1, step)
             self._merge(info, self.fluid.advance(self.dt, q1))
             loads1 = self.fluid.loads()
-            self._accept(q1, v1, q1, loads1, info)
+            self._accept(q1, v1, q1, loads1, info, f1=x)
             return info
         # strong: fixed point of the end-of-step force
         t0 = time.perf_counter()
@@ -284,7 +293,7 @@ class CouplingDriver:
             log.warning(msg)
         # the loads were booked per sub-iteration above; _accept adds only the last again
         info["interpolation"] -= loads1.wall_s
-        self._accept(q1, v1, q1, loads1, info)
+        self._accept(q1, v1, q1, loads1, info, f1=x)
         return info
 
     def step_prescribed(self, q1, qdot1) -> dict:
@@ -315,7 +324,7 @@ class CouplingDriver:
         d = {"n": np.array(self.n), "t": np.array(self.t), "q": self.q, "qdot": self.qdot,
              "q_fluid": self.q_fluid, "gaf": self.loads.gaf, "force": self.loads.force,
              "moment": self.loads.moment, "work_fluid": self.work_fluid,
-             "work_structure": self.work_structure, "f_scale": np.array(self.f_scale),
+             "work_input": self.work_input, "work_structure": self.work_structure, "f_scale": np.array(self.f_scale),
              "n_unconverged": np.array(self.n_unconverged)}
         for k, v in self.hist.state_dict().items():
             d[f"hist_{k}"] = v
@@ -334,6 +343,7 @@ class CouplingDriver:
         self.loads = Loads(np.array(d["gaf"]), np.array(d["force"]), np.array(d["moment"]))
         self.work_fluid = np.array(d["work_fluid"], dtype=float)
         self.work_structure = np.array(d["work_structure"], dtype=float)
+        self.work_input = np.array(d["work_input"], dtype=float)
         self.f_scale = float(d["f_scale"])
         self.n_unconverged = int(d["n_unconverged"])
         self.hist = History()

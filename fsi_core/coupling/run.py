@@ -482,11 +482,16 @@ class CoupledSimulation:
                     freqs.append(float("nan"))
             out["frequency_hz"] = freqs
         # energy balance of the coupling scheme
-        wf, ws = h["work_fluid"][-1], h["work_structure"][-1]
-        out["energy"] = {"work_fluid": wf.tolist(), "work_structure": ws.tolist(),
-                         "interface_error": (ws - wf).tolist(),
-                         "relative_interface_error": float(np.abs(ws - wf).sum()
-                                                           / max(np.abs(wf).sum(), 1e-300))}
+        wf, wi, ws = h["work_fluid"][-1], h["work_input"][-1], h["work_structure"][-1]
+        den = max(float(np.abs(wf).sum()), 1e-300)
+        out["energy"] = {"work_fluid": wf.tolist(), "work_input": wi.tolist(),
+                         "work_structure": ws.tolist(), "interface_error": (wi - wf).tolist(),
+                         "total_error": (ws - wf).tolist(),
+                         "relative_interface_error": float(np.abs(wi - wf).sum()) / den,
+                         "relative_total_error": float(np.abs(ws - wf).sum()) / den,
+                         "note": "interface_error = work the structure was given minus work of the "
+                                 "fluid (created by the coupling scheme); total_error adds the "
+                                 "structural integrator's quadrature error"}
         out["cost"] = self.cost_summary(h)
         out["coupling"] = {"scheme": cfg.coupling.scheme, "predictor": cfg.coupling.predictor,
                            "integrator": cfg.coupling.integrator,

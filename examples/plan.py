@@ -33,8 +33,16 @@ import sys
 import time
 from pathlib import Path
 
-from planner import (CostWeights, DescentConfig, DragModel, PlannerConfig, RecoveryPlanner, comparison_markdown,
-                     comparison_table, write_report)
+from planner import (
+    CostWeights,
+    DescentConfig,
+    DragModel,
+    PlannerConfig,
+    RecoveryPlanner,
+    comparison_markdown,
+    comparison_table,
+    write_report,
+)
 from planner.atmosphere import StandardAtmosphere1976
 from planner.descent import InitialState, Vehicle
 
@@ -44,19 +52,26 @@ log = logging.getLogger("plan")
 # Settings a user edits (or override them with --config case.toml)
 # --------------------------------------------------------------------------------------------
 DESCENT = DescentConfig(
-    vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=400.0, natural_alpha_deg=90.0),   # see planner.descent
+    vehicle=Vehicle(
+        mass_kg=500.0, shell_mass_kg=400.0, natural_alpha_deg=90.0
+    ),  # see planner.descent
     initial=InitialState(altitude_m=110e3, speed_m_s=2000.0, flight_path_angle_deg=20.0),
 )
 PLANNER = PlannerConfig(
-    mach_edges=(0.85, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2),      # the paper's band, 7 segments
-    angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0),                  # the paper's angles of attack
-    taus=(1.0, 1.2, 1.5, 1.8),                                 # the paper's thickness factors
+    mach_edges=(0.85, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2),  # the paper's band, 7 segments
+    angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0),  # the paper's angles of attack
+    taus=(1.0, 1.2, 1.5, 1.8),  # the paper's thickness factors
     max_angle_change_deg=50.0,
-    margin=0.01, k_sigma=2.0,                                   # delta + 2 sigma <= -0.01 per cycle
-    weights=CostWeights(added_mass_per_kg=1.0, attitude_change_per_deg=0.2,
-                        attitude_hold_per_deg_s=0.005, chute_load_per_pa=0.05),
+    margin=0.01,
+    k_sigma=2.0,  # delta + 2 sigma <= -0.01 per cycle
+    weights=CostWeights(
+        added_mass_per_kg=1.0,
+        attitude_change_per_deg=0.2,
+        attitude_hold_per_deg_s=0.005,
+        chute_load_per_pa=0.05,
+    ),
 )
-METHOD = "combined"     # the plan to report: "combined", "thicken", "attitude", "chute" or "none"
+METHOD = "combined"  # the plan to report: "combined", "thicken", "attitude", "chute" or "none"
 
 
 def load_predictor(rom_paths, modal_path, atmosphere):
@@ -64,8 +79,11 @@ def load_predictor(rom_paths, modal_path, atmosphere):
     try:
         import rom
         from fsi_core.structure.modal import ModalModel
-    except ImportError as exc:   # pragma: no cover - depends on the installation
-        sys.exit(f"cannot import the ROM layer ({exc}); train and save a ROM first (examples/train_rom.py)")
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        sys.exit(
+            f"cannot import the ROM layer ({exc}); train and save a ROM first "
+            "(examples/train_rom.py)"
+        )
     for p in rom_paths:
         if not Path(p).exists():
             sys.exit(f"ROM file {p!r} does not exist (train and save one first)")
@@ -74,14 +92,16 @@ def load_predictor(rom_paths, modal_path, atmosphere):
     roms = [rom.load_model(p) for p in rom_paths]
     modal = ModalModel.load(modal_path)
     sigma = "both" if len(roms) > 1 else "ensemble"
-    return rom.ROMStabilityPredictor(roms, modal, temperature=atmosphere.temperature_from_mach_q, sigma=sigma)
+    return rom.ROMStabilityPredictor(
+        roms, modal, temperature=atmosphere.temperature_from_mach_q, sigma=sigma
+    )
 
 
 def load_drag(dataset_path):
     """Cd(alpha, Mach) from the dataset's completed runs."""
     try:
         import data
-    except ImportError as exc:   # pragma: no cover
+    except ImportError as exc:  # pragma: no cover
         sys.exit(f"cannot import the data layer ({exc})")
     if not Path(dataset_path).exists():
         sys.exit(f"dataset {dataset_path!r} does not exist")
@@ -90,15 +110,24 @@ def load_drag(dataset_path):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rom", action="append", required=True, help="saved ROM file (repeat for several families)")
-    ap.add_argument("--modal", required=True, help="modal model file of the fairing (ModalModel.save)")
-    ap.add_argument("--dataset", required=True, help="dataset folder (data.Dataset) with drag coefficients")
+    ap.add_argument(
+        "--rom", action="append", required=True, help="saved ROM file (repeat for several families)"
+    )
+    ap.add_argument(
+        "--modal", required=True, help="modal model file of the fairing (ModalModel.save)"
+    )
+    ap.add_argument(
+        "--dataset", required=True, help="dataset folder (data.Dataset) with drag coefficients"
+    )
     ap.add_argument("--config", help="TOML file with [descent] and/or [planner] tables")
     ap.add_argument("--method", default=METHOD, help="which plan to report (default: %(default)s)")
     ap.add_argument("--out", default="plan_report", help="report folder")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
 
     descent, planner_cfg = DESCENT, PLANNER
     if args.config:
@@ -131,14 +160,26 @@ def main(argv=None) -> int:
     print(chosen.message)
 
     t0 = time.perf_counter()
-    folder = write_report(args.out, chosen, predictor=predictor, comparison=results, stage_seconds=stages,
-                          k_sigma=planner_cfg.k_sigma, margin=planner_cfg.margin,
-                          critical_band=planner_cfg.critical_band, modes=planner_cfg.modes)
+    folder = write_report(
+        args.out,
+        chosen,
+        predictor=predictor,
+        comparison=results,
+        stage_seconds=stages,
+        k_sigma=planner_cfg.k_sigma,
+        margin=planner_cfg.margin,
+        critical_band=planner_cfg.critical_band,
+        modes=planner_cfg.modes,
+    )
     stages["report"] = time.perf_counter() - t0
     summary = json.loads((folder / "summary.json").read_text())
     summary["stage_seconds"] = stages
     (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"report: {folder}/report.md  (stages: " + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items()) + ")")
+    print(
+        f"report: {folder}/report.md  (stages: "
+        + ", ".join(f"{k} {v:.1f} s" for k, v in stages.items())
+        + ")"
+    )
     return 0 if chosen.feasible else 2
 
 

@@ -1,4 +1,5 @@
-"""Plan, re-verify the plan with the full FSI solver, refit the ROM on failures, re-plan (closed loop).
+"""Plan, re-verify the plan with the full FSI solver, refit the ROM on failures, re-plan (closed
+loop).
 
 Run (after ``examples/plan.py`` works)::
 
@@ -28,7 +29,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from plan import DESCENT, PLANNER, load_drag  # noqa: E402  (the planning settings of examples/plan.py)
+# the planning settings of examples/plan.py
+from plan import DESCENT, PLANNER, load_drag  # noqa: E402
 
 from planner import RecoveryPlanner, closed_loop, sweep_run_conditions, write_report  # noqa: E402
 from planner.atmosphere import StandardAtmosphere1976  # noqa: E402
@@ -39,18 +41,32 @@ log = logging.getLogger("verify_plan")
 # per segment). Keys follow the run-record layout (interfaces.md): mesh, solver, run, structure.
 BASE_CONFIG = {
     "mesh": {"preset": "coarse"},
-    "run": {"kind": "free_response", "dt": 0.005, "n_steps": 1000},   # 5 s, as in the paper
+    "run": {"kind": "free_response", "dt": 0.005, "n_steps": 1000},  # 5 s, as in the paper
     "structure": {"n_modes": 4},
 }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--rom", action="append", required=True, help="saved ROM file (repeat for several families)")
-    ap.add_argument("--modal", required=True, help="modal model file of the fairing (ModalModel.save)")
-    ap.add_argument("--dataset", required=True, help="training dataset (drag coefficients and ROM training runs)")
-    ap.add_argument("--verify-dataset", default="runs/verification", help="where the verification runs go")
-    ap.add_argument("--runner", required=True, help="full-solver runner: registry name or package.module:function")
+    ap.add_argument(
+        "--rom", action="append", required=True, help="saved ROM file (repeat for several families)"
+    )
+    ap.add_argument(
+        "--modal", required=True, help="modal model file of the fairing (ModalModel.save)"
+    )
+    ap.add_argument(
+        "--dataset",
+        required=True,
+        help="training dataset (drag coefficients and ROM training runs)",
+    )
+    ap.add_argument(
+        "--verify-dataset", default="runs/verification", help="where the verification runs go"
+    )
+    ap.add_argument(
+        "--runner",
+        required=True,
+        help="full-solver runner: registry name or package.module:function",
+    )
     ap.add_argument("--backend", default="local", help="local | serial | dask")
     ap.add_argument("--n-workers", type=int, default=None)
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
@@ -59,12 +75,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="verified_report")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+
+    from sklearn.base import clone
 
     import data
     import rom
-    from sklearn.base import clone
-
     from fsi_core.structure.modal import ModalModel
 
     atmosphere = StandardAtmosphere1976()
@@ -73,7 +92,9 @@ def main(argv=None) -> int:
     sigma = "both" if len(roms) > 1 else "ensemble"
 
     def make_predictor(models):
-        return rom.ROMStabilityPredictor(models, modal, temperature=atmosphere.temperature_from_mach_q, sigma=sigma)
+        return rom.ROMStabilityPredictor(
+            models, modal, temperature=atmosphere.temperature_from_mach_q, sigma=sigma
+        )
 
     predictor = make_predictor(roms)
     planner = RecoveryPlanner(predictor, load_drag(args.dataset), DESCENT, PLANNER)
@@ -83,8 +104,13 @@ def main(argv=None) -> int:
         backend_options["n_workers"] = args.n_workers
     if args.scheduler:
         backend_options["scheduler"] = args.scheduler
-    run_conditions = sweep_run_conditions(args.verify_dataset, BASE_CONFIG, runner=args.runner,
-                                          backend=args.backend, **backend_options)
+    run_conditions = sweep_run_conditions(
+        args.verify_dataset,
+        BASE_CONFIG,
+        runner=args.runner,
+        backend=args.backend,
+        **backend_options,
+    )
     train = data.Dataset(args.dataset)
     verify_ds = data.Dataset.create(args.verify_dataset)
 
@@ -96,16 +122,34 @@ def main(argv=None) -> int:
         return make_predictor(models)
 
     t0 = time.perf_counter()
-    out = closed_loop(planner, run_conditions, refit, method=args.method, max_rounds=args.max_rounds,
-                      progress=lambda r, text: print(text, flush=True))
+    out = closed_loop(
+        planner,
+        run_conditions,
+        refit,
+        method=args.method,
+        max_rounds=args.max_rounds,
+        progress=lambda r, text: print(text, flush=True),
+    )
     wall = time.perf_counter() - t0
     stages = dict(out.stage_seconds, total=wall)
-    folder = write_report(args.out, out.final, predictor=planner.predictor, verification=out.verification,
-                          stage_seconds=stages, closed_loop=out, k_sigma=PLANNER.k_sigma, margin=PLANNER.margin,
-                          critical_band=PLANNER.critical_band, modes=PLANNER.modes,
-                          title="Fairing recovery plan, re-verified with the full solver")
-    print(f"{'VERIFIED' if out.verified else 'NOT verified'} ({out.stop_reason}) after {out.n_rounds} round(s); "
-          f"report: {folder}/report.md")
+    folder = write_report(
+        args.out,
+        out.final,
+        predictor=planner.predictor,
+        verification=out.verification,
+        stage_seconds=stages,
+        closed_loop=out,
+        k_sigma=PLANNER.k_sigma,
+        margin=PLANNER.margin,
+        critical_band=PLANNER.critical_band,
+        modes=PLANNER.modes,
+        title="Fairing recovery plan, re-verified with the full solver",
+    )
+    print(
+        f"{'VERIFIED' if out.verified else 'NOT verified'} ({out.stop_reason}) after "
+        f"{out.n_rounds} round(s); "
+        f"report: {folder}/report.md"
+    )
     return 0 if out.verified else 2
 
 

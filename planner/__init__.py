@@ -2,8 +2,8 @@
 
 Layout
 ------
-:mod:`planner.atmosphere`  U.S. Standard Atmosphere 1976, -5 km .. 1000 km (``ambiance`` below 81 km)
-:mod:`planner.descent`     point-mass descent of the half-shell, drag model from the dataset's ``cd``
+:mod:`planner.atmosphere`  U.S. Standard Atmosphere 1976, -5 .. 1000 km (``ambiance`` < 81 km)
+:mod:`planner.descent`     point-mass descent of the half-shell, drag from the dataset's ``cd``
 :mod:`planner.milp`        the plan as a mixed-integer linear program (cvxpy, HiGHS), diagnosis
 :mod:`planner.recovery`    plan -> trajectory -> plan iteration, the paper's methods, Table 4
 :mod:`planner.verify`      full-solver re-verification and the closed ROM-refit loop
@@ -25,17 +25,41 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "us1976": "atmosphere", "StandardAtmosphere1976": "atmosphere", "ConstantAtmosphere": "atmosphere",
-    "AtmosphereState": "atmosphere", "atmospheres": "atmosphere",
-    "Vehicle": "descent", "InitialState": "descent", "DescentConfig": "descent", "DragModel": "descent",
-    "AttitudeSchedule": "descent", "Trajectory": "descent", "SegmentConditions": "descent", "fly": "descent",
-    "PlanMILP": "milp", "MILPData": "milp", "Diagnosis": "milp", "diagnose_infeasible": "milp",
-    "CostWeights": "recovery", "PlannerConfig": "recovery", "RecoveryPlanner": "recovery", "Plan": "recovery",
-    "PlanResult": "recovery", "METHODS": "recovery", "comparison_table": "recovery",
-    "comparison_markdown": "recovery", "CachedPredictor": "recovery",
-    "verify_plan": "verify", "closed_loop": "verify", "plan_conditions": "verify",
-    "sweep_run_conditions": "verify", "Verification": "verify", "ClosedLoopResult": "verify",
-    "write_report": "report", "danger_map": "report", "summary_dict": "report",
+    "us1976": "atmosphere",
+    "StandardAtmosphere1976": "atmosphere",
+    "ConstantAtmosphere": "atmosphere",
+    "AtmosphereState": "atmosphere",
+    "atmospheres": "atmosphere",
+    "Vehicle": "descent",
+    "InitialState": "descent",
+    "DescentConfig": "descent",
+    "DragModel": "descent",
+    "AttitudeSchedule": "descent",
+    "Trajectory": "descent",
+    "SegmentConditions": "descent",
+    "fly": "descent",
+    "PlanMILP": "milp",
+    "MILPData": "milp",
+    "Diagnosis": "milp",
+    "diagnose_infeasible": "milp",
+    "CostWeights": "recovery",
+    "PlannerConfig": "recovery",
+    "RecoveryPlanner": "recovery",
+    "Plan": "recovery",
+    "PlanResult": "recovery",
+    "METHODS": "recovery",
+    "comparison_table": "recovery",
+    "comparison_markdown": "recovery",
+    "CachedPredictor": "recovery",
+    "verify_plan": "verify",
+    "closed_loop": "verify",
+    "plan_conditions": "verify",
+    "sweep_run_conditions": "verify",
+    "Verification": "verify",
+    "ClosedLoopResult": "verify",
+    "write_report": "report",
+    "danger_map": "report",
+    "summary_dict": "report",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -84,7 +84,7 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-DEFAULT_REFERENCE_AREA = math.pi * 1.5 ** 2   # m^2, base circle of the 3 m fairing (Sect. 3.1)
+DEFAULT_REFERENCE_AREA = math.pi * 1.5**2  # m^2, base circle of the 3 m fairing (Sect. 3.1)
 
 
 def _positive_or_none(v):
@@ -121,14 +121,17 @@ class Vehicle(Config):
 
     def check(self):
         if self.shell_mass_kg > self.mass_kg:
-            raise ConfigError(f"Vehicle.shell_mass_kg = {self.shell_mass_kg!r}: exceeds mass_kg = {self.mass_kg!r}")
+            raise ConfigError(
+                f"Vehicle.shell_mass_kg = {self.shell_mass_kg!r}: exceeds mass_kg = "
+                f"{self.mass_kg!r}"
+            )
 
     def added_mass(self, tau):
         """Added shell mass (kg) for thickness factor(s) ``tau``."""
         tau = np.asarray(tau, dtype=float)
         if np.any(~np.isfinite(tau)) or np.any(tau <= 0):
             raise ConfigError(f"tau = {tau!r}: must be finite and > 0")
-        return self.shell_mass_kg * (tau ** self.mass_thickness_exponent - 1.0)
+        return self.shell_mass_kg * (tau**self.mass_thickness_exponent - 1.0)
 
     def mass(self, tau=1.0) -> float:
         """Total mass (kg) at thickness factor ``tau``."""
@@ -194,15 +197,21 @@ class DescentConfig(Config):
 
     def check(self):
         if self.gravity not in ("inverse_square", "constant"):
-            raise ConfigError(f"DescentConfig.gravity = {self.gravity!r}: must be one of ['inverse_square', 'constant']")
+            raise ConfigError(
+                f"DescentConfig.gravity = {self.gravity!r}: must be one of ['inverse_square', "
+                "'constant']"
+            )
         if self.initial.altitude_m <= self.ground_altitude_m:
-            raise ConfigError(f"DescentConfig.initial.altitude_m = {self.initial.altitude_m!r}: "
-                              f"must be above ground_altitude_m = {self.ground_altitude_m!r}")
+            raise ConfigError(
+                f"DescentConfig.initial.altitude_m = {self.initial.altitude_m!r}: "
+                f"must be above ground_altitude_m = {self.ground_altitude_m!r}"
+            )
 
 
 # ---------------------------------------------------------------------------
 # Drag model
 # ---------------------------------------------------------------------------
+
 
 class DragModel:
     """Drag coefficient against angle of attack (and Mach), interpolated linearly.
@@ -228,8 +237,15 @@ class DragModel:
         Where the data came from (reported).
     """
 
-    def __init__(self, alpha_deg, cd, mach=None, *, reference_area: float | None = None,
-                 source: str = "arrays"):
+    def __init__(
+        self,
+        alpha_deg,
+        cd,
+        mach=None,
+        *,
+        reference_area: float | None = None,
+        source: str = "arrays",
+    ):
         alpha = check_array("DragModel.alpha_deg", alpha_deg, shape=(None,))
         if mach is None:
             cd_arr = check_array("DragModel.cd", cd, shape=(alpha.size,))[None, :]
@@ -237,11 +253,15 @@ class DragModel:
         else:
             mach_arr = check_array("DragModel.mach", mach, shape=(None,))
             cd_arr = check_array("DragModel.cd", cd, shape=(mach_arr.size, alpha.size))
-        levels = [(m, alpha, row) for m, row in zip(mach_arr, cd_arr)]
-        self._init_levels(levels, mach_dependent=mach is not None, reference_area=reference_area, source=source)
+        levels = [(m, alpha, row) for m, row in zip(mach_arr, cd_arr, strict=True)]
+        self._init_levels(
+            levels, mach_dependent=mach is not None, reference_area=reference_area, source=source
+        )
 
     def _init_levels(self, levels, *, mach_dependent, reference_area, source):
-        if reference_area is not None and not (math.isfinite(reference_area) and reference_area > 0):
+        if reference_area is not None and not (
+            math.isfinite(reference_area) and reference_area > 0
+        ):
             raise ConfigError(f"DragModel.reference_area = {reference_area!r}: must be > 0")
         clean = []
         for m, a, c in levels:
@@ -250,13 +270,17 @@ class DragModel:
             if a.size == 0:
                 continue
             if np.any(c <= 0):
-                raise ConfigError(f"DragModel.cd: non-positive drag coefficient {c[c <= 0][0]!r}"
-                                  + ("" if not mach_dependent else f" at Mach {m!r}"))
+                raise ConfigError(
+                    f"DragModel.cd: non-positive drag coefficient {c[c <= 0][0]!r}"
+                    + ("" if not mach_dependent else f" at Mach {m!r}")
+                )
             order = np.argsort(a)
             a, c = a[order], c[order]
             if np.any(np.diff(a) <= 0):
-                raise ConfigError(f"DragModel.alpha_deg: repeated angle {a[np.argmax(np.diff(a) <= 0)]!r}"
-                                  + ("" if not mach_dependent else f" at Mach {m!r}"))
+                raise ConfigError(
+                    f"DragModel.alpha_deg: repeated angle {a[np.argmax(np.diff(a) <= 0)]!r}"
+                    + ("" if not mach_dependent else f" at Mach {m!r}")
+                )
             clean.append((float(m), a, c))
         if not clean:
             raise ConfigError("DragModel: no drag data")
@@ -264,21 +288,34 @@ class DragModel:
             clean.sort(key=lambda r: r[0])
             ms = np.array([r[0] for r in clean])
             if np.any(np.diff(ms) <= 0):
-                raise ConfigError(f"DragModel.mach: repeated Mach level {ms[np.argmax(np.diff(ms) <= 0)]!r}")
+                raise ConfigError(
+                    f"DragModel.mach: repeated Mach level {ms[np.argmax(np.diff(ms) <= 0)]!r}"
+                )
         self._levels = clean
         self.mach_dependent = bool(mach_dependent) and len(clean) > 1
         self.mach_levels = np.array([r[0] for r in clean]) if mach_dependent else np.array([])
         all_alpha = np.concatenate([r[1] for r in clean])
         self.alpha_range = (float(all_alpha.min()), float(all_alpha.max()))
-        self.mach_range = ((float(self.mach_levels.min()), float(self.mach_levels.max()))
-                           if mach_dependent else (None, None))
+        self.mach_range = (
+            (float(self.mach_levels.min()), float(self.mach_levels.max()))
+            if mach_dependent
+            else (None, None)
+        )
         self.reference_area = None if reference_area is None else float(reference_area)
         self.source = source
 
     # -- constructors ------------------------------------------------------
     @classmethod
-    def from_points(cls, alpha_deg, cd, mach=None, *, reference_area=None, source="points",
-                    mach_decimals: int = 6):
+    def from_points(
+        cls,
+        alpha_deg,
+        cd,
+        mach=None,
+        *,
+        reference_area=None,
+        source="points",
+        mach_decimals: int = 6,
+    ):
         """From scattered points (one per run); repeats at one (Mach, alpha) are averaged.
 
         Parameters
@@ -302,13 +339,23 @@ class DragModel:
             c_u = np.bincount(inv, weights=cdv[sel]) / np.bincount(inv)
             levels.append((mv, a_u, c_u))
         obj = cls.__new__(cls)
-        obj._init_levels(levels, mach_dependent=mach is not None, reference_area=reference_area, source=source)
+        obj._init_levels(
+            levels, mach_dependent=mach is not None, reference_area=reference_area, source=source
+        )
         return obj
 
     @classmethod
-    def from_dataset(cls, ds, *, mach_dependent: bool = True, statuses=("completed",),
-                     reference_area: float | None = None, **filters):
-        """From a :class:`data.Dataset`'s runs table (column ``cd`` against ``alpha_deg``, ``mach``).
+    def from_dataset(
+        cls,
+        ds,
+        *,
+        mach_dependent: bool = True,
+        statuses=("completed",),
+        reference_area: float | None = None,
+        **filters,
+    ):
+        """From a :class:`data.Dataset`'s runs table (column ``cd`` against ``alpha_deg``,
+        ``mach``).
 
         Parameters
         ----------
@@ -334,25 +381,38 @@ class DragModel:
             runs = runs[runs["status"].isin(list(statuses))]
         runs = runs[np.isfinite(runs["cd"].to_numpy(dtype=float))]
         if len(runs) == 0:
-            raise ConfigError(f"DragModel.from_dataset: no run with a finite cd (statuses={statuses!r}, filters={filters!r})")
+            raise ConfigError(
+                f"DragModel.from_dataset: no run with a finite cd (statuses={statuses!r}, "
+                f"filters={filters!r})"
+            )
         if reference_area is None:
             reference_area = _reference_area_from_records(ds, runs)
         mach = runs["mach"].to_numpy(dtype=float) if mach_dependent else None
-        return cls.from_points(runs["alpha_deg"].to_numpy(dtype=float), runs["cd"].to_numpy(dtype=float),
-                               mach, reference_area=reference_area,
-                               source=f"dataset {getattr(ds, 'path', '?')} ({len(runs)} runs)")
+        return cls.from_points(
+            runs["alpha_deg"].to_numpy(dtype=float),
+            runs["cd"].to_numpy(dtype=float),
+            mach,
+            reference_area=reference_area,
+            source=f"dataset {getattr(ds, 'path', '?')} ({len(runs)} runs)",
+        )
 
     # -- evaluation --------------------------------------------------------
     def _level_values(self, alpha: float) -> np.ndarray:
         return np.array([np.interp(alpha, a, c) for _, a, c in self._levels])
 
     def cd(self, alpha_deg, mach=None):
-        """Drag coefficient at ``alpha_deg`` (and ``mach``), broadcasting; edge-held outside the data."""
+        """Drag coefficient at ``alpha_deg`` (and ``mach``), broadcasting; edge-held outside the
+        data.
+        """
         alpha = np.asarray(alpha_deg, dtype=float)
         if not self.mach_dependent:
             _, a, c = self._levels[0]
             out = np.interp(alpha, a, c)
-            return out if mach is None else np.broadcast_to(out, np.broadcast(alpha, np.asarray(mach)).shape).copy()
+            return (
+                out
+                if mach is None
+                else np.broadcast_to(out, np.broadcast(alpha, np.asarray(mach)).shape).copy()
+            )
         if mach is None:
             raise ConfigError("DragModel.cd: this model depends on Mach; pass mach")
         alpha_b, mach_b = np.broadcast_arrays(alpha, np.asarray(mach, dtype=float))
@@ -385,9 +445,15 @@ class DragModel:
         return out
 
     def __repr__(self):
-        mr = "" if not self.mach_dependent else f", Mach {self.mach_range[0]:g}..{self.mach_range[1]:g}"
-        return (f"DragModel(alpha {self.alpha_range[0]:g}..{self.alpha_range[1]:g} deg{mr}, "
-                f"S_ref={self.reference_area}, source={self.source!r})")
+        mr = (
+            ""
+            if not self.mach_dependent
+            else f", Mach {self.mach_range[0]:g}..{self.mach_range[1]:g}"
+        )
+        return (
+            f"DragModel(alpha {self.alpha_range[0]:g}..{self.alpha_range[1]:g} deg{mr}, "
+            f"S_ref={self.reference_area}, source={self.source!r})"
+        )
 
 
 def _reference_area_from_records(ds, runs, max_records: int = 5):
@@ -410,13 +476,17 @@ def _reference_area_from_records(ds, runs, max_records: int = 5):
     if not areas:
         return None
     if max(areas) - min(areas) > 1e-9 * max(abs(a) for a in areas):
-        raise ConfigError(f"DragModel.from_dataset: run records disagree on the reference area ({sorted(set(areas))} m^2)")
+        raise ConfigError(
+            "DragModel.from_dataset: run records disagree on the reference area "
+            f"({sorted(set(areas))} m^2)"
+        )
     return areas[0]
 
 
 # ---------------------------------------------------------------------------
 # Attitude schedule over Mach regions
 # ---------------------------------------------------------------------------
+
 
 def mach_region(mach: float, edges) -> int:
     """Mach region index: 0 above ``edges[0]``, s+1 inside segment s, S+1 below ``edges[-1]``.
@@ -437,7 +507,10 @@ def _check_edges(edges) -> np.ndarray:
     if e.size < 2:
         raise ConfigError(f"mach_edges = {tuple(e)!r}: need at least 2 edges (one segment)")
     if np.any(np.diff(e) >= 0):
-        raise ConfigError(f"mach_edges = {tuple(e)!r}: must be strictly decreasing (the band is flown from high to low Mach)")
+        raise ConfigError(
+            f"mach_edges = {tuple(e)!r}: must be strictly decreasing (the band is flown from high "
+            "to low Mach)"
+        )
     if np.any(e <= 0):
         raise ConfigError(f"mach_edges = {tuple(e)!r}: must be > 0")
     return e
@@ -482,6 +555,7 @@ class AttitudeSchedule:
 # Trajectory
 # ---------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Crossing:
     """A schedule switch at time ``t``: ``direction`` -1 = slowing down through edge ``edge_index``
@@ -504,8 +578,8 @@ class _Phase:
     alpha_deg: float
     t0: float
     t1: float
-    sol: object          # OdeSolution (dense output) of this phase
-    steps: np.ndarray    # the solver's own step times (dense where the dynamics are fast)
+    sol: object  # OdeSolution (dense output) of this phase
+    steps: np.ndarray  # the solver's own step times (dense where the dynamics are fast)
 
 
 @dataclass
@@ -555,7 +629,8 @@ class Trajectory:
     mach, q_dyn, temperature, density, alpha_deg, cd : ndarray (n,)
     region : ndarray (n,) of int
         Schedule region of each sample: 0 before the band, s+1 in segment s, S+1 after it
-        (equal to :func:`mach_region` of the sample's Mach when the Mach number falls monotonically).
+        (equal to :func:`mach_region` of the sample's Mach when the Mach number falls
+        monotonically).
     crossings : list of Crossing
     end_reason : str
         ``"ground"``, ``"chute"``, ``"stop_mach"``, ``"t_max"``, ``"model_top"``
@@ -599,7 +674,9 @@ class Trajectory:
         return None
 
     def segment_conditions(self, n_points: int = 4) -> SegmentConditions:
-        """Sample each band segment at ``n_points`` evenly spaced times (ends included) per pass, plus max q."""
+        """Sample each band segment at ``n_points`` evenly spaced times (ends included) per pass,
+        plus max q.
+        """
         if n_points < 2:
             raise ConfigError(f"n_points = {n_points!r}: must be >= 2 (entry and exit)")
         edges = np.asarray(self.mach_edges)
@@ -619,16 +696,18 @@ class Trajectory:
             per_seg.append(np.unique(np.concatenate(ts)) if ts else np.zeros(0))
         width = max(1, max(len(t) for t in per_seg))
         shape = (n_seg, width)
-        out = {k: np.full(shape, np.nan) for k in ("mach", "q_dyn", "temperature", "altitude", "time")}
+        out = {
+            k: np.full(shape, np.nan) for k in ("mach", "q_dyn", "temperature", "altitude", "time")
+        }
         valid = np.zeros(shape, dtype=bool)
         for s, ts in enumerate(per_seg):
             if ts.size == 0:
                 continue
             st = self._state_fn(ts)
             for k in ("mach", "q_dyn", "temperature", "altitude"):
-                out[k][s, :ts.size] = st[k]
-            out["time"][s, :ts.size] = ts
-            valid[s, :ts.size] = True
+                out[k][s, : ts.size] = st[k]
+            out["time"][s, : ts.size] = ts
+            valid[s, : ts.size] = True
         e_q = np.full(edges.size, np.nan)
         e_h = np.full(edges.size, np.nan)
         e_t = np.full(edges.size, np.nan)
@@ -638,14 +717,30 @@ class Trajectory:
                 e_q[i], e_h[i], e_t[i] = c.q_dyn, c.altitude, c.t
         # A path that starts inside the band has "passed" the edges above its start at t = 0? No:
         # an edge never crossed is not reachable as a chute-opening point.
-        return SegmentConditions(mach_edges=edges, valid=valid, duration=duration,
-                                 reached=valid.any(axis=1), edge_q=e_q, edge_altitude=e_h,
-                                 edge_time=e_t, edge_reached=np.isfinite(e_q), **out)
+        return SegmentConditions(
+            mach_edges=edges,
+            valid=valid,
+            duration=duration,
+            reached=valid.any(axis=1),
+            edge_q=e_q,
+            edge_altitude=e_h,
+            edge_time=e_t,
+            edge_reached=np.isfinite(e_q),
+            **out,
+        )
 
 
-def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | float | None = None,
-        tau: float = 1.0, mach_edges=None, chute_mach: float | None = None,
-        stop_mach: float | None = None, atmosphere=None) -> Trajectory:
+def fly(
+    config: DescentConfig,
+    drag: DragModel,
+    *,
+    attitude: AttitudeSchedule | float | None = None,
+    tau: float = 1.0,
+    mach_edges=None,
+    chute_mach: float | None = None,
+    stop_mach: float | None = None,
+    atmosphere=None,
+) -> Trajectory:
     """Integrate the descent from separation until ground, chute, a stopping Mach or ``t_max``.
 
     Parameters
@@ -676,10 +771,15 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
     if isinstance(attitude, AttitudeSchedule):
         sched = attitude
         if mach_edges is not None and tuple(float(x) for x in mach_edges) != sched.mach_edges:
-            raise ConfigError(f"fly: mach_edges {tuple(mach_edges)!r} differ from the schedule's {sched.mach_edges!r}")
+            raise ConfigError(
+                f"fly: mach_edges {tuple(mach_edges)!r} differ from the schedule's "
+                f"{sched.mach_edges!r}"
+            )
     else:
         edges = tuple(mach_edges) if mach_edges is not None else (0.85, 0.2)
-        sched = AttitudeSchedule.constant(edges, veh.natural_alpha_deg if attitude is None else float(attitude))
+        sched = AttitudeSchedule.constant(
+            edges, veh.natural_alpha_deg if attitude is None else float(attitude)
+        )
     edges = np.asarray(sched.mach_edges)
     for nm, v in (("chute_mach", chute_mach), ("stop_mach", stop_mach)):
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -731,7 +831,7 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
 
         events, kinds = [], []
 
-        def add(fn, direction, kind, info=None):
+        def add(fn, direction, kind, info=None, events=events, kinds=kinds):
             fn.terminal, fn.direction = True, direction
             events.append(fn)
             kinds.append((kind, info))
@@ -749,20 +849,35 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
             if m_stop is not None and name not in edge_stop.values():
                 add(lambda _t, yy, e=m_stop: mach_of(yy) - e, -1, name)
 
-        sol = solve_ivp(rhs, (t, config.t_max_s), y, method="DOP853", rtol=config.rtol, atol=atol,
-                        events=events, dense_output=True)
+        sol = solve_ivp(
+            rhs,
+            (t, config.t_max_s),
+            y,
+            method="DOP853",
+            rtol=config.rtol,
+            atol=atol,
+            events=events,
+            dense_output=True,
+        )
         if sol.status == -1:
-            raise RuntimeError(f"descent integration failed at t = {sol.t[-1]:.3f} s: {sol.message}")
+            raise RuntimeError(
+                f"descent integration failed at t = {sol.t[-1]:.3f} s: {sol.message}"
+            )
         t_end = float(sol.t[-1])
         y_end = sol.y[:, -1].copy()
-        phases.append(_Phase(region=region, alpha_deg=alpha, t0=t, t1=t_end, sol=sol.sol, steps=np.asarray(sol.t)))
+        phases.append(
+            _Phase(
+                region=region, alpha_deg=alpha, t0=t, t1=t_end, sol=sol.sol, steps=np.asarray(sol.t)
+            )
+        )
         if drag.extrapolated(alpha, np.array([mach_of(sol.y[:, k]) for k in (0, -1)])).any():
             extrapolated = True
         t, y = t_end, y_end
         if sol.status == 0:
             end_reason = "t_max"
             break
-        # the terminal event that fired (the earliest; an edge and a stop at one instant: both count)
+        # the terminal event that fired (the earliest; an edge and a stop at one instant: both
+        # count)
         fired = sorted((float(te[0]), i) for i, te in enumerate(sol.t_events) if len(te))
         t_ev = fired[0][0]
         now = [i for tt, i in fired if abs(tt - t_ev) <= 1e-9 * max(1.0, abs(t_ev))]
@@ -795,15 +910,34 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
 
     def state_fn(tq):
         tq = np.asarray(tq, dtype=float)
-        res = {k: np.full(tq.shape, np.nan) for k in
-               ("altitude", "velocity", "flight_path_angle_deg", "downrange", "mach", "q_dyn",
-                "temperature", "density", "alpha_deg", "cd", "region")}
+        res = {
+            k: np.full(tq.shape, np.nan)
+            for k in (
+                "altitude",
+                "velocity",
+                "flight_path_angle_deg",
+                "downrange",
+                "mach",
+                "q_dyn",
+                "temperature",
+                "density",
+                "alpha_deg",
+                "cd",
+                "region",
+            )
+        }
         for ph in phases:
             m = (tq >= ph.t0) & (tq <= ph.t1) & np.isnan(res["altitude"])
             if not np.any(m):
                 continue
-            yy = ph.sol(tq[m]) if ph.t1 > ph.t0 else np.repeat(ph.sol(ph.t0)[:, None], m.sum(), axis=1)
-            props = np.array([atm.scalar(float(min(max(h, -5000.0), z_top))) for h in yy[0]]).reshape(-1, 3)
+            yy = (
+                ph.sol(tq[m])
+                if ph.t1 > ph.t0
+                else np.repeat(ph.sol(ph.t0)[:, None], m.sum(), axis=1)
+            )
+            props = np.array(
+                [atm.scalar(float(min(max(h, -5000.0), z_top))) for h in yy[0]]
+            ).reshape(-1, 3)
             rho, a, temp = props[:, 0], props[:, 1], props[:, 2]
             mach = yy[1] / a
             res["altitude"][m] = yy[0]
@@ -815,7 +949,11 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
             res["temperature"][m] = temp
             res["density"][m] = rho
             res["alpha_deg"][m] = ph.alpha_deg
-            res["cd"][m] = drag.cd(ph.alpha_deg, mach) if drag.mach_dependent else drag.cd(np.full(mach.shape, ph.alpha_deg))
+            res["cd"][m] = (
+                drag.cd(ph.alpha_deg, mach)
+                if drag.mach_dependent
+                else drag.cd(np.full(mach.shape, ph.alpha_deg))
+            )
             res["region"][m] = ph.region
         return res
 
@@ -823,28 +961,56 @@ def fly(config: DescentConfig, drag: DragModel, *, attitude: AttitudeSchedule | 
     t_samples = [np.concatenate([ph.steps, np.linspace(ph.t0, ph.t1, 100)]) for ph in phases]
     t_all = np.unique(np.concatenate(t_samples))
     st = state_fn(t_all)
-    return Trajectory(t=t_all, altitude=st["altitude"], velocity=st["velocity"],
-                      flight_path_angle_deg=st["flight_path_angle_deg"], downrange=st["downrange"],
-                      mach=st["mach"], q_dyn=st["q_dyn"], temperature=st["temperature"],
-                      density=st["density"], alpha_deg=st["alpha_deg"], cd=st["cd"],
-                      region=st["region"].astype(int), crossings=crossings, end_reason=end_reason,
-                      mass_kg=mass, tau=float(tau), reference_area=s_ref, mach_edges=sched.mach_edges,
-                      drag_extrapolated=extrapolated, phases=phases, _state_fn=state_fn)
+    return Trajectory(
+        t=t_all,
+        altitude=st["altitude"],
+        velocity=st["velocity"],
+        flight_path_angle_deg=st["flight_path_angle_deg"],
+        downrange=st["downrange"],
+        mach=st["mach"],
+        q_dyn=st["q_dyn"],
+        temperature=st["temperature"],
+        density=st["density"],
+        alpha_deg=st["alpha_deg"],
+        cd=st["cd"],
+        region=st["region"].astype(int),
+        crossings=crossings,
+        end_reason=end_reason,
+        mass_kg=mass,
+        tau=float(tau),
+        reference_area=s_ref,
+        mach_edges=sched.mach_edges,
+        drag_extrapolated=extrapolated,
+        phases=phases,
+        _state_fn=state_fn,
+    )
 
 
 def _crossing(e_idx, mach, t, y, atm, direction) -> Crossing:
     rho, _a, temp = atm.scalar(float(y[0]))
-    return Crossing(edge_index=int(e_idx), mach=float(mach), t=float(t), altitude=float(y[0]),
-                    velocity=float(y[1]), q_dyn=0.5 * rho * float(y[1]) ** 2, temperature=float(temp),
-                    direction=int(direction))
+    return Crossing(
+        edge_index=int(e_idx),
+        mach=float(mach),
+        t=float(t),
+        altitude=float(y[0]),
+        velocity=float(y[1]),
+        q_dyn=0.5 * rho * float(y[1]) ** 2,
+        temperature=float(temp),
+        direction=int(direction),
+    )
 
 
 def _resolve_reference_area(veh: Vehicle, drag: DragModel) -> float:
     """The area that goes with the drag model's Cd (see :class:`Vehicle`)."""
     if drag.reference_area is not None:
-        if veh.reference_area_m2 is not None and abs(veh.reference_area_m2 - drag.reference_area) > 1e-9 * drag.reference_area:
-            raise ConfigError(f"Vehicle.reference_area_m2 = {veh.reference_area_m2!r}: differs from the drag "
-                              f"model's reference area {drag.reference_area!r} m^2 (Cd would be misused)")
+        if (
+            veh.reference_area_m2 is not None
+            and abs(veh.reference_area_m2 - drag.reference_area) > 1e-9 * drag.reference_area
+        ):
+            raise ConfigError(
+                f"Vehicle.reference_area_m2 = {veh.reference_area_m2!r}: differs from the drag "
+                f"model's reference area {drag.reference_area!r} m^2 (Cd would be misused)"
+            )
         return drag.reference_area
     return veh.reference_area_m2 if veh.reference_area_m2 is not None else DEFAULT_REFERENCE_AREA
 

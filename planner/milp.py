@@ -58,7 +58,7 @@ __all__ = ["PlanMILP", "MILPData", "MILPSolution", "Diagnosis", "diagnose_infeas
 
 log = logging.getLogger(__name__)
 
-_BIG_DEV = 360.0   # deg, bound on |alpha_a - alpha_nat| for the dev_s linearisation
+_BIG_DEV = 360.0  # deg, bound on |alpha_a - alpha_nat| for the dev_s linearisation
 
 
 @dataclass
@@ -109,7 +109,7 @@ class MILPSolution:
 
     status: str
     feasible: bool
-    angle_index: np.ndarray | None = None     # (S,)
+    angle_index: np.ndarray | None = None  # (S,)
     tau_index: int | None = None
     chute_index: int | None = None
     objective: float | None = None
@@ -134,14 +134,23 @@ class PlanMILP:
         HiGHS time limit per solve.
     """
 
-    def __init__(self, angles_deg, n_segments: int, n_tau: int, *, mip_rel_gap: float = 0.0,
-                 time_limit_s: float = 60.0):
+    def __init__(
+        self,
+        angles_deg,
+        n_segments: int,
+        n_tau: int,
+        *,
+        mip_rel_gap: float = 0.0,
+        time_limit_s: float = 60.0,
+    ):
         alpha = np.asarray(angles_deg, dtype=float)
         if alpha.ndim != 1 or alpha.size < 1:
             raise ConfigError(f"PlanMILP.angles_deg = {angles_deg!r}: need at least one angle")
         S, A, T = int(n_segments), alpha.size, int(n_tau)
         if S < 1 or T < 1:
-            raise ConfigError(f"PlanMILP: n_segments = {n_segments!r}, n_tau = {n_tau!r}: must be >= 1")
+            raise ConfigError(
+                f"PlanMILP: n_segments = {n_segments!r}, n_tau = {n_tau!r}: must be >= 1"
+            )
         self.S, self.A, self.T = S, A, T
         self.alpha = alpha
         self.solver_options = {"mip_rel_gap": float(mip_rel_gap), "time_limit": float(time_limit_s)}
@@ -172,23 +181,36 @@ class PlanMILP:
         # f_s = sum_{c > s} y_c: flown-before-chute indicator of segment s
         upper = np.triu(np.ones((S, S + 1)), k=1)
         f = upper @ self.y
-        ang = self.X @ alpha                                    # alpha_s
-        k_angle = np.kron(np.eye(A), np.ones((1, T)))            # (A, A*T): column a*T+t <- a
-        k_tau = np.kron(np.ones((1, A)), np.eye(T))              # (T, A*T): column a*T+t <- t
-        lhs = (self.X @ k_angle
-               + np.ones((S, 1)) @ cp.reshape(self.z @ k_tau, (1, A * T), order="C")
-               + cp.reshape(f, (S, 1), order="C") @ np.ones((1, A * T)))
+        ang = self.X @ alpha  # alpha_s
+        k_angle = np.kron(np.eye(A), np.ones((1, T)))  # (A, A*T): column a*T+t <- a
+        k_tau = np.kron(np.ones((1, A)), np.eye(T))  # (T, A*T): column a*T+t <- t
+        lhs = (
+            self.X @ k_angle
+            + np.ones((S, 1)) @ cp.reshape(self.z @ k_tau, (1, A * T), order="C")
+            + cp.reshape(f, (S, 1), order="C") @ np.ones((1, A * T))
+        )
         cons = [
-            cp.sum(self.X, axis=1) == 1, cp.sum(self.z) == 1, cp.sum(self.y) == 1,
-            self.X <= self.p_allow_angle, self.z <= self.p_allow_tau, self.y <= self.p_allow_chute,
-            lhs <= 3 - self.p_unsafe,                            # not (X[s,a] and z_t and f_s) if unsafe
-            self.u[0] >= ang[0] - self.p_alpha_nat, self.u[0] >= self.p_alpha_nat - ang[0],
-            ang[0] - self.p_alpha_nat <= self.p_max_entry, self.p_alpha_nat - ang[0] <= self.p_max_entry,
+            cp.sum(self.X, axis=1) == 1,
+            cp.sum(self.z) == 1,
+            cp.sum(self.y) == 1,
+            self.X <= self.p_allow_angle,
+            self.z <= self.p_allow_tau,
+            self.y <= self.p_allow_chute,
+            lhs <= 3 - self.p_unsafe,  # not (X[s,a] and z_t and f_s) if unsafe
+            self.u[0] >= ang[0] - self.p_alpha_nat,
+            self.u[0] >= self.p_alpha_nat - ang[0],
+            ang[0] - self.p_alpha_nat <= self.p_max_entry,
+            self.p_alpha_nat - ang[0] <= self.p_max_entry,
             self.dev >= self.X @ self.p_dev - _BIG_DEV * (1 - f),
         ]
         if S > 1:
             d = ang[1:] - ang[:-1]
-            cons += [self.u[1:] >= d, self.u[1:] >= -d, d <= self.p_max_change, -d <= self.p_max_change]
+            cons += [
+                self.u[1:] >= d,
+                self.u[1:] >= -d,
+                d <= self.p_max_change,
+                -d <= self.p_max_change,
+            ]
         self.term_exprs = {
             "tau": self.p_cost_tau @ self.z,
             "chute": self.p_cost_chute @ self.y,
@@ -197,7 +219,7 @@ class PlanMILP:
         }
         objective = cp.Minimize(sum(self.term_exprs.values()))
         self.problem = cp.Problem(objective, cons)
-        if not self.problem.is_dpp():          # pragma: no cover - a formulation bug
+        if not self.problem.is_dpp():  # pragma: no cover - a formulation bug
             raise RuntimeError("PlanMILP is not DPP; re-solves would recompile")
         self.n_solves = 0
 
@@ -237,10 +259,15 @@ class PlanMILP:
             # warm_start=False: with cvxpy 1.9.3 / HiGHS 1.16 a warm-started re-solve can return the
             # MIP-start point (the previous solve's plan) although HiGHS proved a better optimum;
             # test_milp_matches_brute_force_enumeration catches this.
-            self.problem.solve(solver=cp.HIGHS, verbose=False, warm_start=False, **self.solver_options)
+            self.problem.solve(
+                solver=cp.HIGHS, verbose=False, warm_start=False, **self.solver_options
+            )
         except cp.error.SolverError as exc:
-            return MILPSolution(status=f"solver_error: {exc}", feasible=False,
-                                solve_seconds=time.perf_counter() - t0)
+            return MILPSolution(
+                status=f"solver_error: {exc}",
+                feasible=False,
+                solve_seconds=time.perf_counter() - t0,
+            )
         self.n_solves += 1
         dt = time.perf_counter() - t0
         status = self.problem.status
@@ -250,13 +277,22 @@ class PlanMILP:
         ti = int(np.argmax(self.z.value))
         ci = int(np.argmax(self.y.value))
         terms = {k: float(v.value) for k, v in self.term_exprs.items()}
-        return MILPSolution(status=status, feasible=True, angle_index=ai, tau_index=ti, chute_index=ci,
-                            objective=float(self.problem.value), terms=terms, solve_seconds=dt)
+        return MILPSolution(
+            status=status,
+            feasible=True,
+            angle_index=ai,
+            tau_index=ti,
+            chute_index=ci,
+            objective=float(self.problem.value),
+            terms=terms,
+            solve_seconds=dt,
+        )
 
 
 # ---------------------------------------------------------------------------
 # Infeasibility diagnosis
 # ---------------------------------------------------------------------------
+
 
 @dataclass
 class Diagnosis:
@@ -284,8 +320,9 @@ class Diagnosis:
     details: list = field(default_factory=list)
 
 
-def diagnose_infeasible(data: MILPData, *, angles_deg, taus, mach_edges, score=None,
-                        margin: float = 0.0, seg_q=None) -> Diagnosis:
+def diagnose_infeasible(
+    data: MILPData, *, angles_deg, taus, mach_edges, score=None, margin: float = 0.0, seg_q=None
+) -> Diagnosis:
     """Explain an infeasible :class:`MILPData` by direct enumeration (cheap: S*A*T entries).
 
     Parameters
@@ -306,7 +343,6 @@ def diagnose_infeasible(data: MILPData, *, angles_deg, taus, mach_edges, score=N
     allow_a = np.asarray(data.allow_angle, dtype=bool)
     allow_t = np.asarray(data.allow_tau, dtype=bool)
     allow_c = np.asarray(data.allow_chute, dtype=bool)
-    S = unsafe.shape[0]
 
     def seg_text(s):
         txt = f"segment {s} (Mach {edges[s]:g} -> {edges[s + 1]:g}"
@@ -315,11 +351,15 @@ def diagnose_infeasible(data: MILPData, *, angles_deg, taus, mach_edges, score=N
         return txt + ")"
 
     if not allow_c.any():
-        return Diagnosis("no_chute_option", [], "no chute-opening Mach is allowed (check the allowed "
-                         "edges and the chute's dynamic-pressure limit)")
-    c_min = int(np.argmax(allow_c))          # earliest allowed opening: fewest segments flown
+        return Diagnosis(
+            "no_chute_option",
+            [],
+            "no chute-opening Mach is allowed (check the allowed "
+            "edges and the chute's dynamic-pressure limit)",
+        )
+    c_min = int(np.argmax(allow_c))  # earliest allowed opening: fewest segments flown
     must_fly = list(range(c_min))
-    ok = (~unsafe) & allow_a[:, :, None] & allow_t[None, None, :]   # (S, A, T)
+    ok = (~unsafe) & allow_a[:, :, None] & allow_t[None, None, :]  # (S, A, T)
     details, binding = [], []
     for s in must_fly:
         if not ok[s].any():
@@ -331,32 +371,53 @@ def diagnose_infeasible(data: MILPData, *, angles_deg, taus, mach_edges, score=N
                 sc = np.where(allow_a[s][:, None] & allow_t[None, :], score[s], np.nan)
                 if np.any(np.isfinite(sc)):
                     ia, it = np.unravel_index(np.nanargmin(sc), sc.shape)
-                    d.update(best_alpha_deg=float(angles[ia]), best_tau=float(taus[it]),
-                             best_score=float(sc[ia, it]), required=-float(margin))
+                    d.update(
+                        best_alpha_deg=float(angles[ia]),
+                        best_tau=float(taus[it]),
+                        best_score=float(sc[ia, it]),
+                        required=-float(margin),
+                    )
             details.append(d)
-    chute_txt = (f"the earliest allowed chute opening is Mach {edges[c_min]:g}, so segments "
-                 f"0..{c_min - 1} must be flown") if c_min > 0 else ""
+    chute_txt = (
+        (
+            f"the earliest allowed chute opening is Mach {edges[c_min]:g}, so segments "
+            f"0..{c_min - 1} must be flown"
+        )
+        if c_min > 0
+        else ""
+    )
     if binding:
         parts = []
         for d in details:
             s = d["segment"]
             t = f"{seg_text(s)} has no stable option at any allowed angle/tau"
             if "best_score" in d:
-                t += (f" (best: alpha {d['best_alpha_deg']:g} deg, tau {d['best_tau']:g} gives "
-                      f"max(delta + k sigma) = {d['best_score']:+.4f} > {-margin:+.4f} required)")
+                t += (
+                    f" (best: alpha {d['best_alpha_deg']:g} deg, tau {d['best_tau']:g} gives "
+                    f"max(delta + k sigma) = {d['best_score']:+.4f} > {-margin:+.4f} required)"
+                )
             parts.append(t)
-        return Diagnosis("no_stable_option", binding, "; ".join(parts) + (f"; {chute_txt}" if chute_txt else ""),
-                         details)
+        return Diagnosis(
+            "no_stable_option",
+            binding,
+            "; ".join(parts) + (f"; {chute_txt}" if chute_txt else ""),
+            details,
+        )
     # each segment has options: look for one tau that serves all must-fly segments
-    taus_ok = [t for t in range(len(taus)) if allow_t[t] and all(ok[s, :, t].any() for s in must_fly)]
+    taus_ok = [
+        t for t in range(len(taus)) if allow_t[t] and all(ok[s, :, t].any() for s in must_fly)
+    ]
     if not taus_ok:
         msgs = []
         for t in range(len(taus)):
             if allow_t[t]:
                 bad = [s for s in must_fly if not ok[s, :, t].any()]
                 msgs.append(f"tau {taus[t]:g}: no stable angle in segments {bad}")
-        return Diagnosis("no_common_tau", sorted({s for s in must_fly if not ok[s].any(axis=0).all()}),
-                         "no single thickness factor keeps every flown segment stable (" + "; ".join(msgs) + ")")
+        return Diagnosis(
+            "no_common_tau",
+            sorted({s for s in must_fly if not ok[s].any(axis=0).all()}),
+            "no single thickness factor keeps every flown segment stable (" + "; ".join(msgs) + ")",
+        )
     # attitude-rate limit: dynamic programming over the must-fly segments for each tau
     best_reach, best_tau, first_fail = -1, None, None
     for t in taus_ok:
@@ -365,19 +426,34 @@ def diagnose_infeasible(data: MILPData, *, angles_deg, taus, mach_edges, score=N
         for s in range(1, len(must_fly)):
             if s_fail is not None:
                 break
-            step = np.abs(angles[:, None] - angles[None, :]) <= data.max_change + 1e-9   # from a' to a
+            step = (
+                np.abs(angles[:, None] - angles[None, :]) <= data.max_change + 1e-9
+            )  # from a' to a
             reach = ok[s, :, t] & (reach[:, None] & step).any(axis=0)
             if not reach.any():
                 s_fail = s
         if s_fail is None:
-            return Diagnosis("unexplained", [], "the solver reported no plan, but enumeration finds a stable "
-                             "sequence; check solver status/time limit")
+            return Diagnosis(
+                "unexplained",
+                [],
+                "the solver reported no plan, but enumeration finds a stable "
+                "sequence; check solver status/time limit",
+            )
         if s_fail > best_reach:
             best_reach, best_tau, first_fail = s_fail, t, s_fail
     s = first_fail
     stable_here = [float(angles[a]) for a in range(len(angles)) if ok[s, a, best_tau]]
-    msg = (f"the attitude-change limit ({data.max_change:g} deg per segment, {data.max_entry_change:g} deg at "
-           f"band entry) rules out every stable sequence: at best (tau {taus[best_tau]:g}) the plan reaches "
-           f"{seg_text(s)}, whose stable angles {stable_here} cannot be reached from the previous segment's")
-    return Diagnosis("attitude_rate", [s - 1, s] if s > 0 else [s], msg,
-                     [{"segment": s, "stable_angles_deg": stable_here, "tau": float(taus[best_tau])}])
+    msg = (
+        f"the attitude-change limit ({data.max_change:g} deg per segment, "
+        f"{data.max_entry_change:g} deg at "
+        f"band entry) rules out every stable sequence: at best (tau {taus[best_tau]:g}) the plan "
+        "reaches "
+        f"{seg_text(s)}, whose stable angles {stable_here} cannot be reached from the previous "
+        "segment's"
+    )
+    return Diagnosis(
+        "attitude_rate",
+        [s - 1, s] if s > 0 else [s],
+        msg,
+        [{"segment": s, "stable_angles_deg": stable_here, "tau": float(taus[best_tau])}],
+    )

@@ -34,13 +34,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fsi_core.config import Config, ConfigError, in_range, nonnegative, positive
+from fsi_core.config import Config, ConfigError, in_range, nonnegative
 
 from .descent import AttitudeSchedule, DescentConfig, DragModel, SegmentConditions, Trajectory, fly
 from .milp import Diagnosis, MILPData, PlanMILP, diagnose_infeasible
 
-__all__ = ["CostWeights", "PlannerConfig", "Plan", "PlanResult", "RecoveryPlanner", "CachedPredictor", "METHODS",
-           "comparison_table", "comparison_markdown", "predict_on_samples", "classify_delta"]
+__all__ = [
+    "CostWeights",
+    "PlannerConfig",
+    "Plan",
+    "PlanResult",
+    "RecoveryPlanner",
+    "CachedPredictor",
+    "METHODS",
+    "comparison_table",
+    "comparison_markdown",
+    "predict_on_samples",
+    "classify_delta",
+]
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +70,7 @@ def _tuple_of_floats(n_min=1):
         if len(v) < n_min:
             return f"needs at least {n_min} value(s)"
         return None
+
     return check
 
 
@@ -160,28 +172,49 @@ class PlannerConfig(Config):
     def check(self):
         e = np.asarray(self.mach_edges)
         if e.size < 2 or np.any(np.diff(e) >= 0) or np.any(e <= 0):
-            raise ConfigError(f"PlannerConfig.mach_edges = {self.mach_edges!r}: need >= 2 strictly decreasing "
-                              "positive Mach numbers")
+            raise ConfigError(
+                f"PlannerConfig.mach_edges = {self.mach_edges!r}: need >= 2 strictly decreasing "
+                "positive Mach numbers"
+            )
         a = np.asarray(self.angles_deg)
         if a.size < 1 or np.unique(a).size != a.size or not np.all(np.isfinite(a)):
-            raise ConfigError(f"PlannerConfig.angles_deg = {self.angles_deg!r}: need distinct finite angles")
+            raise ConfigError(
+                f"PlannerConfig.angles_deg = {self.angles_deg!r}: need distinct finite angles"
+            )
         t = np.asarray(self.taus)
-        if t.size < 1 or np.unique(t).size != t.size or np.any(t <= 0) or not np.all(np.isfinite(t)):
+        if (
+            t.size < 1
+            or np.unique(t).size != t.size
+            or np.any(t <= 0)
+            or not np.all(np.isfinite(t))
+        ):
             raise ConfigError(f"PlannerConfig.taus = {self.taus!r}: need distinct positive factors")
         if not np.any(np.isclose(t, 1.0)):
-            raise ConfigError(f"PlannerConfig.taus = {self.taus!r}: must contain 1.0 (the nominal shell)")
+            raise ConfigError(
+                f"PlannerConfig.taus = {self.taus!r}: must contain 1.0 (the nominal shell)"
+            )
         if self.untrusted not in ("forbid", "allow"):
-            raise ConfigError(f"PlannerConfig.untrusted = {self.untrusted!r}: must be one of ['forbid', 'allow']")
+            raise ConfigError(
+                f"PlannerConfig.untrusted = {self.untrusted!r}: must be one of ['forbid', 'allow']"
+            )
         if any(m < 0 for m in self.modes):
             raise ConfigError(f"PlannerConfig.modes = {self.modes!r}: mode indices must be >= 0")
         for m in self.chute_machs:
             if not np.any(np.isclose(e, m)):
-                raise ConfigError(f"PlannerConfig.chute_machs: {m!r} is not one of mach_edges {self.mach_edges!r}")
-        if self.nominal_chute_mach is not None and not np.any(np.isclose(e, self.nominal_chute_mach)):
-            raise ConfigError(f"PlannerConfig.nominal_chute_mach = {self.nominal_chute_mach!r}: not one of "
-                              f"mach_edges {self.mach_edges!r}")
+                raise ConfigError(
+                    f"PlannerConfig.chute_machs: {m!r} is not one of mach_edges {self.mach_edges!r}"
+                )
+        if self.nominal_chute_mach is not None and not np.any(
+            np.isclose(e, self.nominal_chute_mach)
+        ):
+            raise ConfigError(
+                f"PlannerConfig.nominal_chute_mach = {self.nominal_chute_mach!r}: not one of "
+                f"mach_edges {self.mach_edges!r}"
+            )
         if self.chute_max_q_pa is not None and not self.chute_max_q_pa > 0:
-            raise ConfigError(f"PlannerConfig.chute_max_q_pa = {self.chute_max_q_pa!r}: must be > 0")
+            raise ConfigError(
+                f"PlannerConfig.chute_max_q_pa = {self.chute_max_q_pa!r}: must be > 0"
+            )
 
     @property
     def nominal_chute_index(self) -> int:
@@ -193,7 +226,9 @@ class PlannerConfig(Config):
 def classify_delta(delta, critical_band: float):
     """Class per delta: "convergent" (< -band), "divergent" (> band), else "critical"."""
     d = np.asarray(delta, dtype=float)
-    out = np.where(d < -critical_band, "convergent", np.where(d > critical_band, "divergent", "critical"))
+    out = np.where(
+        d < -critical_band, "convergent", np.where(d > critical_band, "divergent", "critical")
+    )
     return np.where(np.isnan(d), "unknown", out)
 
 
@@ -219,7 +254,9 @@ class Plan:
     def to_dict(self, mach_edges) -> dict:
         e = list(mach_edges)
         return {
-            "angles_deg": [float(a) if self.flown(s) else None for s, a in enumerate(self.angles_deg)],
+            "angles_deg": [
+                float(a) if self.flown(s) else None for s, a in enumerate(self.angles_deg)
+            ],
             "segments": [[float(e[s]), float(e[s + 1])] for s in range(len(self.angles_deg))],
             "tau": float(self.tau),
             "chute_mach": float(self.chute_mach),
@@ -293,10 +330,12 @@ def predict_on_samples(predictor, cond: SegmentConditions, angles, taus, *, mode
     """
     angles = np.asarray(angles, dtype=float)
     taus = np.asarray(taus, dtype=float)
-    n_modes = int(getattr(predictor, "n_modes"))
+    n_modes = int(predictor.n_modes)
     mode_idx = list(modes) if len(modes) else list(range(n_modes))
     if any(m >= n_modes for m in mode_idx):
-        raise ConfigError(f"PlannerConfig.modes = {tuple(modes)!r}: the predictor has {n_modes} modes")
+        raise ConfigError(
+            f"PlannerConfig.modes = {tuple(modes)!r}: the predictor has {n_modes} modes"
+        )
     S, J = cond.mach.shape
     A, T, M = angles.size, taus.size, len(mode_idx)
     delta = np.full((S, J, A, T, M), np.nan)
@@ -312,21 +351,35 @@ def predict_on_samples(predictor, cond: SegmentConditions, angles, taus, *, mode
         d = np.asarray(d, dtype=float)
         s = np.asarray(s, dtype=float)
         if d.shape != shape + (n_modes,) or s.shape != d.shape:
-            raise ConfigError(f"predictor.predict_delta returned shapes {d.shape}, {s.shape}; expected "
-                              f"{shape + (n_modes,)} (inputs broadcast to {shape}, plus n_modes)")
+            raise ConfigError(
+                f"predictor.predict_delta returned shapes {d.shape}, {s.shape}; expected "
+                f"{shape + (n_modes,)} (inputs broadcast to {shape}, plus n_modes)"
+            )
         delta[v] = d[..., mode_idx]
         sigma[v] = s[..., mode_idx]
-        tr = np.asarray(predictor.trusted(*np.broadcast_arrays(cond.mach[v][:, None], angles[None, :])), dtype=bool)
+        tr = np.asarray(
+            predictor.trusted(*np.broadcast_arrays(cond.mach[v][:, None], angles[None, :])),
+            dtype=bool,
+        )
         if tr.shape != (mach.shape[0], A):
-            raise ConfigError(f"predictor.trusted returned shape {tr.shape}; expected {(mach.shape[0], A)}")
+            raise ConfigError(
+                f"predictor.trusted returned shape {tr.shape}; expected {(mach.shape[0], A)}"
+            )
         trusted[v] = tr
     score = np.max(delta + k_sigma * np.where(np.isfinite(sigma), sigma, np.nan), axis=-1)
-    return {"delta": delta, "sigma": sigma, "score": score, "trusted": trusted, "modes": mode_idx,
-            "valid": cond.valid.copy()}
+    return {
+        "delta": delta,
+        "sigma": sigma,
+        "score": score,
+        "trusted": trusted,
+        "modes": mode_idx,
+        "valid": cond.valid.copy(),
+    }
 
 
 class CachedPredictor:
-    """Memoises ``predict_delta`` per condition (Mach, alpha, q, tau), so that the plan -> trajectory
+    """Memoises ``predict_delta`` per condition (Mach, alpha, q, tau), so that the plan ->
+    trajectory
     -> plan iteration does not re-run the predictor where the path did not change (e.g. the
     segments before the first changed angle). ``trusted`` and ``n_modes`` pass through.
 
@@ -353,7 +406,9 @@ class CachedPredictor:
         return self.predictor.trusted(mach, alpha_deg)
 
     def predict_delta(self, mach, alpha_deg, q_dyn, tau):
-        args = np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)])
+        args = np.broadcast_arrays(
+            *[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)]
+        )
         shape = args[0].shape
         flat = np.stack([np.round(a.ravel(), self.decimals) for a in args], axis=1)
         keys = [tuple(r) for r in flat.tolist()]
@@ -362,7 +417,7 @@ class CachedPredictor:
             arr = np.array(missing)
             d, sg = self.predictor.predict_delta(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3])
             d, sg = np.asarray(d, dtype=float), np.asarray(sg, dtype=float)
-            for k, dk, sk in zip(missing, d, sg):
+            for k, dk, sk in zip(missing, d, sg, strict=True):
                 self._store[k] = (dk, sk)
             self.n_evaluated += len(missing)
         self.n_hits += len(keys) - len(missing)
@@ -386,8 +441,15 @@ class RecoveryPlanner:
         Passed to :func:`planner.descent.fly` (default USSA76).
     """
 
-    def __init__(self, predictor, drag: DragModel, descent: DescentConfig | None = None,
-                 config: PlannerConfig | None = None, *, atmosphere=None):
+    def __init__(
+        self,
+        predictor,
+        drag: DragModel,
+        descent: DescentConfig | None = None,
+        config: PlannerConfig | None = None,
+        *,
+        atmosphere=None,
+    ):
         self.descent = descent if descent is not None else DescentConfig()
         self.config = config if config is not None else PlannerConfig()
         self.drag = drag
@@ -399,8 +461,10 @@ class RecoveryPlanner:
         nat = self.descent.vehicle.natural_alpha_deg
         hits = np.flatnonzero(np.isclose(self.angles, nat))
         if hits.size == 0:
-            raise ConfigError(f"Vehicle.natural_alpha_deg = {nat!r}: must be one of PlannerConfig.angles_deg "
-                              f"{cfg.angles_deg!r} (the single methods fly it)")
+            raise ConfigError(
+                f"Vehicle.natural_alpha_deg = {nat!r}: must be one of PlannerConfig.angles_deg "
+                f"{cfg.angles_deg!r} (the single methods fly it)"
+            )
         self.i_nat = int(hits[0])
         self.i_tau1 = int(np.flatnonzero(np.isclose(self.taus, 1.0))[0])
         self.i_chute_nom = cfg.nominal_chute_index
@@ -413,27 +477,44 @@ class RecoveryPlanner:
         """Replace the stability predictor (e.g. after a ROM refit)."""
         for attr in ("n_modes", "predict_delta", "trusted"):
             if not hasattr(predictor, attr):
-                raise ConfigError(f"predictor {type(predictor).__name__}: lacks {attr!r} (see interfaces.md)")
+                raise ConfigError(
+                    f"predictor {type(predictor).__name__}: lacks {attr!r} (see interfaces.md)"
+                )
         self.predictor = predictor
         self._cached = CachedPredictor(predictor)
 
     def make_plan(self, angle_index, tau_index: int, chute_index: int) -> Plan:
         ai = tuple(int(i) for i in angle_index)
-        return Plan(angle_index=ai, tau_index=int(tau_index), chute_index=int(chute_index),
-                    angles_deg=tuple(float(self.angles[i]) for i in ai), tau=float(self.taus[tau_index]),
-                    chute_mach=float(self.edges[chute_index]))
+        return Plan(
+            angle_index=ai,
+            tau_index=int(tau_index),
+            chute_index=int(chute_index),
+            angles_deg=tuple(float(self.angles[i]) for i in ai),
+            tau=float(self.taus[tau_index]),
+            chute_mach=float(self.edges[chute_index]),
+        )
 
     def baseline_plan(self) -> Plan:
         return self.make_plan([self.i_nat] * self.S, self.i_tau1, self.i_chute_nom)
 
     def schedule(self, plan: Plan) -> AttitudeSchedule:
-        return AttitudeSchedule(tuple(self.edges), plan.angles_deg, self.descent.vehicle.natural_alpha_deg)
+        return AttitudeSchedule(
+            tuple(self.edges), plan.angles_deg, self.descent.vehicle.natural_alpha_deg
+        )
 
     def fly_plan(self, plan: Plan, *, chute: bool = False) -> Trajectory:
-        """Fly ``plan``: through the band (``chute=False``, stops at its lowest edge) or until the chute opens."""
+        """Fly ``plan``: through the band (``chute=False``, stops at its lowest edge) or until the
+        chute opens.
+        """
         kw = {"chute_mach": plan.chute_mach} if chute else {"stop_mach": float(self.edges[-1])}
-        return fly(self.descent, self.drag, attitude=self.schedule(plan), tau=plan.tau,
-                   atmosphere=self.atmosphere, **kw)
+        return fly(
+            self.descent,
+            self.drag,
+            attitude=self.schedule(plan),
+            tau=plan.tau,
+            atmosphere=self.atmosphere,
+            **kw,
+        )
 
     # ------------------------------------------------------------------
     def _masks(self, method: str, cond: SegmentConditions):
@@ -462,13 +543,15 @@ class RecoveryPlanner:
         return allow_a, allow_t, allow_c
 
     def _unsafe(self, pred):
-        """Unsafe (segment, angle, tau) candidates: some valid sample fails the margin (or is untrusted)."""
+        """Unsafe (segment, angle, tau) candidates: some valid sample fails the margin (or is
+        untrusted).
+        """
         cfg = self.config
-        unsafe_sample = ~(pred["score"] <= -cfg.margin)         # NaN (no prediction) -> unsafe
+        unsafe_sample = ~(pred["score"] <= -cfg.margin)  # NaN (no prediction) -> unsafe
         if cfg.untrusted == "forbid":
             unsafe_sample |= ~pred["trusted"][..., None]
-        unsafe_sample &= pred["valid"][:, :, None, None]       # padding never makes a candidate unsafe
-        return unsafe_sample.any(axis=1)                       # (S, A, T)
+        unsafe_sample &= pred["valid"][:, :, None, None]  # padding never makes a candidate unsafe
+        return unsafe_sample.any(axis=1)  # (S, A, T)
 
     def _data(self, method, cond, unsafe):
         w = self.config.weights
@@ -477,20 +560,31 @@ class RecoveryPlanner:
         e_nom = self.edges[self.i_chute_nom]
         q_edge = np.nan_to_num(cond.edge_q, nan=0.0)
         return MILPData(
-            unsafe=unsafe, allow_angle=allow_a, allow_tau=allow_t, allow_chute=allow_c,
+            unsafe=unsafe,
+            allow_angle=allow_a,
+            allow_tau=allow_t,
+            allow_chute=allow_c,
             cost_tau=w.added_mass_per_kg * added,
-            cost_chute=w.chute_load_per_pa * q_edge + w.chute_mach_per_unit * np.maximum(self.edges - e_nom, 0.0),
+            cost_chute=w.chute_load_per_pa * q_edge
+            + w.chute_mach_per_unit * np.maximum(self.edges - e_nom, 0.0),
             cost_hold=w.attitude_hold_per_deg_s * cond.duration,
             w_change=w.attitude_change_per_deg,
             alpha_natural=float(self.angles[self.i_nat]),
             max_change=self.config.max_angle_change_deg,
-            max_entry_change=self.config.max_entry_change_deg)
+            max_entry_change=self.config.max_entry_change_deg,
+        )
 
     def _evaluate(self, plan: Plan):
         traj = self.fly_plan(plan)
         cond = traj.segment_conditions(self.config.samples_per_segment)
-        pred = predict_on_samples(self._cached, cond, self.angles, self.taus,
-                                  modes=self.config.modes, k_sigma=self.config.k_sigma)
+        pred = predict_on_samples(
+            self._cached,
+            cond,
+            self.angles,
+            self.taus,
+            modes=self.config.modes,
+            k_sigma=self.config.k_sigma,
+        )
         return traj, cond, pred
 
     # ------------------------------------------------------------------
@@ -515,27 +609,53 @@ class RecoveryPlanner:
             sol = self.milp.solve(data)
             if not sol.feasible:
                 diag = self._diagnose(data, cond, pred, unsafe)
-                msg = (f"{method}: no stable plan within the bounds ({diag.reason}): {diag.message}"
-                       + (f" [on the trajectory flown with the plan of iteration {iterations - 1}]"
-                          if iterations > 1 else ""))
+                msg = (
+                    f"{method}: no stable plan within the bounds ({diag.reason}): {diag.message}"
+                    + (
+                        f" [on the trajectory flown with the plan of iteration {iterations - 1}]"
+                        if iterations > 1
+                        else ""
+                    )
+                )
                 log.info(msg)
-                return self._result(method, "infeasible", False, None, None, iterations, False, cycle,
-                                    seen, traj, cond, pred, diag, msg, t_start)
+                return self._result(
+                    method,
+                    "infeasible",
+                    False,
+                    None,
+                    None,
+                    iterations,
+                    False,
+                    cycle,
+                    seen,
+                    traj,
+                    cond,
+                    pred,
+                    diag,
+                    msg,
+                    t_start,
+                )
             new = self.make_plan(sol.angle_index, sol.tau_index, sol.chute_index)
             if new.key == plan.key:
                 converged = True
                 break
             if new.key in seen and not accumulate:
                 accumulate = cycle = True
-                log.info("%s: plan iteration revisits a plan (cycle); accumulating constraints of all "
-                         "visited trajectories from now on", method)
+                log.info(
+                    "%s: plan iteration revisits a plan (cycle); accumulating constraints of all "
+                    "visited trajectories from now on",
+                    method,
+                )
             seen.append(new.key)
             plan = new
             traj, cond, pred = self._evaluate(plan)
         if converged:
             status, feasible = "optimal", True
-            msg = (f"{method}: converged after {iterations} MILP solve(s)"
-                   + (" (cycle detected; constraints accumulated over the visited trajectories)" if cycle else ""))
+            msg = f"{method}: converged after {iterations} MILP solve(s)" + (
+                " (cycle detected; constraints accumulated over the visited trajectories)"
+                if cycle
+                else ""
+            )
             objective = sol.objective
         else:
             # iteration bound: judge the last plan on its own trajectory
@@ -543,31 +663,82 @@ class RecoveryPlanner:
             feasible = bool(self._plan_is_stable(plan, own))
             status = "not_converged"
             objective = None
-            msg = (f"{method}: no fixed point after {cfg.max_iterations} iterations; the last plan is "
-                   + ("stable" if feasible else "NOT stable") + " on its own trajectory")
+            msg = (
+                f"{method}: no fixed point after {cfg.max_iterations} iterations; the last plan is "
+                + ("stable" if feasible else "NOT stable")
+                + " on its own trajectory"
+            )
             log.warning(msg)
-        return self._result(method, status, feasible, plan, objective, iterations, converged, cycle,
-                            seen, traj, cond, pred, None, msg, t_start)
+        return self._result(
+            method,
+            status,
+            feasible,
+            plan,
+            objective,
+            iterations,
+            converged,
+            cycle,
+            seen,
+            traj,
+            cond,
+            pred,
+            None,
+            msg,
+            t_start,
+        )
 
     def _plan_is_stable(self, plan: Plan, unsafe) -> bool:
-        return not any(unsafe[s, plan.angle_index[s], plan.tau_index] for s in range(self.S) if plan.flown(s))
+        return not any(
+            unsafe[s, plan.angle_index[s], plan.tau_index] for s in range(self.S) if plan.flown(s)
+        )
 
     def _diagnose(self, data, cond, pred, unsafe) -> Diagnosis:
         score = pred["score"].copy()
         if self.config.untrusted == "forbid":
             score = np.where(pred["trusted"][..., None], score, np.nan)
         score = np.where(pred["valid"][:, :, None, None], score, -np.inf)
-        seg_score = np.max(score, axis=1)                  # NaN propagates: untrusted/unknown
+        seg_score = np.max(score, axis=1)  # NaN propagates: untrusted/unknown
         seg_score[~cond.reached] = np.nan
         with np.errstate(invalid="ignore"):
-            seg_q = np.stack([np.nanmin(np.where(cond.valid, cond.q_dyn, np.nan), axis=1),
-                              np.nanmax(np.where(cond.valid, cond.q_dyn, np.nan), axis=1)], axis=1) \
-                if cond.valid.any() else None
-        return diagnose_infeasible(data, angles_deg=self.angles, taus=self.taus, mach_edges=self.edges,
-                                   score=seg_score, margin=self.config.margin, seg_q=seg_q)
+            seg_q = (
+                np.stack(
+                    [
+                        np.nanmin(np.where(cond.valid, cond.q_dyn, np.nan), axis=1),
+                        np.nanmax(np.where(cond.valid, cond.q_dyn, np.nan), axis=1),
+                    ],
+                    axis=1,
+                )
+                if cond.valid.any()
+                else None
+            )
+        return diagnose_infeasible(
+            data,
+            angles_deg=self.angles,
+            taus=self.taus,
+            mach_edges=self.edges,
+            score=seg_score,
+            margin=self.config.margin,
+            seg_q=seg_q,
+        )
 
-    def _result(self, method, status, feasible, plan, objective, iterations, converged, cycle, seen,
-                traj, cond, pred, diag, msg, t_start) -> PlanResult:
+    def _result(
+        self,
+        method,
+        status,
+        feasible,
+        plan,
+        objective,
+        iterations,
+        converged,
+        cycle,
+        seen,
+        traj,
+        cond,
+        pred,
+        diag,
+        msg,
+        t_start,
+    ) -> PlanResult:
         costs = {}
         segments = []
         if plan is not None:
@@ -575,11 +746,25 @@ class RecoveryPlanner:
             segments = self.segment_report(plan, cond, pred)
         else:
             segments = self.segment_report(None, cond, pred)
-        return PlanResult(method=method, status=status, feasible=feasible, plan=plan, objective=objective,
-                          costs=costs, iterations=iterations, converged=converged, cycle_detected=cycle,
-                          history=list(seen), trajectory=traj, conditions=cond, segments=segments,
-                          diagnosis=diag, message=msg, seconds=time.perf_counter() - t_start,
-                          mach_edges=tuple(float(e) for e in self.edges))
+        return PlanResult(
+            method=method,
+            status=status,
+            feasible=feasible,
+            plan=plan,
+            objective=objective,
+            costs=costs,
+            iterations=iterations,
+            converged=converged,
+            cycle_detected=cycle,
+            history=list(seen),
+            trajectory=traj,
+            conditions=cond,
+            segments=segments,
+            diagnosis=diag,
+            message=msg,
+            seconds=time.perf_counter() - t_start,
+            mach_edges=tuple(float(e) for e in self.edges),
+        )
 
     def plan_costs(self, plan: Plan, cond: SegmentConditions) -> dict:
         """Physical quantities and objective terms of ``plan`` on trajectory conditions ``cond``."""
@@ -589,55 +774,79 @@ class RecoveryPlanner:
         ang = [nat] + [plan.angles_deg[s] for s in flown]
         change = float(np.sum(np.abs(np.diff(ang))))
         dev = [abs(plan.angles_deg[s] - nat) for s in flown]
-        hold = float(sum(d * cond.duration[s] for d, s in zip(dev, flown)))
+        hold = float(sum(d * cond.duration[s] for d, s in zip(dev, flown, strict=True)))
         added = float(self.descent.vehicle.added_mass(plan.tau))
         q_open = float(cond.edge_q[plan.chute_index])
         e_nom = self.edges[self.i_chute_nom]
         c = {
-            "added_mass_kg": added, "tau": plan.tau, "chute_mach": plan.chute_mach,
-            "chute_q_pa": q_open, "chute_altitude_m": float(cond.edge_altitude[plan.chute_index]),
-            "attitude_change_deg": change, "attitude_hold_deg_s": hold,
+            "added_mass_kg": added,
+            "tau": plan.tau,
+            "chute_mach": plan.chute_mach,
+            "chute_q_pa": q_open,
+            "chute_altitude_m": float(cond.edge_altitude[plan.chute_index]),
+            "attitude_change_deg": change,
+            "attitude_hold_deg_s": hold,
             "max_deviation_deg": float(max(dev) if dev else 0.0),
             "cost_tau": w.added_mass_per_kg * added,
             "cost_change": w.attitude_change_per_deg * change,
             "cost_hold": w.attitude_hold_per_deg_s * hold,
-            "cost_chute": w.chute_load_per_pa * q_open + w.chute_mach_per_unit * max(plan.chute_mach - e_nom, 0.0),
+            "cost_chute": w.chute_load_per_pa * q_open
+            + w.chute_mach_per_unit * max(plan.chute_mach - e_nom, 0.0),
         }
         c["cost_total"] = c["cost_tau"] + c["cost_change"] + c["cost_hold"] + c["cost_chute"]
         return c
 
     def segment_report(self, plan: Plan | None, cond: SegmentConditions, pred) -> list:
-        """Per-segment samples and predictions at the plan's angle and tau (all candidates if no plan)."""
+        """Per-segment samples and predictions at the plan's angle and tau (all candidates if no
+        plan).
+        """
         out = []
         cfg = self.config
         for s in range(self.S):
             v = cond.valid[s]
-            rec = {"segment": s, "mach_range": [float(self.edges[s]), float(self.edges[s + 1])],
-                   "reached": bool(cond.reached[s]), "duration_s": float(cond.duration[s]),
-                   "samples": {k: getattr(cond, k)[s, v].tolist()
-                               for k in ("mach", "q_dyn", "temperature", "altitude", "time")}}
+            rec = {
+                "segment": s,
+                "mach_range": [float(self.edges[s]), float(self.edges[s + 1])],
+                "reached": bool(cond.reached[s]),
+                "duration_s": float(cond.duration[s]),
+                "samples": {
+                    k: getattr(cond, k)[s, v].tolist()
+                    for k in ("mach", "q_dyn", "temperature", "altitude", "time")
+                },
+            }
             if plan is not None:
                 a, t = plan.angle_index[s], plan.tau_index
                 rec.update(flown=plan.flown(s), alpha_deg=plan.angles_deg[s], tau=plan.tau)
                 if v.any():
-                    d = pred["delta"][s, v, a, t]       # (J, m)
+                    d = pred["delta"][s, v, a, t]  # (J, m)
                     sg = pred["sigma"][s, v, a, t]
                     sc = pred["score"][s, v, a, t]
                     tr = pred["trusted"][s, v, a]
                     j = int(np.nanargmax(sc)) if np.any(np.isfinite(sc)) else 0
-                    rec.update(rom_delta=d.tolist(), rom_sigma=sg.tolist(), score=sc.tolist(),
-                               trusted=tr.tolist(), worst_sample=j,
-                               worst={k: float(getattr(cond, k)[s, v][j]) for k in
-                                      ("mach", "q_dyn", "temperature", "altitude", "time")},
-                               rom_delta_worst=d[j].tolist(), rom_sigma_worst=sg[j].tolist(),
-                               stable_with_margin=bool(np.all(sc <= -cfg.margin)
-                                                       and (cfg.untrusted == "allow" or np.all(tr))))
+                    rec.update(
+                        rom_delta=d.tolist(),
+                        rom_sigma=sg.tolist(),
+                        score=sc.tolist(),
+                        trusted=tr.tolist(),
+                        worst_sample=j,
+                        worst={
+                            k: float(getattr(cond, k)[s, v][j])
+                            for k in ("mach", "q_dyn", "temperature", "altitude", "time")
+                        },
+                        rom_delta_worst=d[j].tolist(),
+                        rom_sigma_worst=sg[j].tolist(),
+                        stable_with_margin=bool(
+                            np.all(sc <= -cfg.margin) and (cfg.untrusted == "allow" or np.all(tr))
+                        ),
+                    )
             out.append(rec)
         return out
 
     # ------------------------------------------------------------------
     def compare(self, methods=METHODS) -> list:
-        """Plan with each method; returns the :class:`PlanResult` list (see :func:`comparison_table`)."""
+        """Plan with each method; returns the :class:`PlanResult` list (see
+        :func:`comparison_table`).
+        """
         return [self.plan(m) for m in methods]
 
 
@@ -645,26 +854,45 @@ def comparison_table(results) -> list:
     """Rows like the paper's Table 4, with measured costs: one dict per method."""
     rows = []
     for r in results:
-        row = {"method": r.method, "title": _METHOD_TITLES.get(r.method, r.method), "status": r.status,
-               "feasible": bool(r.feasible), "iterations": r.iterations}
+        row = {
+            "method": r.method,
+            "title": _METHOD_TITLES.get(r.method, r.method),
+            "status": r.status,
+            "feasible": bool(r.feasible),
+            "iterations": r.iterations,
+        }
         if r.plan is not None:
             c = r.costs
-            row.update(cost=c["cost_total"], added_mass_kg=c["added_mass_kg"], tau=c["tau"],
-                       chute_mach=c["chute_mach"], chute_q_pa=c["chute_q_pa"],
-                       attitude_change_deg=c["attitude_change_deg"], max_deviation_deg=c["max_deviation_deg"],
-                       angles_deg=[a if r.plan.flown(s) else None for s, a in enumerate(r.plan.angles_deg)])
+            row.update(
+                cost=c["cost_total"],
+                added_mass_kg=c["added_mass_kg"],
+                tau=c["tau"],
+                chute_mach=c["chute_mach"],
+                chute_q_pa=c["chute_q_pa"],
+                attitude_change_deg=c["attitude_change_deg"],
+                max_deviation_deg=c["max_deviation_deg"],
+                angles_deg=[
+                    a if r.plan.flown(s) else None for s, a in enumerate(r.plan.angles_deg)
+                ],
+            )
         else:
-            row.update(cost=None, binding_segments=r.diagnosis.binding_segments if r.diagnosis else [],
-                       reason=r.diagnosis.reason if r.diagnosis else r.status,
-                       explanation=r.diagnosis.message if r.diagnosis else r.message)
+            row.update(
+                cost=None,
+                binding_segments=r.diagnosis.binding_segments if r.diagnosis else [],
+                reason=r.diagnosis.reason if r.diagnosis else r.status,
+                explanation=r.diagnosis.message if r.diagnosis else r.message,
+            )
         rows.append(row)
     return rows
 
 
 def comparison_markdown(rows) -> str:
     """Markdown table of :func:`comparison_table` rows."""
-    head = ("| Method | Feasible | Cost | Added mass (kg) | tau | Chute Mach | q at opening (Pa) | "
-            "Attitude change (deg) | Angles per segment (deg) | Note |\n|---|---|---|---|---|---|---|---|---|---|")
+    head = (
+        "| Method | Feasible | Cost | Added mass (kg) | tau | Chute Mach | q at opening (Pa) | "
+        "Attitude change (deg) | Angles per segment (deg) | Note "
+        "|\n|---|---|---|---|---|---|---|---|---|---|"
+    )
     lines = [head]
 
     def f(v, fmt):
@@ -674,9 +902,13 @@ def comparison_markdown(rows) -> str:
         if r.get("cost") is not None:
             angles = " / ".join("-" if a is None else f"{a:g}" for a in r["angles_deg"])
             note = r["status"] if r["status"] != "optimal" else ""
-            lines.append(f"| {r['title']} | {'yes' if r['feasible'] else 'no'} | {f(r['cost'], '.1f')} | "
-                         f"{f(r['added_mass_kg'], '.1f')} | {f(r['tau'], 'g')} | {f(r['chute_mach'], 'g')} | "
-                         f"{f(r['chute_q_pa'], '.0f')} | {f(r['attitude_change_deg'], '.0f')} | {angles} | {note} |")
+            lines.append(
+                f"| {r['title']} | {'yes' if r['feasible'] else 'no'} | {f(r['cost'], '.1f')} | "
+                f"{f(r['added_mass_kg'], '.1f')} | {f(r['tau'], 'g')} | {f(r['chute_mach'], 'g')} "
+                "| "
+                f"{f(r['chute_q_pa'], '.0f')} | {f(r['attitude_change_deg'], '.0f')} | {angles} | "
+                f"{note} |"
+            )
         else:
             note = f"{r.get('reason', '')}: binding segments {r.get('binding_segments', [])}"
             lines.append(f"| {r['title']} | no | - | - | - | - | - | - | - | {note} |")

@@ -2,11 +2,13 @@
 
 Contents of the folder written by :func:`write_report`:
 
-``report.md``          plan table, costs, method comparison (Table 4 with costs), verification, timings
+``report.md``          plan table, costs, method comparison (Table 4 with costs),
+                       verification, timings
 ``path.png``           the path over time: Mach, dynamic pressure, angle of attack (paper Fig. 25)
 ``danger_map.png``     predictor class on a Mach x alpha grid at the path's q and the plan's tau,
                        the path drawn on it (paper Fig. 24)
-``delta_path.png``     ROM delta (with k-sigma bars) and full-solver delta per segment (paper Fig. 26)
+``delta_path.png``     ROM delta (with k-sigma bars) and full-solver delta per segment
+                       (paper Fig. 26)
 ``summary.json``       keys ``plan`` (``angles_deg`` per Mach segment, ``segments``, ``tau``,
                        ``chute_mach``), ``verified`` (bool), ``segments`` (ROM and full delta per
                        segment), ``stage_seconds``; plus ``status``, ``method``, ``message``,
@@ -28,7 +30,12 @@ from .verify import ClosedLoopResult, Verification
 
 __all__ = ["write_report", "danger_map", "path_q_of_mach", "summary_dict"]
 
-_CLASS_COLORS = {"convergent": "#2ca02c", "critical": "#ff7f0e", "divergent": "#d62728", "unknown": "#bbbbbb"}
+_CLASS_COLORS = {
+    "convergent": "#2ca02c",
+    "critical": "#ff7f0e",
+    "divergent": "#d62728",
+    "unknown": "#bbbbbb",
+}
 
 
 def _jsonable(o):
@@ -49,7 +56,9 @@ def _jsonable(o):
 
 
 def path_q_of_mach(result: PlanResult):
-    """``(mach, q)`` along the final slowing-down part of the path, sorted by Mach (for interpolation)."""
+    """``(mach, q)`` along the final slowing-down part of the path, sorted by Mach (for
+    interpolation).
+    """
     tr = result.trajectory
     c = tr.first_crossing(0, -1)
     sel = tr.t >= c.t if c is not None else np.ones(tr.t.size, dtype=bool)
@@ -60,12 +69,22 @@ def path_q_of_mach(result: PlanResult):
     return m[o], q[o]
 
 
-def danger_map(predictor, result: PlanResult, *, mach_grid=None, alpha_grid=None,
-               critical_band: float = 0.01, modes=()) -> dict:
+def danger_map(
+    predictor,
+    result: PlanResult,
+    *,
+    mach_grid=None,
+    alpha_grid=None,
+    critical_band: float = 0.01,
+    modes=(),
+    shape=(14, 10),
+) -> dict:
     """Predictor class on a Mach x alpha grid at the path's dynamic pressure and the plan's tau.
 
     At each grid Mach the dynamic pressure is the one the path has at that Mach
     (held at the ends of the path's Mach range); tau is the plan's (1 if none).
+    The default grid spans the plan's Mach band and 0-90 deg with ``shape``
+    points (a ROM-coupled predictor simulates every grid point: keep it modest).
 
     Returns
     -------
@@ -75,11 +94,9 @@ def danger_map(predictor, result: PlanResult, *, mach_grid=None, alpha_grid=None
     """
     edges = np.asarray(result.mach_edges)
     if mach_grid is None:
-        lo, hi = float(edges.min()), float(edges.max())
-        pad = 0.1 * (hi - lo)
-        mach_grid = np.linspace(max(lo - pad, 1e-3), hi + pad, 61)
+        mach_grid = np.linspace(float(edges.min()), float(edges.max()), int(shape[0]))
     if alpha_grid is None:
-        alpha_grid = np.linspace(0.0, 90.0, 46)
+        alpha_grid = np.linspace(0.0, 90.0, int(shape[1]))
     mach_grid = np.asarray(mach_grid, dtype=float)
     alpha_grid = np.asarray(alpha_grid, dtype=float)
     pm, pq = path_q_of_mach(result)
@@ -92,8 +109,15 @@ def danger_map(predictor, result: PlanResult, *, mach_grid=None, alpha_grid=None
     idx = list(modes) if len(modes) else list(range(d.shape[-1]))
     dmax = np.max(d[..., idx], axis=-1)
     trusted = np.asarray(predictor.trusted(mm, aa), dtype=bool)
-    return {"mach": mach_grid, "alpha_deg": alpha_grid, "q_dyn": q, "tau": tau, "delta": dmax,
-            "classes": classify_delta(dmax, critical_band), "trusted": trusted}
+    return {
+        "mach": mach_grid,
+        "alpha_deg": alpha_grid,
+        "q_dyn": q,
+        "tau": tau,
+        "delta": dmax,
+        "classes": classify_delta(dmax, critical_band),
+        "trusted": trusted,
+    }
 
 
 def _segments_summary(result: PlanResult, verification: Verification | None) -> list:
@@ -104,21 +128,45 @@ def _segments_summary(result: PlanResult, verification: Verification | None) -> 
     out = []
     for seg in result.segments:
         s = seg["segment"]
-        rec = {"segment": s, "mach_range": seg["mach_range"], "reached": seg["reached"],
-               "flown": seg.get("flown"), "alpha_deg": seg.get("alpha_deg"), "tau": seg.get("tau"),
-               "condition": seg.get("worst"), "rom_delta": seg.get("rom_delta_worst"),
-               "rom_sigma": seg.get("rom_sigma_worst"), "stable_with_margin": seg.get("stable_with_margin"),
-               "full_delta": None, "full_class": None, "passed": None, "reason": None}
+        rec = {
+            "segment": s,
+            "mach_range": seg["mach_range"],
+            "reached": seg["reached"],
+            "flown": seg.get("flown"),
+            "alpha_deg": seg.get("alpha_deg"),
+            "tau": seg.get("tau"),
+            "condition": seg.get("worst"),
+            "rom_delta": seg.get("rom_delta_worst"),
+            "rom_sigma": seg.get("rom_sigma_worst"),
+            "stable_with_margin": seg.get("stable_with_margin"),
+            "full_delta": None,
+            "full_class": None,
+            "passed": None,
+            "reason": None,
+        }
         ch = checks.get(s)
         if ch is not None:
-            rec.update(condition=ch.condition, rom_delta=ch.rom_delta, rom_sigma=ch.rom_sigma,
-                       full_delta=ch.full_delta, full_class=ch.full_class, passed=ch.passed, reason=ch.reason)
+            rec.update(
+                condition=ch.condition,
+                rom_delta=ch.rom_delta,
+                rom_sigma=ch.rom_sigma,
+                full_delta=ch.full_delta,
+                full_class=ch.full_class,
+                passed=ch.passed,
+                reason=ch.reason,
+            )
         out.append(rec)
     return out
 
 
-def summary_dict(result: PlanResult, *, verification: Verification | None = None, comparison=None,
-                 stage_seconds: dict | None = None, closed_loop: ClosedLoopResult | None = None) -> dict:
+def summary_dict(
+    result: PlanResult,
+    *,
+    verification: Verification | None = None,
+    comparison=None,
+    stage_seconds: dict | None = None,
+    closed_loop: ClosedLoopResult | None = None,
+) -> dict:
     """The content of ``summary.json`` (JSON-safe: NaN -> null)."""
     verified = bool(verification is not None and verification.verified and result.feasible)
     d = {
@@ -136,21 +184,32 @@ def summary_dict(result: PlanResult, *, verification: Verification | None = None
         "mach_edges": list(result.mach_edges),
     }
     if result.diagnosis is not None:
-        d["diagnosis"] = {"reason": result.diagnosis.reason, "binding_segments": result.diagnosis.binding_segments,
-                          "message": result.diagnosis.message, "details": result.diagnosis.details}
+        d["diagnosis"] = {
+            "reason": result.diagnosis.reason,
+            "binding_segments": result.diagnosis.binding_segments,
+            "message": result.diagnosis.message,
+            "details": result.diagnosis.details,
+        }
     if comparison is not None:
-        d["comparison"] = comparison_table(comparison) if comparison and isinstance(comparison[0], PlanResult) \
+        d["comparison"] = (
+            comparison_table(comparison)
+            if comparison and isinstance(comparison[0], PlanResult)
             else comparison
+        )
     if closed_loop is not None:
-        d["closed_loop"] = {"verified": closed_loop.verified, "stop_reason": closed_loop.stop_reason,
-                            "rounds": closed_loop.n_rounds,
-                            "new_runs_per_round": [r["n_new_runs"] for r in closed_loop.rounds]}
+        d["closed_loop"] = {
+            "verified": closed_loop.verified,
+            "stop_reason": closed_loop.stop_reason,
+            "rounds": closed_loop.n_rounds,
+            "new_runs_per_round": [r["n_new_runs"] for r in closed_loop.rounds],
+        }
     return _jsonable(d)
 
 
 # ---------------------------------------------------------------------------
 # Figures
 # ---------------------------------------------------------------------------
+
 
 def _plt():
     import matplotlib
@@ -192,7 +251,13 @@ def plot_path(result: PlanResult, path: Path) -> Path:
         if cr.direction == -1 and cr.t >= t0:
             for a in ax:
                 a.axvline(cr.t, color="0.8", lw=0.7, zorder=0)
-            ax[0].annotate(f"{cr.mach:g}", (cr.t, cr.mach), fontsize=7, xytext=(2, 2), textcoords="offset points")
+            ax[0].annotate(
+                f"{cr.mach:g}",
+                (cr.t, cr.mach),
+                fontsize=7,
+                xytext=(2, 2),
+                textcoords="offset points",
+            )
     if chute_t is not None:
         for a in ax:
             a.axvline(chute_t, color="tab:red", ls="--", lw=1.2)
@@ -219,10 +284,25 @@ def plot_danger_map(dmap: dict, result: PlanResult, path: Path) -> Path:
     code = np.vectorize(names.index)(dmap["classes"]).astype(float)
     fig, ax = plt.subplots(figsize=(7.5, 5.0))
     m, a = dmap["mach"], dmap["alpha_deg"]
-    ax.pcolormesh(m, a, code.T, cmap=ListedColormap([_CLASS_COLORS[n] for n in names]), vmin=-0.5, vmax=3.5,
-                  shading="nearest", alpha=0.55)
+    ax.pcolormesh(
+        m,
+        a,
+        code.T,
+        cmap=ListedColormap([_CLASS_COLORS[n] for n in names]),
+        vmin=-0.5,
+        vmax=3.5,
+        shading="nearest",
+        alpha=0.55,
+    )
     if not dmap["trusted"].all():
-        ax.contourf(m, a, (~dmap["trusted"]).T.astype(float), levels=[0.5, 1.5], colors="none", hatches=["//"])
+        ax.contourf(
+            m,
+            a,
+            (~dmap["trusted"]).T.astype(float),
+            levels=[0.5, 1.5],
+            colors="none",
+            hatches=["//"],
+        )
     edges = np.asarray(result.mach_edges)
     for e in edges:
         ax.axvline(e, color="0.5", lw=0.6)
@@ -234,12 +314,18 @@ def plot_danger_map(dmap: dict, result: PlanResult, path: Path) -> Path:
             xs += [edges[s], edges[s + 1]]
             ys += [ang, ang]
         ax.plot(xs, ys, color="k", lw=2.5, marker="o", ms=3, label="plan (before chute)")
-        ax.axvline(result.plan.chute_mach, color="tab:red", ls="--", lw=1.5, label=f"chute, Mach {result.plan.chute_mach:g}")
+        ax.axvline(
+            result.plan.chute_mach,
+            color="tab:red",
+            ls="--",
+            lw=1.5,
+            label=f"chute, Mach {result.plan.chute_mach:g}",
+        )
     handles = [Patch(color=_CLASS_COLORS[n], alpha=0.55, label=n) for n in names[:3]]
     if not dmap["trusted"].all():
         handles.append(Patch(facecolor="none", hatch="//", label="outside trusted hull"))
     ax.legend(handles=handles + ax.get_legend_handles_labels()[0], loc="upper left", fontsize=8)
-    ax.set_xlim(m.max(), m.min())          # the fall runs from high to low Mach
+    ax.set_xlim(m.max(), m.min())  # the fall runs from high to low Mach
     ax.set_xlabel("Mach (decreasing along the fall)")
     ax.set_ylabel("angle of attack (deg)")
     ax.set_title(f"Predicted class at the path's q, tau {dmap['tau']:g}")
@@ -249,9 +335,17 @@ def plot_danger_map(dmap: dict, result: PlanResult, path: Path) -> Path:
     return path
 
 
-def plot_delta_path(result: PlanResult, verification: Verification | None, path: Path, *,
-                    k_sigma: float = 0.0, margin: float = 0.0) -> Path:
-    """Fig. 26: ROM and full-solver delta per flown segment (worst-case condition) for each judged mode."""
+def plot_delta_path(
+    result: PlanResult,
+    verification: Verification | None,
+    path: Path,
+    *,
+    k_sigma: float = 0.0,
+    margin: float = 0.0,
+) -> Path:
+    """Fig. 26: ROM and full-solver delta per flown segment (worst-case condition) for each judged
+    mode.
+    """
     plt = _plt()
     segs = _segments_summary(result, verification)
     segs = [s for s in segs if s.get("flown") and s.get("rom_delta") is not None]
@@ -261,13 +355,29 @@ def plot_delta_path(result: PlanResult, verification: Verification | None, path:
         rom = np.array([s["rom_delta"] for s in segs], dtype=float)
         sig = np.array([s["rom_sigma"] for s in segs], dtype=float)
         for j in range(rom.shape[1]):
-            ax.errorbar(mach, rom[:, j], yerr=k_sigma * sig[:, j] if k_sigma else None, marker="o", ls="-",
-                        capsize=3, label=f"ROM, mode {j + 1}")
+            ax.errorbar(
+                mach,
+                rom[:, j],
+                yerr=k_sigma * sig[:, j] if k_sigma else None,
+                marker="o",
+                ls="-",
+                capsize=3,
+                label=f"ROM, mode {j + 1}",
+            )
         full = [s["full_delta"] for s in segs]
         if any(f is not None for f in full):
-            fm = np.array([f if f is not None else [np.nan] * rom.shape[1] for f in full], dtype=float)
+            fm = np.array(
+                [f if f is not None else [np.nan] * rom.shape[1] for f in full], dtype=float
+            )
             for j in range(fm.shape[1]):
-                ax.plot(mach, fm[:, j], marker="s", ls="--", mfc="none", label=f"full solver, mode {j + 1}")
+                ax.plot(
+                    mach,
+                    fm[:, j],
+                    marker="s",
+                    ls="--",
+                    mfc="none",
+                    label=f"full solver, mode {j + 1}",
+                )
     ax.axhline(0.0, color="k", lw=0.8)
     if margin:
         ax.axhline(-margin, color="tab:red", lw=0.8, ls=":", label=f"-margin ({margin:g})")
@@ -287,10 +397,23 @@ def plot_delta_path(result: PlanResult, verification: Verification | None, path:
 # Folder
 # ---------------------------------------------------------------------------
 
-def write_report(folder, result: PlanResult, *, predictor=None, verification: Verification | None = None,
-                 comparison=None, stage_seconds: dict | None = None, closed_loop: ClosedLoopResult | None = None,
-                 k_sigma: float | None = None, margin: float | None = None, critical_band: float = 0.01,
-                 modes=(), title: str = "Fairing recovery plan") -> Path:
+
+def write_report(
+    folder,
+    result: PlanResult,
+    *,
+    predictor=None,
+    verification: Verification | None = None,
+    comparison=None,
+    stage_seconds: dict | None = None,
+    closed_loop: ClosedLoopResult | None = None,
+    k_sigma: float | None = None,
+    margin: float | None = None,
+    critical_band: float = 0.01,
+    modes=(),
+    map_shape=(14, 10),
+    title: str = "Fairing recovery plan",
+) -> Path:
     """Write the report folder (see module docstring) and return its path.
 
     Parameters
@@ -308,6 +431,8 @@ def write_report(folder, result: PlanResult, *, predictor=None, verification: Ve
     closed_loop : ClosedLoopResult, optional
     k_sigma, margin, critical_band, modes
         Plot annotations and the danger-map class threshold.
+    map_shape : (int, int)
+        Danger-map grid points in Mach (over the band) and alpha (0-90 deg).
     """
     if not isinstance(result, PlanResult):
         raise ConfigError(f"write_report: result must be a PlanResult, got {type(result).__name__}")
@@ -316,12 +441,24 @@ def write_report(folder, result: PlanResult, *, predictor=None, verification: Ve
     figures = {}
     figures["path"] = plot_path(result, folder / "path.png").name
     if predictor is not None:
-        dmap = danger_map(predictor, result, critical_band=critical_band, modes=modes)
+        dmap = danger_map(
+            predictor, result, critical_band=critical_band, modes=modes, shape=map_shape
+        )
         figures["danger_map"] = plot_danger_map(dmap, result, folder / "danger_map.png").name
-    figures["delta_path"] = plot_delta_path(result, verification, folder / "delta_path.png",
-                                            k_sigma=k_sigma or 0.0, margin=margin or 0.0).name
-    summary = summary_dict(result, verification=verification, comparison=comparison,
-                           stage_seconds=stage_seconds, closed_loop=closed_loop)
+    figures["delta_path"] = plot_delta_path(
+        result,
+        verification,
+        folder / "delta_path.png",
+        k_sigma=k_sigma or 0.0,
+        margin=margin or 0.0,
+    ).name
+    summary = summary_dict(
+        result,
+        verification=verification,
+        comparison=comparison,
+        stage_seconds=stage_seconds,
+        closed_loop=closed_loop,
+    )
     summary["figures"] = figures
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     (folder / "report.md").write_text(_markdown(result, summary, comparison, closed_loop, title))
@@ -340,58 +477,102 @@ def _fmt(v, fmt=".4f"):
 
 def _markdown(result: PlanResult, summary: dict, comparison, closed_loop, title) -> str:
     L = [f"# {title}", ""]
-    L.append(f"**Status:** {result.status} ({result.method}); "
-             f"**verified with the full solver:** {'yes' if summary['verified'] else 'no'}")
+    L.append(
+        f"**Status:** {result.status} ({result.method}); "
+        f"**verified with the full solver:** {'yes' if summary['verified'] else 'no'}"
+    )
     L.append("")
     L.append(result.message)
     L.append("")
     if result.plan is not None:
         c = result.costs
-        L += ["## Plan", "",
-              f"- thickness factor tau = {result.plan.tau:g} (added mass {c['added_mass_kg']:.1f} kg)",
-              f"- chute opens at Mach {result.plan.chute_mach:g} (q = {_fmt(c['chute_q_pa'], '.0f')} Pa, "
-              f"altitude {_fmt(c['chute_altitude_m'], '.0f')} m)",
-              f"- attitude change {c['attitude_change_deg']:.0f} deg in total, held off natural "
-              f"{c['attitude_hold_deg_s']:.0f} deg s",
-              f"- objective {_fmt(result.objective, '.2f')} = mass {c['cost_tau']:.2f} + change "
-              f"{c['cost_change']:.2f} + hold {c['cost_hold']:.2f} + chute {c['cost_chute']:.2f}",
-              f"- plan -> trajectory -> plan iterations: {result.iterations}"
-              + (" (cycle detected: constraints accumulated)" if result.cycle_detected else ""), ""]
+        L += [
+            "## Plan",
+            "",
+            f"- thickness factor tau = {result.plan.tau:g} (added mass {c['added_mass_kg']:.1f} "
+            "kg)",
+            f"- chute opens at Mach {result.plan.chute_mach:g} (q = "
+            f"{_fmt(c['chute_q_pa'], '.0f')} Pa, "
+            f"altitude {_fmt(c['chute_altitude_m'], '.0f')} m)",
+            f"- attitude change {c['attitude_change_deg']:.0f} deg in total, held off natural "
+            f"{c['attitude_hold_deg_s']:.0f} deg s",
+            f"- objective {_fmt(result.objective, '.2f')} = mass {c['cost_tau']:.2f} + change "
+            f"{c['cost_change']:.2f} + hold {c['cost_hold']:.2f} + chute {c['cost_chute']:.2f}",
+            f"- plan -> trajectory -> plan iterations: {result.iterations}"
+            + (" (cycle detected: constraints accumulated)" if result.cycle_detected else ""),
+            "",
+        ]
     else:
         L += ["## No plan", ""]
         if result.diagnosis is not None:
-            L += [f"Reason: **{result.diagnosis.reason}**; binding segment(s): "
-                  f"{result.diagnosis.binding_segments}.", "", result.diagnosis.message, ""]
-    L += ["## Segments", "",
-          "| Segment | Mach | Flown | alpha (deg) | Checked condition (Mach, q Pa, T K) | ROM delta | ROM sigma | "
-          "Full delta | Passed | Note |", "|---|---|---|---|---|---|---|---|---|---|"]
+            L += [
+                f"Reason: **{result.diagnosis.reason}**; binding segment(s): "
+                f"{result.diagnosis.binding_segments}.",
+                "",
+                result.diagnosis.message,
+                "",
+            ]
+    L += [
+        "## Segments",
+        "",
+        "| Segment | Mach | Flown | alpha (deg) | Checked condition (Mach, q Pa, T K) | ROM delta "
+        "| ROM sigma | "
+        "Full delta | Passed | Note |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for s in summary["segments"]:
         cond = s.get("condition") or {}
-        cstr = (f"{cond.get('mach', float('nan')):.3f}, {cond.get('q_dyn', float('nan')):.0f}, "
-                f"{cond.get('temperature', float('nan')):.1f}") if cond else "-"
+        cstr = (
+            (
+                f"{cond.get('mach', float('nan')):.3f}, {cond.get('q_dyn', float('nan')):.0f}, "
+                f"{cond.get('temperature', float('nan')):.1f}"
+            )
+            if cond
+            else "-"
+        )
         flown = "-" if s.get("flown") is None else ("yes" if s["flown"] else "after chute")
         if not s["reached"]:
             flown = "not reached"
-        L.append(f"| {s['segment']} | {s['mach_range'][0]:g} -> {s['mach_range'][1]:g} | {flown} | "
-                 f"{_fmt(s.get('alpha_deg'), 'g')} | {cstr} | {_fmt(s.get('rom_delta'))} | {_fmt(s.get('rom_sigma'))} | "
-                 f"{_fmt(s.get('full_delta'))} | {_fmt(s.get('passed'), '') if s.get('passed') is not None else '-'} | "
-                 f"{s.get('reason') or ''} |")
+        L.append(
+            f"| {s['segment']} | {s['mach_range'][0]:g} -> {s['mach_range'][1]:g} | {flown} | "
+            f"{_fmt(s.get('alpha_deg'), 'g')} | {cstr} | {_fmt(s.get('rom_delta'))} | "
+            f"{_fmt(s.get('rom_sigma'))} | "
+            f"{_fmt(s.get('full_delta'))} | "
+            f"{_fmt(s.get('passed'), '') if s.get('passed') is not None else '-'} | "
+            f"{s.get('reason') or ''} |"
+        )
     L.append("")
     if comparison is not None:
-        rows = comparison_table(comparison) if comparison and isinstance(comparison[0], PlanResult) else comparison
-        L += ["## The paper's methods alone and combined (Table 4, with costs)", "", comparison_markdown(rows), ""]
+        rows = (
+            comparison_table(comparison)
+            if comparison and isinstance(comparison[0], PlanResult)
+            else comparison
+        )
+        L += [
+            "## The paper's methods alone and combined (Table 4, with costs)",
+            "",
+            comparison_markdown(rows),
+            "",
+        ]
         for r in rows:
             if r.get("cost") is None and r.get("explanation"):
                 L.append(f"- {r['title']}: {r['explanation']}")
         L.append("")
     if closed_loop is not None:
-        L += ["## Closed loop (full-solver verification, ROM refit)", "",
-              f"Stopped: **{closed_loop.stop_reason}** after {closed_loop.n_rounds} round(s); new training runs per "
-              f"round: {[r['n_new_runs'] for r in closed_loop.rounds]}.", ""]
+        L += [
+            "## Closed loop (full-solver verification, ROM refit)",
+            "",
+            f"Stopped: **{closed_loop.stop_reason}** after {closed_loop.n_rounds} round(s); new "
+            "training runs per "
+            f"round: {[r['n_new_runs'] for r in closed_loop.rounds]}.",
+            "",
+        ]
     L += ["## Figures", ""]
-    for key, caption in (("path", "Path over Mach, q and angle of attack (cf. paper Fig. 25)"),
-                         ("danger_map", "Danger map at the path's q and the plan's tau, path drawn (cf. Fig. 24)"),
-                         ("delta_path", "ROM vs full-solver delta along the path (cf. Fig. 26)")):
+    for key, caption in (
+        ("path", "Path over Mach, q and angle of attack (cf. paper Fig. 25)"),
+        ("danger_map", "Danger map at the path's q and the plan's tau, path drawn (cf. Fig. 24)"),
+        ("delta_path", "ROM vs full-solver delta along the path (cf. Fig. 26)"),
+    ):
         if key in summary["figures"]:
             L += [f"![{caption}]({summary['figures'][key]})", "", f"*{caption}*", ""]
     if summary["stage_seconds"]:
@@ -399,14 +580,19 @@ def _markdown(result: PlanResult, summary: dict, comparison, closed_loop, title)
         L += [f"| {k} | {v:.2f} |" for k, v in summary["stage_seconds"].items() if v is not None]
         L.append("")
     tr = result.trajectory
-    L += ["## Notes", "",
-          f"- descent: point mass, drag only, USSA76 atmosphere; mass {tr.mass_kg:.1f} kg, S_ref "
-          f"{tr.reference_area:.3f} m^2; path ends: {tr.end_reason}.",
-          "- stability is enforced at sampled conditions of each segment (entry, interior, exit, max q), "
-          "not continuously.",
-          ]
+    L += [
+        "## Notes",
+        "",
+        f"- descent: point mass, drag only, USSA76 atmosphere; mass {tr.mass_kg:.1f} kg, S_ref "
+        f"{tr.reference_area:.3f} m^2; path ends: {tr.end_reason}.",
+        "- stability is enforced at sampled conditions of each segment (entry, interior, exit, "
+        "max q), "
+        "not continuously.",
+    ]
     if tr.drag_extrapolated:
-        L.append("- part of the path used drag data held at the edge of the data's Mach/alpha range "
-                 "(e.g. supersonic re-entry with subsonic drag data).")
+        L.append(
+            "- part of the path used drag data held at the edge of the data's Mach/alpha range "
+            "(e.g. supersonic re-entry with subsonic drag data)."
+        )
     L.append("")
     return "\n".join(L)

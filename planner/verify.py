@@ -47,8 +47,16 @@ from fsi_core.config import ConfigError
 
 from .recovery import PlanResult, RecoveryPlanner
 
-__all__ = ["SegmentCheck", "Verification", "ClosedLoopResult", "plan_conditions", "verify_plan",
-           "closed_loop", "normalise_full_result", "sweep_run_conditions"]
+__all__ = [
+    "SegmentCheck",
+    "Verification",
+    "ClosedLoopResult",
+    "plan_conditions",
+    "verify_plan",
+    "closed_loop",
+    "normalise_full_result",
+    "sweep_run_conditions",
+]
 
 log = logging.getLogger(__name__)
 
@@ -65,12 +73,20 @@ class SegmentCheck:
     full_class: list | None
     passed: bool
     reason: str
-    run_id: str | None = None      # the full-solver run's id, when run_conditions reports one
+    run_id: str | None = None  # the full-solver run's id, when run_conditions reports one
 
     def to_dict(self) -> dict:
-        return {"segment": self.segment, "condition": self.condition, "rom_delta": self.rom_delta,
-                "rom_sigma": self.rom_sigma, "full_delta": self.full_delta, "full_class": self.full_class,
-                "passed": self.passed, "reason": self.reason, "run_id": self.run_id}
+        return {
+            "segment": self.segment,
+            "condition": self.condition,
+            "rom_delta": self.rom_delta,
+            "rom_sigma": self.rom_sigma,
+            "full_delta": self.full_delta,
+            "full_class": self.full_class,
+            "passed": self.passed,
+            "reason": self.reason,
+            "run_id": self.run_id,
+        }
 
 
 @dataclass
@@ -129,7 +145,9 @@ def plan_conditions(result: PlanResult, *, points: str = "worst") -> list:
         smallest - or every sampled condition of the segment.
     """
     if result.plan is None:
-        raise ConfigError(f"plan_conditions: the {result.method!r} result has no plan ({result.status})")
+        raise ConfigError(
+            f"plan_conditions: the {result.method!r} result has no plan ({result.status})"
+        )
     if points not in ("worst", "all"):
         raise ConfigError(f"plan_conditions: points = {points!r}: must be 'worst' or 'all'")
     out = []
@@ -139,15 +157,26 @@ def plan_conditions(result: PlanResult, *, points: str = "worst") -> list:
         smp = seg["samples"]
         idx = [seg["worst_sample"]] if points == "worst" else range(len(smp["mach"]))
         for j in idx:
-            out.append({"segment": seg["segment"], "mach": float(smp["mach"][j]), "q_dyn": float(smp["q_dyn"][j]),
-                        "temperature": float(smp["temperature"][j]), "alpha_deg": float(seg["alpha_deg"]),
-                        "beta_deg": 0.0, "tau": float(seg["tau"]), "altitude_m": float(smp["altitude"][j]),
-                        "sample": int(j)})
+            out.append(
+                {
+                    "segment": seg["segment"],
+                    "mach": float(smp["mach"][j]),
+                    "q_dyn": float(smp["q_dyn"][j]),
+                    "temperature": float(smp["temperature"][j]),
+                    "alpha_deg": float(seg["alpha_deg"]),
+                    "beta_deg": 0.0,
+                    "tau": float(seg["tau"]),
+                    "altitude_m": float(smp["altitude"][j]),
+                    "sample": int(j),
+                }
+            )
     return out
 
 
 def normalise_full_result(res, n_modes: int):
-    """``(delta array (n_modes,) with NaN where unknown, class list or None)`` from one full-solver result."""
+    """``(delta array (n_modes,) with NaN where unknown, class list or None)`` from one full-solver
+    result.
+    """
     cls = None
     if res is None:
         return np.full(n_modes, np.nan), None
@@ -169,9 +198,18 @@ def normalise_full_result(res, n_modes: int):
     return d, cls
 
 
-def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: RecoveryPlanner | None = None,
-                margin: float | None = None, modes=None, points: str = "worst", cache: dict | None = None,
-                require_margin: bool = False) -> Verification:
+def verify_plan(
+    result: PlanResult,
+    run_conditions,
+    *,
+    predictor=None,
+    planner: RecoveryPlanner | None = None,
+    margin: float | None = None,
+    modes=None,
+    points: str = "worst",
+    cache: dict | None = None,
+    require_margin: bool = False,
+) -> Verification:
     """Re-run a plan's flown segments with the full solver and compare with the ROM.
 
     Parameters
@@ -207,10 +245,12 @@ def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: 
     mode_idx = list(modes) if len(modes) else list(range(n_modes))
     conds = plan_conditions(result, points=points)
     if not conds:
-        return Verification(checks=[], verified=True, seconds=time.perf_counter() - t0, n_full_runs=0)
+        return Verification(
+            checks=[], verified=True, seconds=time.perf_counter() - t0, n_full_runs=0
+        )
     cache = {} if cache is None else cache
     keys = [_key(c) for c in conds]
-    todo = [c for c, k in zip(conds, keys) if k not in cache]
+    todo = [c for c, k in zip(conds, keys, strict=True) if k not in cache]
     # de-duplicate identical conditions within this call
     uniq = {}
     for c in todo:
@@ -218,8 +258,10 @@ def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: 
     if uniq:
         fresh = list(run_conditions([dict(c) for c in uniq.values()]))
         if len(fresh) != len(uniq):
-            raise ConfigError(f"run_conditions returned {len(fresh)} results for {len(uniq)} conditions")
-        for k, r in zip(uniq, fresh):
+            raise ConfigError(
+                f"run_conditions returned {len(fresh)} results for {len(uniq)} conditions"
+            )
+        for k, r in zip(uniq, fresh, strict=True):
             cache[k] = r
     m = np.array([c["mach"] for c in conds])
     a = np.array([c["alpha_deg"] for c in conds])
@@ -228,7 +270,7 @@ def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: 
     d_rom, s_rom = predictor.predict_delta(m, a, q, tau)
     d_rom, s_rom = np.asarray(d_rom, dtype=float), np.asarray(s_rom, dtype=float)
     checks = []
-    for i, (c, k) in enumerate(zip(conds, keys)):
+    for i, (c, k) in enumerate(zip(conds, keys, strict=True)):
         d_full, cls = normalise_full_result(cache[k], n_modes)
         dr, df = d_rom[i, mode_idx], d_full[mode_idx]
         cls_j = [cls[j] for j in mode_idx if j < len(cls)] if cls else None
@@ -237,36 +279,68 @@ def verify_plan(result: PlanResult, run_conditions, *, predictor=None, planner: 
             passed, reason = False, "the full solver returned no delta for this condition"
         elif divergent or np.any(df >= 0):
             worst = np.nanmax(df) if np.any(np.isfinite(df)) else math.nan
-            passed, reason = False, f"full solver: unstable (delta {worst:+.4f}{', divergent' if divergent else ''})"
+            passed, reason = (
+                False,
+                f"full solver: unstable (delta {worst:+.4f}{', divergent' if divergent else ''})",
+            )
         elif np.any(np.isnan(df)):
             passed, reason = False, "the full solver returned delta for only some judged modes"
         elif np.any(np.abs(dr - df) > margin):
             j = int(np.argmax(np.abs(dr - df)))
-            passed, reason = False, (f"ROM delta {dr[j]:+.4f} differs from full {df[j]:+.4f} by more than "
-                                     f"the margin {margin:g} (mode {mode_idx[j]})")
+            passed, reason = (
+                False,
+                (
+                    f"ROM delta {dr[j]:+.4f} differs from full {df[j]:+.4f} by more than "
+                    f"the margin {margin:g} (mode {mode_idx[j]})"
+                ),
+            )
         elif require_margin and np.any(df > -margin):
-            passed, reason = False, f"full solver: stable, but delta {np.max(df):+.4f} > -margin {-margin:+.4f}"
+            passed, reason = (
+                False,
+                f"full solver: stable, but delta {np.max(df):+.4f} > -margin {-margin:+.4f}",
+            )
         else:
             passed, reason = True, "stable; ROM agrees within the margin"
         raw = cache[k]
-        checks.append(SegmentCheck(segment=c["segment"], condition=c, rom_delta=d_rom[i].tolist(),
-                                   rom_sigma=s_rom[i].tolist(),
-                                   full_delta=None if np.all(np.isnan(d_full)) else d_full.tolist(),
-                                   full_class=cls, passed=passed, reason=reason,
-                                   run_id=raw.get("run_id") if isinstance(raw, dict) else None))
+        checks.append(
+            SegmentCheck(
+                segment=c["segment"],
+                condition=c,
+                rom_delta=d_rom[i].tolist(),
+                rom_sigma=s_rom[i].tolist(),
+                full_delta=None if np.all(np.isnan(d_full)) else d_full.tolist(),
+                full_class=cls,
+                passed=passed,
+                reason=reason,
+                run_id=raw.get("run_id") if isinstance(raw, dict) else None,
+            )
+        )
     verified = all(ch.passed for ch in checks)
-    return Verification(checks=checks, verified=verified, seconds=time.perf_counter() - t0,
-                        n_full_runs=len(uniq))
+    return Verification(
+        checks=checks, verified=verified, seconds=time.perf_counter() - t0, n_full_runs=len(uniq)
+    )
 
 
 def _key(c: dict):
-    return tuple(round(float(c[k]), 9) for k in ("mach", "q_dyn", "temperature", "alpha_deg", "beta_deg", "tau"))
+    return tuple(
+        round(float(c[k]), 9)
+        for k in ("mach", "q_dyn", "temperature", "alpha_deg", "beta_deg", "tau")
+    )
 
 
-def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str = "combined",
-                max_rounds: int = 3, points: str = "worst", require_margin: bool = False,
-                progress=None) -> ClosedLoopResult:
-    """Plan, verify with the full solver, refit the ROM on the failures, re-plan; until verified or N rounds.
+def closed_loop(
+    planner: RecoveryPlanner,
+    run_conditions,
+    refit,
+    *,
+    method: str = "combined",
+    max_rounds: int = 3,
+    points: str = "worst",
+    require_margin: bool = False,
+    progress=None,
+) -> ClosedLoopResult:
+    """Plan, verify with the full solver, refit the ROM on the failures, re-plan; until verified or
+    N rounds.
 
     Parameters
     ----------
@@ -295,16 +369,27 @@ def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str 
         result = planner.plan(method)
         t_plan = time.perf_counter() - t0
         totals["plan"] += t_plan
-        info = {"round": r, "plan": result, "verification": None, "n_new_runs": 0,
-                "seconds": {"plan": t_plan, "verify": 0.0, "refit": 0.0}}
+        info = {
+            "round": r,
+            "plan": result,
+            "verification": None,
+            "n_new_runs": 0,
+            "seconds": {"plan": t_plan, "verify": 0.0, "refit": 0.0},
+        }
         rounds.append(info)
         if not result.feasible or result.plan is None:
             stop, ver = "infeasible", None
             _say(progress, r, f"round {r}: no plan ({result.message})")
             break
         t0 = time.perf_counter()
-        ver = verify_plan(result, run_conditions, planner=planner, points=points, cache=cache,
-                          require_margin=require_margin)
+        ver = verify_plan(
+            result,
+            run_conditions,
+            planner=planner,
+            points=points,
+            cache=cache,
+            require_margin=require_margin,
+        )
         info["verification"] = ver
         info["seconds"]["verify"] = time.perf_counter() - t0
         totals["verify"] += info["seconds"]["verify"]
@@ -314,14 +399,24 @@ def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str 
             break
         new_runs = []
         for ch in ver.failed():
-            d = np.full(int(planner.predictor.n_modes), np.nan) if ch.full_delta is None else np.asarray(ch.full_delta)
+            d = (
+                np.full(int(planner.predictor.n_modes), np.nan)
+                if ch.full_delta is None
+                else np.asarray(ch.full_delta)
+            )
             divergent = bool(ch.full_class) and "divergent" in ch.full_class
             if np.all(np.isnan(d)) and not divergent:
-                continue                       # nothing learned from a run that gave no result
-            new_runs.append({**ch.condition, "delta": d, "class": ch.full_class, "run_id": ch.run_id})
+                continue  # nothing learned from a run that gave no result
+            new_runs.append(
+                {**ch.condition, "delta": d, "class": ch.full_class, "run_id": ch.run_id}
+            )
         info["n_new_runs"] = len(new_runs)
-        _say(progress, r, f"round {r}: {len(ver.failed())} of {len(ver.checks)} segment(s) failed; "
-                          f"{len(new_runs)} new training run(s)")
+        _say(
+            progress,
+            r,
+            f"round {r}: {len(ver.failed())} of {len(ver.checks)} segment(s) failed; "
+            f"{len(new_runs)} new training run(s)",
+        )
         if not new_runs:
             stop = "no_new_data"
             break
@@ -336,13 +431,29 @@ def closed_loop(planner: RecoveryPlanner, run_conditions, refit, *, method: str 
             planner.set_predictor(new_pred)
     verified = stop == "verified"
     if not verified:
-        log.warning("closed loop stopped without a verified plan: %s after %d round(s)", stop, len(rounds))
-    return ClosedLoopResult(verified=verified, stop_reason=stop, rounds=rounds, final=result,
-                            verification=ver, stage_seconds=totals)
+        log.warning(
+            "closed loop stopped without a verified plan: %s after %d round(s)", stop, len(rounds)
+        )
+    return ClosedLoopResult(
+        verified=verified,
+        stop_reason=stop,
+        rounds=rounds,
+        final=result,
+        verification=ver,
+        stage_seconds=totals,
+    )
 
 
-def sweep_run_conditions(dataset, base_config: dict, *, runner: str, backend="local", name: str = "plan_verification",
-                         show_progress: bool | None = None, **backend_options):
+def sweep_run_conditions(
+    dataset,
+    base_config: dict,
+    *,
+    runner: str,
+    backend="local",
+    name: str = "plan_verification",
+    show_progress: bool | None = None,
+    **backend_options,
+):
     """A ``run_conditions`` callable that runs the conditions as a sweep of the data layer.
 
     Each condition becomes a run config: ``base_config`` (mesh preset, solver, run kind, structure
@@ -369,26 +480,46 @@ def sweep_run_conditions(dataset, base_config: dict, *, runner: str, backend="lo
         for c in conditions:
             cfg = copy.deepcopy(base_config)
             fl = dict(cfg.get("flight") or {})
-            fl.update(mach=float(c["mach"]), q_dyn=float(c["q_dyn"]), temperature=float(c["temperature"]),
-                      alpha_deg=float(c["alpha_deg"]), beta_deg=float(c.get("beta_deg", 0.0)))
+            fl.update(
+                mach=float(c["mach"]),
+                q_dyn=float(c["q_dyn"]),
+                temperature=float(c["temperature"]),
+                alpha_deg=float(c["alpha_deg"]),
+                beta_deg=float(c.get("beta_deg", 0.0)),
+            )
             cfg["flight"] = fl
             st = dict(cfg.get("structure") or {})
             st["tau"] = float(c["tau"])
             cfg["structure"] = st
             configs.append(cfg)
         spec = data.SweepSpec.from_configs(configs, name=name, runner=runner)
-        res = data.run_sweep(spec, dataset, backend=backend, show_progress=show_progress, **backend_options)
+        res = data.run_sweep(
+            spec, dataset, backend=backend, show_progress=show_progress, **backend_options
+        )
         rows = res.runs.set_index("run_id")
         out = []
         for rid in res.run_ids:
             row = rows.loc[rid]
-            dcols = sorted((k for k in row.index if k.startswith("delta_") and k[6:].isdigit()), key=lambda k: int(k[6:]))
-            ccols = sorted((k for k in row.index if k.startswith("class_") and k[6:].isdigit()), key=lambda k: int(k[6:]))
+            dcols = sorted(
+                (k for k in row.index if k.startswith("delta_") and k[6:].isdigit()),
+                key=lambda k: int(k[6:]),
+            )
+            ccols = sorted(
+                (k for k in row.index if k.startswith("class_") and k[6:].isdigit()),
+                key=lambda k: int(k[6:]),
+            )
             delta = [float(row[k]) if row[k] is not None else math.nan for k in dcols]
             cls = [str(row[k]) for k in ccols if isinstance(row[k], str)]
             if not cls and bool(row.get("divergent", False)):
                 cls = ["divergent"] * max(len(delta), 1)
-            out.append({"delta": delta, "class": cls or None, "status": str(row.get("status", "")), "run_id": rid})
+            out.append(
+                {
+                    "delta": delta,
+                    "class": cls or None,
+                    "status": str(row.get("status", "")),
+                    "run_id": rid,
+                }
+            )
         return out
 
     return run_conditions

@@ -22,7 +22,7 @@ TABLE_I = [
     (32000.0, "228.490", "8.8906E+02", "1.3555E-02"),
     (50000.0, "270.650", "7.9779E+01", "1.0269E-03"),
     (80000.0, "198.639", "1.0525E+00", "1.8458E-05"),
-    (85000.0, None, "4.4568E-01", "8.2195E-06"),   # 81-86 km: own Sect. 1.2 code; T: see below
+    (85000.0, None, "4.4568E-01", "8.2195E-06"),  # 81-86 km: own Sect. 1.2 code; T: see below
     (86000.0, "186.87", "3.7338E-01", "6.958E-06"),
     (90000.0, "186.87", "1.8359E-01", "3.416E-06"),
     (95000.0, "188.42", "7.5966E-02", "1.393E-06"),
@@ -68,7 +68,8 @@ def test_table_values(z, t_txt, p_txt, rho_txt, use_ambiance):
 def test_molecular_scale_temperature_and_table8_ratio_80_86km():
     """Between 80 and 86 km kinetic T = (M/M0) T_M (eq. 22, Table 8).
 
-    T_M at 85 km is 188.893 K (tabulated; = 214.65 K - 2.0 K/km' x (83.878 - 71) km'), M/M0 = 0.999694
+    T_M at 85 km is 188.893 K (tabulated; = 214.65 K - 2.0 K/km' x (83.878 - 71) km'),
+    M/M0 = 0.999694
     (Table 8), so T = 188.835 K; at 86 km T = 186.8673 K, the base of the upper formulation.
     """
     st = us1976(np.array([85000.0, 86000.0]), use_ambiance=False)
@@ -82,7 +83,9 @@ def test_sea_level_speed_of_sound_and_viscosity():
     # Table I sea level: a = 340.294 m/s, mu = 1.7894E-05 Pa s; at 20 km: 295.069 m/s, 1.4216E-05.
     st = us1976(np.array([0.0, 20000.0]), use_ambiance=False)
     assert np.allclose(st.speed_of_sound, [340.294, 295.069], atol=5e-4 + 1e-6 * 340)
-    assert np.allclose(st.dynamic_viscosity, [1.7894e-5, 1.4216e-5], rtol=0, atol=0.5e-9 + 1e-6 * 1.8e-5)
+    assert np.allclose(
+        st.dynamic_viscosity, [1.7894e-5, 1.4216e-5], rtol=0, atol=0.5e-9 + 1e-6 * 1.8e-5
+    )
 
 
 def test_ambiance_agrees_with_own_lower_atmosphere():
@@ -100,7 +103,8 @@ def test_ambiance_agrees_with_own_lower_atmosphere():
 
 
 def test_continuity_at_layer_boundaries():
-    """Every layer boundary: the one-sided limits agree (the profiles are continuous by construction).
+    """Every layer boundary: the one-sided limits agree (the profiles are continuous by
+    construction).
 
     Lower layers (Table 4 bases, converted to geometric Z) and the upper layers (91, 110, 120 km)
     are continuous to round-off of a 1 mm step (relative change of a smooth profile over 1 mm is
@@ -114,7 +118,11 @@ def test_continuity_at_layer_boundaries():
     z_lower = atm.R0 * h_bases / (atm.R0 - h_bases)
     z_upper = np.array([91000.0, 110000.0, 115000.0, 120000.0, 500000.0])
     dz = 1e-3
-    for zb, tol in [(z, 1e-6) for z in z_lower] + [(z, 2e-6) for z in z_upper] + [(atm.Z_86, 2e-5), (150000.0, 1e-5)]:
+    for zb, tol in (
+        [(z, 1e-6) for z in z_lower]
+        + [(z, 2e-6) for z in z_upper]
+        + [(atm.Z_86, 2e-5), (150000.0, 1e-5)]
+    ):
         lo = us1976(zb - dz, use_ambiance=False)
         hi = us1976(zb + dz, use_ambiance=False)
         for name in ("temperature", "pressure", "density"):
@@ -140,7 +148,7 @@ def test_upper_integration_converges_second_order():
     # e(h) = C h^p against the 10 m solution: e40/e20 = (4^p - 1)/(2^p - 1) = 5 for p = 2
     ratio = e40 / e20
     assert 4.0 < ratio < 6.0
-    assert e20 / 3.0 < 1e-6           # for p = 2 the 10 m error is C 10^2 = e20 / 3
+    assert e20 / 3.0 < 1e-6  # for p = 2 the 10 m error is C 10^2 = e20 / 3
 
 
 def test_scalar_table_matches_exact_model():
@@ -171,7 +179,8 @@ def test_out_of_range_and_nonfinite_altitudes_are_refused():
 def test_above_86km_flags_and_composition():
     st = us1976(np.array([50e3, 90e3, 1000e3]))
     assert list(st.above_air_model) == [False, True, True]
-    # mean molecular weight: M0 below 80 km; Table I gives 28.91 at 90 km, 3.94 at 1000 km (He, H, O)
+    # mean molecular weight: M0 below 80 km; Table I gives 28.91 at 90 km, 3.94 at 1000 km (He, H,
+    # O)
     assert abs(float(st.molecular_weight[0]) - atm.M0) < 1e-9
     assert abs(float(st.molecular_weight[1]) - 28.91) < 0.005 + 1e-3
     assert abs(float(st.molecular_weight[2]) - 3.94) < 0.005 + 0.01
@@ -194,13 +203,17 @@ def test_constant_atmosphere_and_registry():
 
 
 def test_temperature_from_mach_and_dynamic_pressure_round_trip():
-    """q = gamma/2 p M^2 at altitude h: inverting p(h) recovers h and T(h) (table inversion, 10 m grid)."""
+    """q = gamma/2 p M^2 at altitude h: inverting p(h) recovers h and T(h) (table inversion, 10 m
+    grid).
+    """
     a = StandardAtmosphere1976()
     z = np.array([0.0, 8000.0, 15000.0, 22000.0, 30000.0, 60000.0])
     st = us1976(z, use_ambiance=False)
     mach = np.array([0.2, 0.4, 0.5, 0.6, 0.85, 2.0])
-    q = 0.5 * 1.4 * st.pressure * mach ** 2
-    assert np.allclose(a.altitude_from_pressure(st.pressure), z, atol=0.05)   # interp of ln p: < 5 cm
+    q = 0.5 * 1.4 * st.pressure * mach**2
+    assert np.allclose(
+        a.altitude_from_pressure(st.pressure), z, atol=0.05
+    )  # interp of ln p: < 5 cm
     assert np.allclose(a.temperature_from_mach_q(mach, q), st.temperature, atol=1e-3)
     with pytest.raises(ConfigError, match="pressure"):
         a.altitude_from_pressure(2.0e5)

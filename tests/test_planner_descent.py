@@ -1,4 +1,6 @@
-"""Point-mass descent (planner.descent): analytic terminal-velocity case, atmosphere consistency, drag model."""
+"""Point-mass descent (planner.descent): analytic terminal-velocity case, atmosphere consistency,
+drag model.
+"""
 
 import math
 
@@ -8,8 +10,16 @@ import pytest
 
 from fsi_core.config import ConfigError
 from planner.atmosphere import G0, R0, ConstantAtmosphere, us1976
-from planner.descent import (DEFAULT_REFERENCE_AREA, AttitudeSchedule, DescentConfig, DragModel, InitialState,
-                             Vehicle, fly, mach_region)
+from planner.descent import (
+    DEFAULT_REFERENCE_AREA,
+    AttitudeSchedule,
+    DescentConfig,
+    DragModel,
+    InitialState,
+    Vehicle,
+    fly,
+    mach_region,
+)
 
 EDGES = (0.85, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2)
 
@@ -22,6 +32,7 @@ def _drag():
 # Analytic case: vertical fall, constant density, gravity and Cd
 # --------------------------------------------------------------------------
 
+
 def test_terminal_velocity_and_tanh_history():
     """m dv/dt = m g - rho v^2 Cd S / 2  =>  v(t) = v_t tanh(g t / v_t + atanh(v0 / v_t)),
     v_t = sqrt(2 m g / (rho Cd S)); h(t) = h0 - v_t^2/g ln(cosh(g t/v_t + c) / cosh c).
@@ -30,31 +41,41 @@ def test_terminal_velocity_and_tanh_history():
     accumulated error over ~10 terminal-velocity time constants.
     """
     rho, cd, s_ref, m, v0, h0 = 1.0, 1.2, 1.0, 100.0, 5.0, 10000.0
-    cfg = DescentConfig(vehicle=Vehicle(mass_kg=m, shell_mass_kg=0.0, reference_area_m2=s_ref, natural_alpha_deg=90),
-                        initial=InitialState(altitude_m=h0, speed_m_s=v0, flight_path_angle_deg=-90.0),
-                        gravity="constant", curvature=False, rtol=1e-10, atol_scale=1e-9)
+    cfg = DescentConfig(
+        vehicle=Vehicle(
+            mass_kg=m, shell_mass_kg=0.0, reference_area_m2=s_ref, natural_alpha_deg=90
+        ),
+        initial=InitialState(altitude_m=h0, speed_m_s=v0, flight_path_angle_deg=-90.0),
+        gravity="constant",
+        curvature=False,
+        rtol=1e-10,
+        atol_scale=1e-9,
+    )
     drag = DragModel([0.0, 90.0], [cd, cd])
     tr = fly(cfg, drag, atmosphere=ConstantAtmosphere(density=rho))
     v_t = math.sqrt(2 * m * G0 / (rho * cd * s_ref))
     c = math.atanh(v0 / v_t)
     v_exact = v_t * np.tanh(G0 * tr.t / v_t + c)
-    h_exact = h0 - v_t ** 2 / G0 * (np.log(np.cosh(G0 * tr.t / v_t + c)) - math.log(math.cosh(c)))
+    h_exact = h0 - v_t**2 / G0 * (np.log(np.cosh(G0 * tr.t / v_t + c)) - math.log(math.cosh(c)))
     assert tr.end_reason == "ground"
     assert np.max(np.abs(tr.velocity / v_exact - 1)) < 1e-7
     assert np.max(np.abs(tr.altitude - h_exact)) < 1e-7 * h0
     # ground time: h(t) = 0
-    t_ground = v_t / G0 * (math.acosh(math.cosh(c) * math.exp(G0 * h0 / v_t ** 2)) - c)
+    t_ground = v_t / G0 * (math.acosh(math.cosh(c) * math.exp(G0 * h0 / v_t**2)) - c)
     assert tr.t[-1] == pytest.approx(t_ground, rel=1e-8)
-    assert tr.velocity[-1] == pytest.approx(v_t, rel=1e-6)           # ~90 time constants: terminal
+    assert tr.velocity[-1] == pytest.approx(v_t, rel=1e-6)  # ~90 time constants: terminal
     assert np.allclose(tr.flight_path_angle_deg, -90.0, atol=1e-9)
     # the reported q and Mach are the definitions with the atmosphere's values
-    assert np.allclose(tr.q_dyn, 0.5 * rho * tr.velocity ** 2, rtol=1e-12)
-    assert np.allclose(tr.mach, tr.velocity / ConstantAtmosphere(density=rho).speed_of_sound, rtol=1e-12)
+    assert np.allclose(tr.q_dyn, 0.5 * rho * tr.velocity**2, rtol=1e-12)
+    assert np.allclose(
+        tr.mach, tr.velocity / ConstantAtmosphere(density=rho).speed_of_sound, rtol=1e-12
+    )
 
 
 # --------------------------------------------------------------------------
 # Full descent through the USSA76 atmosphere
 # --------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def default_descent():
@@ -71,7 +92,7 @@ def test_descent_path_uses_atmosphere_tables(default_descent):
     assert np.max(np.abs(tr.temperature / st.temperature - 1)) < 2e-5
     assert np.max(np.abs(tr.density / st.density - 1)) < 2e-5
     assert np.max(np.abs(tr.mach / (tr.velocity / st.speed_of_sound) - 1)) < 2e-5
-    assert np.max(np.abs(tr.q_dyn / (0.5 * st.density * tr.velocity ** 2) - 1)) < 2e-5
+    assert np.max(np.abs(tr.q_dyn / (0.5 * st.density * tr.velocity**2) - 1)) < 2e-5
 
 
 def test_descent_reaches_local_terminal_velocity(default_descent):
@@ -95,7 +116,7 @@ def test_mach_edge_crossings_are_located_exactly(default_descent):
     assert [c.edge_index for c in down] == list(range(len(EDGES)))
     st = us1976(np.array([c.altitude for c in down]))
     mach = np.array([c.velocity for c in down]) / st.speed_of_sound
-    assert np.allclose(mach, EDGES, rtol=2e-5)                # event root vs table lookup
+    assert np.allclose(mach, EDGES, rtol=2e-5)  # event root vs table lookup
     t = np.array([c.t for c in down])
     assert np.all(np.diff(t) > 0)
     # every sample lies in the Mach region its phase was flown in
@@ -104,7 +125,11 @@ def test_mach_edge_crossings_are_located_exactly(default_descent):
         hi = EDGES[r - 1] if r >= 1 else np.inf
         lo = EDGES[r] if r < len(EDGES) else 0.0
         assert np.all(m <= hi * (1 + 1e-6)) and np.all(m >= lo * (1 - 1e-6)), r
-    assert mach_region(0.9, EDGES) == 0 and mach_region(0.85, EDGES) == 1 and mach_region(0.1, EDGES) == 8
+    assert (
+        mach_region(0.9, EDGES) == 0
+        and mach_region(0.85, EDGES) == 1
+        and mach_region(0.1, EDGES) == 8
+    )
 
 
 def test_segment_conditions(default_descent):
@@ -113,10 +138,13 @@ def test_segment_conditions(default_descent):
     assert sc.n_segments == len(EDGES) - 1 and sc.reached.all() and sc.edge_reached.all()
     for s in range(sc.n_segments):
         m = sc.mach[s, sc.valid[s]]
-        assert m.max() == pytest.approx(EDGES[s], rel=1e-6) and m.min() == pytest.approx(EDGES[s + 1], rel=1e-6)
+        assert m.max() == pytest.approx(EDGES[s], rel=1e-6) and m.min() == pytest.approx(
+            EDGES[s + 1], rel=1e-6
+        )
     c = tr.first_crossing(3)
     assert sc.edge_q[3] == pytest.approx(c.q_dyn) and sc.duration.sum() == pytest.approx(
-        tr.first_crossing(7).t - tr.first_crossing(0).t, rel=1e-9)
+        tr.first_crossing(7).t - tr.first_crossing(0).t, rel=1e-9
+    )
 
 
 def test_thickening_adds_mass_and_raises_terminal_q():
@@ -146,7 +174,7 @@ def test_attitude_schedule_is_sequential_with_hysteresis():
         sel = tr.region == s + 1
         assert sel.any() and np.all(tr.alpha_deg[sel] == ang)
         assert tr.mach[sel].min() == pytest.approx(EDGES[s + 1], rel=1e-6)
-    assert tr.mach[tr.region == 4].max() > EDGES[3] + 0.02        # sped up above 0.6 while at 20 deg
+    assert tr.mach[tr.region == 4].max() > EDGES[3] + 0.02  # sped up above 0.6 while at 20 deg
     assert np.all(tr.alpha_deg[tr.region == 0] == 90)
     assert tr.mach[-1] == pytest.approx(0.4, rel=2e-5)
 
@@ -155,8 +183,11 @@ def test_attitude_schedule_is_sequential_with_hysteresis():
 # Drag model
 # --------------------------------------------------------------------------
 
+
 def test_drag_model_bilinear_reproduces_plane_and_holds_edges():
-    """Bilinear interpolation is exact for Cd = a + b alpha + c M; outside the data it holds the edge."""
+    """Bilinear interpolation is exact for Cd = a + b alpha + c M; outside the data it holds the
+    edge.
+    """
     alpha = np.array([0.0, 20.0, 45.0, 70.0, 90.0])
     mach = np.array([0.3, 0.5, 0.8])
     plane = lambda a, m: 0.4 + 0.01 * a + 0.5 * m  # noqa: E731
@@ -167,7 +198,7 @@ def test_drag_model_bilinear_reproduces_plane_and_holds_edges():
     assert np.allclose(dm.cd(a_q, m_q), plane(a_q, m_q), rtol=1e-13)
     f = dm.at_alpha(33.0)
     assert f(0.66) == pytest.approx(plane(33.0, 0.66), rel=1e-13)
-    assert dm.cd(30.0, 1.5) == pytest.approx(plane(30.0, 0.8))      # held at the top Mach level
+    assert dm.cd(30.0, 1.5) == pytest.approx(plane(30.0, 0.8))  # held at the top Mach level
     assert dm.cd(-10.0, 0.5) == pytest.approx(plane(0.0, 0.5))
     assert bool(dm.extrapolated(30.0, 1.5)) and not bool(dm.extrapolated(30.0, 0.5))
 
@@ -179,9 +210,9 @@ def test_drag_from_points_averages_repeats_and_handles_incomplete_grids():
     c = [0.3, 0.8, 1.0, 1.3, 0.4, 1.5]
     dm = DragModel.from_points(a, c, m)
     assert dm.cd(45.0, 0.5) == pytest.approx(0.9)
-    assert dm.cd(45.0, 0.7) == pytest.approx(0.95)                   # linear between 0 and 90 deg at 0.7
+    assert dm.cd(45.0, 0.7) == pytest.approx(0.95)  # linear between 0 and 90 deg at 0.7
     assert dm.cd(45.0, 0.6) == pytest.approx(0.5 * (0.9 + 0.95))
-    alpha_only = DragModel.from_points(a, c)                          # averaged over Mach
+    alpha_only = DragModel.from_points(a, c)  # averaged over Mach
     assert alpha_only.cd(0.0) == pytest.approx(0.35) and not alpha_only.mach_dependent
 
 
@@ -196,13 +227,22 @@ class _FakeDataset:
     path = "fake"
 
     def __init__(self, area=7.0):
-        self.runs = pd.DataFrame({
-            "run_id": ["a", "b", "c", "d", "e", "f"],
-            "mach": [0.5, 0.5, 0.5, 0.7, 0.7, 0.7],
-            "alpha_deg": [0.0, 90.0, 45.0, 0.0, 90.0, 45.0],
-            "cd": [0.3, 1.3, 9.9, 0.4, 1.5, np.nan],
-            "status": ["completed", "completed", "failed", "completed", "completed", "completed"],
-        })
+        self.runs = pd.DataFrame(
+            {
+                "run_id": ["a", "b", "c", "d", "e", "f"],
+                "mach": [0.5, 0.5, 0.5, 0.7, 0.7, 0.7],
+                "alpha_deg": [0.0, 90.0, 45.0, 0.0, 90.0, 45.0],
+                "cd": [0.3, 1.3, 9.9, 0.4, 1.5, np.nan],
+                "status": [
+                    "completed",
+                    "completed",
+                    "failed",
+                    "completed",
+                    "completed",
+                    "completed",
+                ],
+            }
+        )
         self.area = area
 
     def record(self, run_id, histories=True):
@@ -219,9 +259,9 @@ def test_drag_from_dataset_filters_status_and_reads_reference_area():
     ds = _FakeDataset(area=7.0)
     dm = DragModel.from_dataset(ds)
     assert dm.reference_area == 7.0 and dm.mach_dependent
-    assert dm.cd(45.0, 0.5) == pytest.approx(0.8)      # the failed run (cd 9.9) is not used
-    assert dm.cd(45.0, 0.7) == pytest.approx(0.95)     # NaN cd dropped
-    assert DragModel.from_dataset(ds, mach=0.7).mach_dependent is False   # one Mach level left
+    assert dm.cd(45.0, 0.5) == pytest.approx(0.8)  # the failed run (cd 9.9) is not used
+    assert dm.cd(45.0, 0.7) == pytest.approx(0.95)  # NaN cd dropped
+    assert DragModel.from_dataset(ds, mach=0.7).mach_dependent is False  # one Mach level left
     # the vehicle's area must agree with the drag model's
     cfg = DescentConfig(vehicle=Vehicle(reference_area_m2=5.0))
     with pytest.raises(ConfigError, match="reference area"):

@@ -14,10 +14,17 @@ import pytest
 from fsi_core.config import ConfigError
 from planner.descent import DescentConfig, DragModel, InitialState, SegmentConditions, Vehicle
 from planner.milp import MILPData, PlanMILP, diagnose_infeasible
-from planner.recovery import (METHODS, CostWeights, PlannerConfig, RecoveryPlanner, comparison_markdown,
-                              comparison_table)
+from planner.recovery import (
+    METHODS,
+    CostWeights,
+    PlannerConfig,
+    RecoveryPlanner,
+    comparison_markdown,
+    comparison_table,
+)
 
-# HiGHS solves to a primal feasibility tolerance of 1e-7 with mip_rel_gap = 0; costs here are O(1-100),
+# HiGHS solves to a primal feasibility tolerance of 1e-7 with mip_rel_gap = 0; costs here are
+# O(1-100),
 # so objective values agree with exact enumeration to 1e-6 absolute.
 OBJ_TOL = 1e-6
 
@@ -25,6 +32,7 @@ OBJ_TOL = 1e-6
 # --------------------------------------------------------------------------
 # brute force reference
 # --------------------------------------------------------------------------
+
 
 def brute_force(data: MILPData, angles):
     """Enumerate every (angles per segment, tau, chute) and apply the MILP's definitions directly."""
@@ -45,7 +53,7 @@ def brute_force(data: MILPData, angles):
             for c in range(S + 1):
                 if not data.allow_chute[c]:
                     continue
-                if any(data.unsafe[s, ai[s], t] for s in range(c)):       # segments s < c are flown
+                if any(data.unsafe[s, ai[s], t] for s in range(c)):  # segments s < c are flown
                     continue
                 hold = sum(data.cost_hold[s] * abs(alpha[s] - data.alpha_natural) for s in range(c))
                 cost = data.cost_tau[t] + data.cost_chute[c] + data.w_change * change + hold
@@ -58,18 +66,22 @@ def brute_force(data: MILPData, angles):
 
 def random_data(rng, S, A, T, angles, p_unsafe=0.35, late_chute_only=False):
     allow_chute = rng.random(S + 1) < 0.8
-    if late_chute_only:                      # every segment must be flown
+    if late_chute_only:  # every segment must be flown
         allow_chute[:] = False
         allow_chute[-1] = True
     return MILPData(
         unsafe=rng.random((S, A, T)) < p_unsafe,
-        allow_angle=np.ones((S, A), dtype=bool), allow_tau=np.ones(T, dtype=bool),
+        allow_angle=np.ones((S, A), dtype=bool),
+        allow_tau=np.ones(T, dtype=bool),
         allow_chute=allow_chute,
         cost_tau=np.sort(rng.uniform(0, 60, T)),
         cost_chute=rng.uniform(10, 60, S + 1),
         cost_hold=rng.uniform(0, 0.5, S),
-        w_change=float(rng.uniform(0, 0.5)), alpha_natural=float(angles[-1]),
-        max_change=float(rng.choice([45.0, 90.0])), max_entry_change=float(rng.choice([90.0, 180.0])))
+        w_change=float(rng.uniform(0, 0.5)),
+        alpha_natural=float(angles[-1]),
+        max_change=float(rng.choice([45.0, 90.0])),
+        max_entry_change=float(rng.choice([90.0, 180.0])),
+    )
 
 
 def plan_cost(data, ai, t, c, angles):
@@ -89,7 +101,9 @@ def test_milp_matches_brute_force_enumeration():
     rng = np.random.default_rng(2024)
     n_feasible = n_infeasible = 0
     for k in range(30):
-        data = random_data(rng, S, A, T, angles, p_unsafe=0.35 if k % 2 else 0.5, late_chute_only=k % 2 == 0)
+        data = random_data(
+            rng, S, A, T, angles, p_unsafe=0.35 if k % 2 else 0.5, late_chute_only=k % 2 == 0
+        )
         best, _plans = brute_force(data, angles)
         sol = milp.solve(data)
         if not np.isfinite(best):
@@ -104,12 +118,14 @@ def test_milp_matches_brute_force_enumeration():
         assert np.all(np.abs(np.diff(np.asarray(angles)[list(ai)])) <= data.max_change + 1e-9)
         assert plan_cost(data, ai, t, c, angles) == pytest.approx(best, abs=OBJ_TOL)
         assert sum(sol.terms.values()) == pytest.approx(sol.objective, abs=OBJ_TOL)
-    assert n_feasible >= 10 and n_infeasible >= 1      # both branches exercised by this seed
+    assert n_feasible >= 10 and n_infeasible >= 1  # both branches exercised by this seed
     assert milp.n_solves == 30
 
 
 def test_parameter_resolve_equals_fresh_build():
-    """Solving a built problem with new cp.Parameter values = building a new problem for those values."""
+    """Solving a built problem with new cp.Parameter values = building a new problem for those
+    values.
+    """
     angles = [0.0, 20.0, 45.0, 70.0, 90.0]
     S, A, T = 4, 5, 3
     shared = PlanMILP(angles, S, T)
@@ -126,16 +142,26 @@ def test_parameter_resolve_equals_fresh_build():
             ai_a, ai_b = tuple(a.angle_index), tuple(b.angle_index)
             # same plan (ties would need equal cost; compare the cost of each plan as a check)
             assert plan_cost(data, ai_a, a.tau_index, a.chute_index, angles) == pytest.approx(
-                plan_cost(data, ai_b, b.tau_index, b.chute_index, angles), abs=OBJ_TOL)
+                plan_cost(data, ai_b, b.tau_index, b.chute_index, angles), abs=OBJ_TOL
+            )
     assert compared >= 3
     assert shared.problem.is_dpp()
 
 
 def _data(S=3, A=3, T=2, **kw):
-    base = dict(unsafe=np.zeros((S, A, T), dtype=bool), allow_angle=np.ones((S, A), dtype=bool),
-                allow_tau=np.ones(T, dtype=bool), allow_chute=np.zeros(S + 1, dtype=bool),
-                cost_tau=np.zeros(T), cost_chute=np.zeros(S + 1), cost_hold=np.zeros(S), w_change=0.0,
-                alpha_natural=90.0, max_change=45.0, max_entry_change=180.0)
+    base = dict(
+        unsafe=np.zeros((S, A, T), dtype=bool),
+        allow_angle=np.ones((S, A), dtype=bool),
+        allow_tau=np.ones(T, dtype=bool),
+        allow_chute=np.zeros(S + 1, dtype=bool),
+        cost_tau=np.zeros(T),
+        cost_chute=np.zeros(S + 1),
+        cost_hold=np.zeros(S),
+        w_change=0.0,
+        alpha_natural=90.0,
+        max_change=45.0,
+        max_entry_change=180.0,
+    )
     base["allow_chute"][-1] = True
     base.update(kw)
     return MILPData(**base)
@@ -150,9 +176,11 @@ def test_infeasibility_diagnosis_names_binding_segment_and_condition():
     d.unsafe[1] = True
     score = np.full((3, 3, 2), -0.05)
     score[1] = 0.02
-    score[1, 0, 1] = -0.004                   # best option, still short of -margin
+    score[1, 0, 1] = -0.004  # best option, still short of -margin
     assert not milp.solve(d).feasible
-    diag = diagnose_infeasible(d, angles_deg=angles, taus=taus, mach_edges=edges, score=score, margin=0.01, seg_q=seg_q)
+    diag = diagnose_infeasible(
+        d, angles_deg=angles, taus=taus, mach_edges=edges, score=score, margin=0.01, seg_q=seg_q
+    )
     assert diag.reason == "no_stable_option" and diag.binding_segments == [1]
     assert "segment 1 (Mach 0.6 -> 0.4, q 700-800 Pa)" in diag.message
     assert diag.details[0]["best_alpha_deg"] == 0.0 and diag.details[0]["best_tau"] == 1.5
@@ -179,7 +207,10 @@ def test_infeasibility_diagnosis_names_binding_segment_and_condition():
     # (d) no chute edge allowed
     d = _data()
     d.allow_chute[:] = False
-    assert diagnose_infeasible(d, angles_deg=angles, taus=taus, mach_edges=edges).reason == "no_chute_option"
+    assert (
+        diagnose_infeasible(d, angles_deg=angles, taus=taus, mach_edges=edges).reason
+        == "no_chute_option"
+    )
 
 
 def test_milp_data_shapes_are_checked():
@@ -210,42 +241,60 @@ class BandPredictor:
         self.amp, self.base, self.sig, self.mt = amp, base, sigma, mach_trusted
 
     def delta1(self, m, a, q, t):
-        hi = np.exp(-((m - 0.65) / 0.06) ** 2) * np.clip((a - 30.0) / 40.0, 0, 1)
-        lo = np.exp(-((m - 0.42) / 0.05) ** 2) * np.clip((30.0 - a) / 20.0, 0, 1)
-        return self.base + self.amp * (hi + lo) * (q / 700.0) / t ** 3
+        hi = np.exp(-(((m - 0.65) / 0.06) ** 2)) * np.clip((a - 30.0) / 40.0, 0, 1)
+        lo = np.exp(-(((m - 0.42) / 0.05) ** 2)) * np.clip((30.0 - a) / 20.0, 0, 1)
+        return self.base + self.amp * (hi + lo) * (q / 700.0) / t**3
 
     def predict_delta(self, mach, alpha_deg, q_dyn, tau):
-        m, a, q, t = np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)])
+        m, a, q, t = np.broadcast_arrays(
+            *[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)]
+        )
         d = np.stack([self.delta1(m, a, q, t), np.full(m.shape, -0.03)], axis=-1)
         return d, np.full(d.shape, self.sig)
 
     def trusted(self, mach, alpha_deg):
-        m, _ = np.broadcast_arrays(np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float))
+        m, _ = np.broadcast_arrays(
+            np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float)
+        )
         return (m >= self.mt[0]) & (m <= self.mt[1])
 
 
 def short_descent(shell_mass=0.0):
     """Subsonic-ish start at 30 km so each trajectory takes ~0.1 s."""
-    return DescentConfig(vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=shell_mass, natural_alpha_deg=90.0),
-                         initial=InitialState(altitude_m=30000.0, speed_m_s=400.0, flight_path_angle_deg=-45.0))
+    return DescentConfig(
+        vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=shell_mass, natural_alpha_deg=90.0),
+        initial=InitialState(altitude_m=30000.0, speed_m_s=400.0, flight_path_angle_deg=-45.0),
+    )
 
 
 def planner_config(**kw):
-    base = dict(mach_edges=EDGES, angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0), taus=(1.0, 1.5, 1.8),
-                max_angle_change_deg=50.0, margin=0.01, k_sigma=1.0,
-                weights=CostWeights(added_mass_per_kg=1.0, attitude_change_per_deg=0.2,
-                                    attitude_hold_per_deg_s=0.002, chute_load_per_pa=0.05))
+    base = dict(
+        mach_edges=EDGES,
+        angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0),
+        taus=(1.0, 1.5, 1.8),
+        max_angle_change_deg=50.0,
+        margin=0.01,
+        k_sigma=1.0,
+        weights=CostWeights(
+            added_mass_per_kg=1.0,
+            attitude_change_per_deg=0.2,
+            attitude_hold_per_deg_s=0.002,
+            chute_load_per_pa=0.05,
+        ),
+    )
     base.update(kw)
     return PlannerConfig(**base)
 
 
 def enumerate_plans_fixed_trajectory(planner, method):
     """Brute force over every plan on a plan-independent trajectory (constant Cd, no added mass)."""
-    res0 = planner.plan("none")   # flies the baseline; with constant Cd all plans share this path
+    res0 = planner.plan("none")  # flies the baseline; with constant Cd all plans share this path
     cond, pred = res0.conditions, None
     from planner.recovery import predict_on_samples
 
-    pred = predict_on_samples(planner.predictor, cond, planner.angles, planner.taus, k_sigma=planner.config.k_sigma)
+    pred = predict_on_samples(
+        planner.predictor, cond, planner.angles, planner.taus, k_sigma=planner.config.k_sigma
+    )
     unsafe = planner._unsafe(pred)
     data = planner._data(method, cond, unsafe)
     return brute_force(data, planner.angles)
@@ -287,7 +336,10 @@ def test_methods_comparison_table():
     assert md.count("\n") == len(rows) + 1 and "Combination of the three methods" in md
     # single methods keep the other levers at nominal
     if by["thicken"].feasible:
-        assert set(by["thicken"].plan.angles_deg) == {90.0} and by["thicken"].plan.chute_index == len(EDGES) - 1
+        assert (
+            set(by["thicken"].plan.angles_deg) == {90.0}
+            and by["thicken"].plan.chute_index == len(EDGES) - 1
+        )
     if by["chute"].feasible:
         assert by["chute"].plan.tau == 1.0
 
@@ -308,7 +360,9 @@ def test_plan_trajectory_iteration_reaches_a_consistent_plan():
         if not res.plan.flown(s):
             continue
         v = sc.valid[s]
-        d, sig = pred.predict_delta(sc.mach[s, v], res.plan.angles_deg[s], sc.q_dyn[s, v], res.plan.tau)
+        d, sig = pred.predict_delta(
+            sc.mach[s, v], res.plan.angles_deg[s], sc.q_dyn[s, v], res.plan.tau
+        )
         assert np.all(d + cfg.k_sigma * sig <= -cfg.margin + 1e-12), s
     # the reported segments carry the same numbers
     for seg in res.segments:
@@ -326,26 +380,53 @@ class _CyclingPlanner(RecoveryPlanner):
     def _evaluate(self, plan):
         traj = self._traj
         S, J = 1, 1
-        cond = SegmentConditions(mach_edges=np.array(self.edges), mach=np.full((S, J), 0.6), q_dyn=np.full((S, J), 600.0),
-                                 temperature=np.full((S, J), 220.0), altitude=np.full((S, J), 2e4),
-                                 time=np.zeros((S, J)), valid=np.ones((S, J), dtype=bool), duration=np.ones(S),
-                                 reached=np.ones(S, dtype=bool), edge_q=np.array([700.0, 600.0]),
-                                 edge_altitude=np.array([2.2e4, 2e4]), edge_time=np.array([0.0, 10.0]),
-                                 edge_reached=np.ones(2, dtype=bool))
+        cond = SegmentConditions(
+            mach_edges=np.array(self.edges),
+            mach=np.full((S, J), 0.6),
+            q_dyn=np.full((S, J), 600.0),
+            temperature=np.full((S, J), 220.0),
+            altitude=np.full((S, J), 2e4),
+            time=np.zeros((S, J)),
+            valid=np.ones((S, J), dtype=bool),
+            duration=np.ones(S),
+            reached=np.ones(S, dtype=bool),
+            edge_q=np.array([700.0, 600.0]),
+            edge_altitude=np.array([2.2e4, 2e4]),
+            edge_time=np.array([0.0, 10.0]),
+            edge_reached=np.ones(2, dtype=bool),
+        )
         flown_angle = plan.angles_deg[0]
-        score = np.full((S, J, 2, 2), -1.0)            # (S, J, A, T)
+        score = np.full((S, J, 2, 2), -1.0)  # (S, J, A, T)
         score[0, 0, 1 if flown_angle == 90.0 else 0, 0] = 1.0
-        pred = {"delta": score[..., None], "sigma": np.zeros(score.shape + (1,)), "score": score,
-                "trusted": np.ones((S, J, 2), dtype=bool), "modes": [0], "valid": cond.valid}
+        pred = {
+            "delta": score[..., None],
+            "sigma": np.zeros(score.shape + (1,)),
+            "score": score,
+            "trusted": np.ones((S, J, 2), dtype=bool),
+            "modes": [0],
+            "valid": cond.valid,
+        }
         return traj, cond, pred
 
 
 def test_cycle_is_detected_and_resolved_by_accumulating_constraints():
     drag = DragModel([0.0, 90.0], [1.0, 1.0])
-    cfg = PlannerConfig(mach_edges=(0.85, 0.2), angles_deg=(0.0, 90.0), taus=(1.0, 1.5), margin=0.01, k_sigma=0.0,
-                        max_angle_change_deg=90.0, nominal_chute_mach=0.2, chute_machs=(0.2,),
-                        weights=CostWeights(added_mass_per_kg=1.0, attitude_change_per_deg=0.01,
-                                            attitude_hold_per_deg_s=0.0, chute_load_per_pa=0.0))
+    cfg = PlannerConfig(
+        mach_edges=(0.85, 0.2),
+        angles_deg=(0.0, 90.0),
+        taus=(1.0, 1.5),
+        margin=0.01,
+        k_sigma=0.0,
+        max_angle_change_deg=90.0,
+        nominal_chute_mach=0.2,
+        chute_machs=(0.2,),
+        weights=CostWeights(
+            added_mass_per_kg=1.0,
+            attitude_change_per_deg=0.01,
+            attitude_hold_per_deg_s=0.0,
+            chute_load_per_pa=0.0,
+        ),
+    )
     pl = _CyclingPlanner(BandPredictor(), drag, short_descent(shell_mass=100.0), cfg)
     pl._traj = pl.fly_plan(pl.baseline_plan())
     res = pl.plan("combined")
@@ -366,13 +447,18 @@ def test_infeasible_request_is_reported_not_raised():
     """Unstable at every angle/tau in Mach 0.5-0.75 and the chute may not open above Mach 0.4:
     no plan exists; the result names the binding segments (those with a sample in the band)."""
     drag = DragModel([0.0, 90.0], [1.2, 1.2])
-    pl = RecoveryPlanner(MachBandDanger(), drag, short_descent(), planner_config(chute_machs=(0.4, 0.2)))
+    pl = RecoveryPlanner(
+        MachBandDanger(), drag, short_descent(), planner_config(chute_machs=(0.4, 0.2))
+    )
     res = pl.plan("combined")
     assert res.status == "infeasible" and not res.feasible and res.plan is None
     assert res.diagnosis.reason == "no_stable_option"
     sc = res.conditions
-    expected = [s for s in range(3)                  # chute at 0.4 at the earliest: segments 0..2 flown
-                if np.any((sc.mach[s, sc.valid[s]] >= 0.5) & (sc.mach[s, sc.valid[s]] <= 0.75))]
+    expected = [
+        s
+        for s in range(3)  # chute at 0.4 at the earliest: segments 0..2 flown
+        if np.any((sc.mach[s, sc.valid[s]] >= 0.5) & (sc.mach[s, sc.valid[s]] <= 0.75))
+    ]
     assert expected == [0, 1, 2] and res.diagnosis.binding_segments == expected
     assert "no stable option" in res.message and "segment 1 (Mach 0.7 -> 0.55" in res.message
     assert res.diagnosis.details[0]["best_score"] == pytest.approx(0.05 + 0.002)
@@ -389,16 +475,24 @@ def test_planner_config_validation():
     with pytest.raises(ConfigError, match="nominal_chute_mach"):
         PlannerConfig(nominal_chute_mach=0.33)
     with pytest.raises(ConfigError, match="natural_alpha_deg"):
-        RecoveryPlanner(BandPredictor(), DragModel([0, 90], [1, 1]),
-                        DescentConfig(vehicle=Vehicle(natural_alpha_deg=33.0)), PlannerConfig())
+        RecoveryPlanner(
+            BandPredictor(),
+            DragModel([0, 90], [1, 1]),
+            DescentConfig(vehicle=Vehicle(natural_alpha_deg=33.0)),
+            PlannerConfig(),
+        )
     with pytest.raises(ConfigError, match="lacks"):
         RecoveryPlanner(object(), DragModel([0, 90], [1, 1]), DescentConfig(), PlannerConfig())
     with pytest.raises(ConfigError, match="method"):
-        RecoveryPlanner(BandPredictor(), DragModel([0, 90], [1, 1]), short_descent(), planner_config()).plan("magic")
+        RecoveryPlanner(
+            BandPredictor(), DragModel([0, 90], [1, 1]), short_descent(), planner_config()
+        ).plan("magic")
 
 
 def test_cached_predictor_reuses_conditions():
-    """The planner's memo: repeated conditions are predicted once, results identical to the predictor."""
+    """The planner's memo: repeated conditions are predicted once, results identical to the
+    predictor.
+    """
     from planner.recovery import CachedPredictor
 
     base = BandPredictor()
@@ -408,11 +502,13 @@ def test_cached_predictor_reuses_conditions():
     d1, s1 = cp_.predict_delta(m, a, 700.0, 1.0)
     d0, s0 = base.predict_delta(m, a, 700.0, 1.0)
     assert d1.shape == d0.shape == (3, 3, 2) and np.array_equal(d1, d0) and np.array_equal(s1, s0)
-    assert cp_.n_evaluated == 6 and cp_.n_hits == 3           # row 3 repeats row 1
+    assert cp_.n_evaluated == 6 and cp_.n_hits == 3  # row 3 repeats row 1
     cp_.predict_delta(m, a, 700.0, 1.0)
     assert cp_.n_evaluated == 6 and cp_.n_hits == 12
     # in the planner: the chute-only method changes no angle or mass, so its second path is the
     # first one again and every prediction is a memo hit
-    pl = RecoveryPlanner(BandPredictor(), DragModel([0.0, 90.0], [1.2, 1.2]), short_descent(), planner_config())
+    pl = RecoveryPlanner(
+        BandPredictor(), DragModel([0.0, 90.0], [1.2, 1.2]), short_descent(), planner_config()
+    )
     res = pl.plan("chute")
     assert res.iterations == 2 and pl._cached.n_hits >= pl._cached.n_evaluated > 0

@@ -1,4 +1,5 @@
-"""Full-solver re-verification and the closed ROM-refit loop (planner.verify), and the report folder.
+"""Full-solver re-verification and the closed ROM-refit loop (planner.verify), and the report
+folder.
 
 The "full solver" and the "ROM" are analytic stand-ins: the truth has two danger
 zones (paper Fig. 21: high alpha near Mach 0.65, low alpha near Mach 0.42); the
@@ -21,9 +22,9 @@ SIGMA = 0.002
 
 
 def truth_delta(m, a, q, t, hi_amp=0.08):
-    hi = np.exp(-((m - 0.65) / 0.06) ** 2) * np.clip((a - 30.0) / 40.0, 0, 1)
-    lo = np.exp(-((m - 0.42) / 0.05) ** 2) * np.clip((30.0 - a) / 20.0, 0, 1)
-    return -0.02 + (hi_amp * hi + 0.08 * lo) * (q / 700.0) / t ** 3
+    hi = np.exp(-(((m - 0.65) / 0.06) ** 2)) * np.clip((a - 30.0) / 40.0, 0, 1)
+    lo = np.exp(-(((m - 0.42) / 0.05) ** 2)) * np.clip((30.0 - a) / 20.0, 0, 1)
+    return -0.02 + (hi_amp * hi + 0.08 * lo) * (q / 700.0) / t**3
 
 
 class Rom:
@@ -38,15 +39,21 @@ class Rom:
         return truth_delta(m, a, q, t, hi_amp=0.0)
 
     def predict_delta(self, mach, alpha_deg, q_dyn, tau):
-        m, a, q, t = np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)])
+        m, a, q, t = np.broadcast_arrays(
+            *[np.asarray(x, dtype=float) for x in (mach, alpha_deg, q_dyn, tau)]
+        )
         d = self._base(m, a, q, t)
-        for r in self.runs:       # residual at the run, spread with length scales 0.05 Mach, 12 deg
+        for r in self.runs:  # residual at the run, spread with length scales 0.05 Mach, 12 deg
             res = r["delta"][0] - self._base(r["mach"], r["alpha_deg"], r["q_dyn"], r["tau"])
-            d = d + res * np.exp(-0.5 * (((m - r["mach"]) / 0.05) ** 2 + ((a - r["alpha_deg"]) / 12.0) ** 2))
+            d = d + res * np.exp(
+                -0.5 * (((m - r["mach"]) / 0.05) ** 2 + ((a - r["alpha_deg"]) / 12.0) ** 2)
+            )
         return d[..., None], np.full(d.shape + (1,), SIGMA)
 
     def trusted(self, mach, alpha_deg):
-        m, a = np.broadcast_arrays(np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float))
+        m, a = np.broadcast_arrays(
+            np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float)
+        )
         return np.ones(m.shape, dtype=bool)
 
 
@@ -59,17 +66,35 @@ class FullSolver:
     def __call__(self, conditions):
         self.calls += 1
         self.conditions += conditions
-        return [{"delta": [float(truth_delta(c["mach"], c["alpha_deg"], c["q_dyn"], c["tau"]))],
-                 "class": None, "status": "completed"} for c in conditions]
+        return [
+            {
+                "delta": [float(truth_delta(c["mach"], c["alpha_deg"], c["q_dyn"], c["tau"]))],
+                "class": None,
+                "status": "completed",
+            }
+            for c in conditions
+        ]
 
 
 def make_planner(rom):
-    descent = DescentConfig(vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=300.0, natural_alpha_deg=90.0),
-                            initial=InitialState(altitude_m=30000.0, speed_m_s=400.0, flight_path_angle_deg=-45.0))
-    cfg = PlannerConfig(mach_edges=EDGES, angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0), taus=(1.0, 1.5),
-                        max_angle_change_deg=50.0, margin=0.01, k_sigma=1.0,
-                        weights=CostWeights(added_mass_per_kg=1.0, attitude_change_per_deg=0.05,
-                                            attitude_hold_per_deg_s=0.001, chute_load_per_pa=0.2))
+    descent = DescentConfig(
+        vehicle=Vehicle(mass_kg=500.0, shell_mass_kg=300.0, natural_alpha_deg=90.0),
+        initial=InitialState(altitude_m=30000.0, speed_m_s=400.0, flight_path_angle_deg=-45.0),
+    )
+    cfg = PlannerConfig(
+        mach_edges=EDGES,
+        angles_deg=(0.0, 20.0, 45.0, 70.0, 90.0),
+        taus=(1.0, 1.5),
+        max_angle_change_deg=50.0,
+        margin=0.01,
+        k_sigma=1.0,
+        weights=CostWeights(
+            added_mass_per_kg=1.0,
+            attitude_change_per_deg=0.05,
+            attitude_hold_per_deg_s=0.001,
+            chute_load_per_pa=0.2,
+        ),
+    )
     drag = DragModel([0.0, 20.0, 45.0, 70.0, 90.0], [0.35, 0.55, 0.9, 1.15, 1.25])
     return RecoveryPlanner(rom, drag, descent, cfg)
 
@@ -83,7 +108,7 @@ def test_closed_loop_learns_the_missed_zone_and_verifies():
     full = FullSolver()
     refits, store = [], []
 
-    def refit(new_runs):             # the ROM layer's refit: add the runs, return the new model
+    def refit(new_runs):  # the ROM layer's refit: add the runs, return the new model
         refits.append(len(new_runs))
         store.extend(new_runs)
         return Rom(store)
@@ -105,7 +130,10 @@ def test_closed_loop_learns_the_missed_zone_and_verifies():
         assert d_true < 0 and abs(ch.rom_delta[0] - d_true) <= 0.01
     assert set(out.stage_seconds) == {"plan", "verify", "refit"}
     # full-solver runs are cached: no condition was run twice
-    keys = [tuple(round(c[k], 9) for k in ("mach", "q_dyn", "alpha_deg", "tau")) for c in full.conditions]
+    keys = [
+        tuple(round(c[k], 9) for k in ("mach", "q_dyn", "alpha_deg", "tau"))
+        for c in full.conditions
+    ]
     assert len(keys) == len(set(keys))
 
 
@@ -115,7 +143,9 @@ def test_closed_loop_stops_after_max_rounds_and_says_so():
 
 
 def test_closed_loop_without_full_results_stops_with_no_new_data():
-    out = closed_loop(make_planner(Rom()), lambda conds: [None] * len(conds), lambda runs: None, max_rounds=3)
+    out = closed_loop(
+        make_planner(Rom()), lambda conds: [None] * len(conds), lambda runs: None, max_rounds=3
+    )
     assert not out.verified and out.stop_reason == "no_new_data" and out.n_rounds == 1
     assert all("no delta" in c.reason for c in out.verification.checks)
 
@@ -125,8 +155,15 @@ def test_verify_plan_pass_and_fail_rules():
     pl = make_planner(Rom())
     res = pl.plan("combined")
     conds = plan_conditions(res)
-    assert res.feasible and conds and all(set(c) >= {"mach", "q_dyn", "temperature", "alpha_deg", "tau"} for c in conds)
-    rom_d = [float(Rom().predict_delta(c["mach"], c["alpha_deg"], c["q_dyn"], c["tau"])[0][0]) for c in conds]
+    assert (
+        res.feasible
+        and conds
+        and all(set(c) >= {"mach", "q_dyn", "temperature", "alpha_deg", "tau"} for c in conds)
+    )
+    rom_d = [
+        float(Rom().predict_delta(c["mach"], c["alpha_deg"], c["q_dyn"], c["tau"])[0][0])
+        for c in conds
+    ]
     # (a) full solver = ROM + 0.005 (within the 0.01 margin, still negative): verified
     ok = verify_plan(res, lambda cs: [[d + 0.005] for d in rom_d], planner=pl)
     assert ok.verified and ok.n_full_runs == len(conds)
@@ -134,14 +171,16 @@ def test_verify_plan_pass_and_fail_rules():
     bad = verify_plan(res, lambda cs: [[d + 0.015] for d in rom_d], planner=pl)
     assert not bad.verified and any("differs" in c.reason for c in bad.checks)
     # (c) divergent class without a delta (e.g. a mesh-inverted run): unstable
-    div = verify_plan(res, lambda cs: [{"delta": None, "class": ["divergent"]} for _ in cs], planner=pl)
+    div = verify_plan(
+        res, lambda cs: [{"delta": None, "class": ["divergent"]} for _ in cs], planner=pl
+    )
     assert not div.verified and all("unstable" in c.reason for c in div.checks)
     # (d) the cache: a second verification of the same plan runs nothing new
     cache, calls = {}, []
 
     def run(cs):
         calls.append(len(cs))
-        return [[d + 0.005] for d in rom_d[:len(cs)]]
+        return [[d + 0.005] for d in rom_d[: len(cs)]]
 
     verify_plan(res, run, planner=pl, cache=cache)
     again = verify_plan(res, run, planner=pl, cache=cache)
@@ -150,7 +189,9 @@ def test_verify_plan_pass_and_fail_rules():
 
 def test_normalise_full_result_forms():
     assert np.allclose(normalise_full_result(-0.02, 2)[0], [-0.02, np.nan], equal_nan=True)
-    d, cls = normalise_full_result({"delta": [-0.1, 0.2, 0.3], "class": ["convergent", "divergent", "x"]}, 2)
+    d, cls = normalise_full_result(
+        {"delta": [-0.1, 0.2, 0.3], "class": ["convergent", "divergent", "x"]}, 2
+    )
     assert np.allclose(d, [-0.1, 0.2]) and cls[1] == "divergent"
     assert np.all(np.isnan(normalise_full_result(None, 3)[0]))
 
@@ -162,15 +203,26 @@ def test_report_folder(tmp_path):
     results = [pl.plan(m) for m in ("none", "combined")]
     comb = results[-1]
     ver = verify_plan(comb, FullSolver(), planner=pl)
-    folder = write_report(tmp_path / "rep", comb, predictor=rom, verification=ver, comparison=results,
-                          stage_seconds={"plan": 1.5, "verify": 0.25}, k_sigma=1.0, margin=0.01)
+    folder = write_report(
+        tmp_path / "rep",
+        comb,
+        predictor=rom,
+        verification=ver,
+        comparison=results,
+        stage_seconds={"plan": 1.5, "verify": 0.25},
+        k_sigma=1.0,
+        margin=0.01,
+    )
     for name in ("report.md", "path.png", "danger_map.png", "delta_path.png", "summary.json"):
         assert (folder / name).stat().st_size > 0, name
     summary = json.loads((folder / "summary.json").read_text())
     assert {"plan", "verified", "segments", "stage_seconds"} <= set(summary)
     assert summary["verified"] == ver.verified
     plan = summary["plan"]
-    assert set(plan) >= {"angles_deg", "tau", "chute_mach"} and len(plan["angles_deg"]) == len(EDGES) - 1
+    assert (
+        set(plan) >= {"angles_deg", "tau", "chute_mach"}
+        and len(plan["angles_deg"]) == len(EDGES) - 1
+    )
     assert plan["tau"] == comb.plan.tau and plan["chute_mach"] == comb.plan.chute_mach
     flown = [s for s in summary["segments"] if s["flown"]]
     assert all(s["rom_delta"] is not None and s["full_delta"] is not None for s in flown)
@@ -185,22 +237,30 @@ def test_report_folder(tmp_path):
 
 
 def test_sweep_run_conditions_through_the_data_layer(tmp_path):
-    """run_conditions backed by a real data-layer sweep (serial backend, built-in structure-only runner):
+    """run_conditions backed by a real data-layer sweep (serial backend, built-in structure-only
+    runner):
     the in-vacuo decay rate is exact, delta = -2 pi zeta / sqrt(1 - zeta^2) per mode, independent of
     the flight condition; tau scales the frequencies only."""
     pytest.importorskip("data.sweep")
     from planner.verify import sweep_run_conditions
 
     zeta = 0.01
-    base = {"structure": {"frequencies_hz": [2.2, 5.8], "damping_ratios": zeta, "n_modes": 2},
-            "mesh": {"preset": "coarse"}, "run": {"kind": "free_response", "dt": 0.005, "n_steps": 600}}
-    run = sweep_run_conditions(tmp_path / "ds", base, runner="modal_in_vacuo", backend="serial", show_progress=False)
-    conds = [{"mach": 0.6, "q_dyn": 700.0, "temperature": 220.0, "alpha_deg": 45.0, "tau": 1.0},
-             {"mach": 0.4, "q_dyn": 600.0, "temperature": 216.0, "alpha_deg": 90.0, "tau": 1.5}]
+    base = {
+        "structure": {"frequencies_hz": [2.2, 5.8], "damping_ratios": zeta, "n_modes": 2},
+        "mesh": {"preset": "coarse"},
+        "run": {"kind": "free_response", "dt": 0.005, "n_steps": 600},
+    }
+    run = sweep_run_conditions(
+        tmp_path / "ds", base, runner="modal_in_vacuo", backend="serial", show_progress=False
+    )
+    conds = [
+        {"mach": 0.6, "q_dyn": 700.0, "temperature": 220.0, "alpha_deg": 45.0, "tau": 1.0},
+        {"mach": 0.4, "q_dyn": 600.0, "temperature": 216.0, "alpha_deg": 90.0, "tau": 1.5},
+    ]
     out = run(conds)
-    exact = -2 * np.pi * zeta / np.sqrt(1 - zeta ** 2)
+    exact = -2 * np.pi * zeta / np.sqrt(1 - zeta**2)
     assert len(out) == 2 and all(o["status"] == "completed" for o in out)
     for o in out:
         assert np.allclose(o["delta"], [exact, exact], rtol=1e-6)
-    again = run(conds)                       # resumable: the same runs, not re-executed
+    again = run(conds)  # resumable: the same runs, not re-executed
     assert [o["run_id"] for o in again] == [o["run_id"] for o in out]

@@ -35,7 +35,7 @@ OBJ_TOL = 1e-6
 
 
 def brute_force(data: MILPData, angles):
-    """Enumerate every (angles per segment, tau, chute) and apply the MILP's definitions directly."""
+    """Enumerate every (angles per segment, tau, chute); apply the MILP's definitions directly."""
     S, A, T = data.unsafe.shape
     best, best_plans = np.inf, []
     for ai in itertools.product(range(A), repeat=S):

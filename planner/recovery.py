@@ -589,7 +589,7 @@ class RecoveryPlanner:
 
     # ------------------------------------------------------------------
     def plan(self, method: str = "combined") -> PlanResult:
-        """Least-cost plan for ``method`` (one of :data:`METHODS`), iterating plan and trajectory."""
+        """Least-cost plan for ``method`` (one of :data:`METHODS`); iterates plan and path."""
         if method not in METHODS:
             raise ConfigError(f"method = {method!r}: must be one of {list(METHODS)}")
         t_start = time.perf_counter()

@@ -34,7 +34,7 @@ from numba import njit, prange
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _tri_area_vec(ax, ay, az, bx, by, bz, cx, cy, cz):
     """0.5 (b - a) x (c - a)."""
     ux = bx - ax
@@ -46,7 +46,7 @@ def _tri_area_vec(ax, ay, az, bx, by, bz, cx, cy, cz):
     return (0.5 * (uy * vz - uz * vy), 0.5 * (uz * vx - ux * vz), 0.5 * (ux * vy - uy * vx))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _tet_vol(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     """Signed volume (a - p) . ((b - p) x (c - p)) / 6 (positive when the
     triangle (a, b, c) faces away from p by the right-hand rule)."""
@@ -302,7 +302,7 @@ def cell_volume_check(cell_type, cell_node_ptr, cell_node_idx, templates, n_temp
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _tri_swept(a0x, a0y, a0z, b0x, b0y, b0z, c0x, c0y, c0z,
                a1x, a1y, a1z, b1x, b1y, b1z, c1x, c1y, c1z):
     """Volume swept by triangle (a, b, c) moving linearly from state 0 to 1.
@@ -383,7 +383,7 @@ def face_swept_volume(face_node_ptr, face_node_idx, x_old, x_new, out):
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)  # diagnostics, not a hot path: serial keeps compile time low
 def face_quality(face_left, face_right, face_normal, face_centre, cell_centroid,
                  non_orthogonality, skewness):
     """Non-orthogonality angle (degrees) and skewness of every face.
@@ -394,7 +394,7 @@ def face_quality(face_left, face_right, face_normal, face_centre, cell_centroid,
     plane, divided by |d| (0 on boundary faces).
     """
     nf = face_left.shape[0]
-    for f in prange(nf):
+    for f in range(nf):
         L = face_left[f]
         R = face_right[f]
         if R >= 0:
@@ -430,7 +430,7 @@ def face_quality(face_left, face_right, face_normal, face_centre, cell_centroid,
             skewness[f] = 0.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)  # diagnostics, not a hot path: serial keeps compile time low
 def cell_edge_aspect(cell_type, cell_node_ptr, cell_node_idx, edge_templates, n_edges, x,
                      skip_dir, out):
     """Aspect ratio of every cell: longest / shortest edge.
@@ -439,7 +439,7 @@ def cell_edge_aspect(cell_type, cell_node_ptr, cell_node_idx, edge_templates, n_
     direction of a 2-D mesh, whose one-cell thickness is not a quality issue).
     """
     nc = cell_type.shape[0]
-    for c in prange(nc):
+    for c in range(nc):
         t = cell_type[c]
         s0 = cell_node_ptr[c]
         lmin = np.inf

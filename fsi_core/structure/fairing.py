@@ -59,6 +59,7 @@ __all__ = [
     "to_modal_model",
     "fairing_modal_model",
     "thickness_reanalysis",
+    "thickened",
     "analytic_mass",
     "mac",
     "MODEL_VERSION",
@@ -139,13 +140,14 @@ class BeamSection(Config):
         return s * (0.5 * np.asarray(skin_thickness) + 0.5 * self.depth)
 
 
-# Defaults: result of benchmarks/fairing_calibration.py (see its JSON for the search).
+# Defaults: result of benchmarks/fairing_calibration.py (rounded to 0.1 mm; see
+# benchmarks/results/fairing_calibration.json for the search and its outcome).
 def _ring_frame():
-    return BeamSection(shape="rectangle", depth=0.10, width=0.03)
+    return BeamSection(shape="rectangle", depth=0.0682, width=0.3 * 0.0682)  # width = 0.3 depth
 
 
 def _edge_longeron():
-    return BeamSection(shape="box", depth=0.10, width=0.10, wall=0.008)
+    return BeamSection(shape="box", depth=0.0409, width=0.0409, wall=0.0409 / 12.0)  # square box, wall = size/12
 
 
 @dataclass(frozen=True)
@@ -177,8 +179,8 @@ class FairingStructure(Config):
     head_material: Material = field(default_factory=_head_material)
     shell_material: Material = field(default_factory=_shell_material)
     stiffener_material: Material = field(default_factory=_head_material)
-    head_thickness: float = field(default=0.006, metadata={"check": positive})
-    shell_thickness: float = field(default=0.015, metadata={"check": positive})
+    head_thickness: float = field(default=0.0126, metadata={"check": positive})
+    shell_thickness: float = field(default=0.0223, metadata={"check": positive})
     ring_frame: BeamSection | None = field(default_factory=_ring_frame)
     edge_longeron: BeamSection | None = field(default_factory=_edge_longeron)
     stringer: BeamSection | None = None
@@ -420,25 +422,55 @@ def fairing_modal_model(cfg: FairingStructure | None = None, *, cache: bool = Tr
 # ---------------------------------------------------------------------------
 
 
-def thickness_reanalysis(cfg: FairingStructure | None = None, taus=(1.0, 1.2, 1.5, 1.8), *,
-                         n_modes: int | None = None, assembler: FairingAssembler | None = None) -> list[dict]:
-    """Recompute the modes with the skin thickened by each tau (stiffeners unchanged).
+def _thicken_section(sec: BeamSection | None, tau: float) -> BeamSection | None:
+    """Scale the wall-like dimension of a section: the width of a rectangle (its web), the wall of a box."""
+    if sec is None:
+        return None
+    if sec.shape == "box":
+        return sec.replace(wall=sec.wall * tau)
+    return sec.replace(width=sec.width * tau)
 
-    Returns one dict per tau: ``tau``, ``frequencies_hz``, ``mode_types``,
-    ``mass_kg`` (total), ``added_mass_kg`` (against tau = 1), ``mac_diagonal``
-    (M-weighted MAC of each mode with the same-index mode at tau = 1) and
-    ``best_match`` (index of the tau = 1 mode each mode resembles most).
+
+def thickened(cfg: FairingStructure, tau: float, *, stiffeners: bool = False) -> FairingStructure:
+    """Configuration with the skin (and optionally the stiffener walls) thickened by ``tau``."""
+    c = cfg.replace(tau=float(tau))
+    if stiffeners:
+        c = c.replace(ring_frame=_thicken_section(cfg.ring_frame, tau),
+                      edge_longeron=_thicken_section(cfg.edge_longeron, tau),
+                      stringer=_thicken_section(cfg.stringer, tau))
+    return c
+
+
+def thickness_reanalysis(cfg: FairingStructure | None = None, taus=(1.0, 1.2, 1.5, 1.8), *,
+                         n_modes: int | None = None, assembler: FairingAssembler | None = None,
+                         stiffeners: bool = False) -> list[dict]:
+    """Recompute the modes with the skin thickened by each tau (FE re-analysis, not scaling).
+
+    Parameters
+    ----------
+    cfg : FairingStructure
+        Reference configuration (its own ``tau`` is replaced).
+    taus : sequence of float
+    stiffeners : bool
+        Also thicken the stiffener walls (rectangle width, box wall) by tau;
+        by default only the skin is thickened, as in the paper's Section 6.1.
+
+    Returns
+    -------
+    list of dict
+        One per tau: ``tau``, ``frequencies_hz``, ``mode_types``, ``mass_kg``
+        (total), ``added_mass_kg`` (against tau = 1), ``mac_diagonal``
+        (M-weighted MAC of each mode with the same-index mode at tau = 1) and
+        ``best_match`` (index of the tau = 1 mode each mode resembles most).
     """
     cfg = FairingStructure() if cfg is None else cfg
     m = cfg.n_modes if n_modes is None else n_modes
     asm = assembler or FairingAssembler(cfg)
-    base_cfg = cfg.replace(tau=1.0)
-    fe0 = asm.fe_model(base_cfg)
+    fe0 = asm.fe_model(cfg.replace(tau=1.0))
     sol0 = fairing_modes(fe0, m)
     out = []
     for tau in taus:
-        c = cfg.replace(tau=float(tau))
-        fe = fe0 if tau == 1.0 else asm.fe_model(c)
+        fe = fe0 if tau == 1.0 else asm.fe_model(thickened(cfg, tau, stiffeners=stiffeners))
         sol = sol0 if tau == 1.0 else fairing_modes(fe, m)
         shapes = fe.translations(sol.shapes)
         labels = [x.label for x in classify_modes(fe.nodes, shapes, fe.nodal_mass())]

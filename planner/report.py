@@ -386,7 +386,8 @@ def plot_delta_path(
     ax.set_ylabel("log decay rate delta (per cycle)")
     ax.set_title("Stability along the plan: ROM vs full solver")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -443,7 +443,7 @@ class MachBandDanger(BandPredictor):
         return np.where((m >= 0.5) & (m <= 0.75), 0.05, -0.05)
 
 
-def test_infeasible_request_is_reported_not_raised():
+def test_infeasible_request_is_reported_not_raised(tmp_path):
     """Unstable at every angle/tau in Mach 0.5-0.75 and the chute may not open above Mach 0.4:
     no plan exists; the result names the binding segments (those with a sample in the band)."""
     drag = DragModel([0.0, 90.0], [1.2, 1.2])
@@ -462,6 +462,16 @@ def test_infeasible_request_is_reported_not_raised():
     assert expected == [0, 1, 2] and res.diagnosis.binding_segments == expected
     assert "no stable option" in res.message and "segment 1 (Mach 0.7 -> 0.55" in res.message
     assert res.diagnosis.details[0]["best_score"] == pytest.approx(0.05 + 0.002)
+    # ... and the report folder says so too
+    import json
+
+    from planner.report import write_report
+
+    folder = write_report(tmp_path / "rep", res, predictor=pl.predictor)
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["plan"] is None and summary["verified"] is False and summary["status"] == "infeasible"
+    assert summary["diagnosis"]["binding_segments"] == expected
+    assert "no_stable_option" in (folder / "report.md").read_text()
     # the same request with the chute allowed at Mach 0.85 is feasible: open before the band
     ok = RecoveryPlanner(MachBandDanger(), drag, short_descent(), planner_config()).plan("combined")
     assert ok.feasible and ok.plan.chute_index == 0

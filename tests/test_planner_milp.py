@@ -469,7 +469,11 @@ def test_infeasible_request_is_reported_not_raised(tmp_path):
 
     folder = write_report(tmp_path / "rep", res, predictor=pl.predictor)
     summary = json.loads((folder / "summary.json").read_text())
-    assert summary["plan"] is None and summary["verified"] is False and summary["status"] == "infeasible"
+    assert (
+        summary["plan"] is None
+        and summary["verified"] is False
+        and summary["status"] == "infeasible"
+    )
     assert summary["diagnosis"]["binding_segments"] == expected
     assert "no_stable_option" in (folder / "report.md").read_text()
     # the same request with the chute allowed at Mach 0.85 is feasible: open before the band

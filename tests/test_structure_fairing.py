@@ -93,6 +93,42 @@ def test_add_half_shell_exposes_regions_for_a_second_mesh():
         gmsh.finalize()
 
 
+def test_half_shell_embeds_as_a_baffle_in_a_far_field_volume():
+    # The CFD use: fragment the shell with a 50 m sphere, mesh in 3-D; every shell triangle
+    # must then be a face of exactly two tetrahedra (the baffle is wetted on both sides).
+    import gmsh
+
+    from fsi_core.structure.geometry import add_half_shell
+
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("baffle")
+        ents = add_half_shell(FairingGeometry(), physical_groups=False)
+        sphere = gmsh.model.occ.addSphere(4.5, 0.0, 0.0, 50.0)
+        _, omap = gmsh.model.occ.fragment([(3, sphere)], [(2, s) for s in ents.surfaces])
+        gmsh.model.occ.synchronize()
+        shell = sorted({t for m in omap[1:] for _, t in m})
+        assert len(gmsh.model.getEntities(3)) == 1 and len(shell) == len(ents.surfaces)
+        gmsh.model.mesh.setSize(gmsh.model.getEntities(0), 15.0)
+        gmsh.model.mesh.setSize(gmsh.model.getBoundary([(2, t) for t in shell], combined=False,
+                                                       recursive=True), 1.0)
+        gmsh.model.mesh.generate(3)
+        _, _, tet_nodes = gmsh.model.mesh.getElements(3)
+        tets = np.asarray(tet_nodes[0], dtype=np.int64).reshape(-1, 4)
+        faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
+                                        tets[:, [1, 2, 3]]]), axis=1)
+        tris = np.concatenate([np.asarray(gmsh.model.mesh.getElements(2, t)[2][0], dtype=np.int64).reshape(-1, 3)
+                               for t in shell])
+        key = lambda a: a[:, 0] * 10**12 + a[:, 1] * 10**6 + a[:, 2]  # noqa: E731
+        fk, counts = np.unique(key(faces), return_counts=True)
+        idx = np.searchsorted(fk, key(np.sort(tris, axis=1)))
+        assert np.all(fk[idx] == key(np.sort(tris, axis=1)))
+        assert np.all(counts[idx] == 2)
+    finally:
+        gmsh.finalize()
+
+
 # -- stiffener beams ------------------------------------------------------------------------
 
 
@@ -189,6 +225,19 @@ def test_default_model_mode_types_follow_the_paper(coarse):
     cfg, _, fe, sol = coarse
     labels = [mode_measures(fe.nodes, s, fe.nodal_mass()).label for s in fe.translations(sol.shapes[:, :2])]
     assert labels == ["torsion", "breathing"]  # Fig. 5: mode 1 torsional, mode 2 breathing
+
+
+@pytest.mark.slow
+def test_default_fairing_frequencies_are_near_the_paper():
+    # The calibrated defaults (benchmarks/fairing_calibration.py) at the default mesh:
+    # each of the first four frequencies within the 15 % of 2.2, 5.8, 9.1, 11.5 Hz.
+    cfg = FairingStructure()
+    fe = FairingAssembler(cfg).fe_model(cfg)
+    sol = fairing_modes(fe, 4)
+    paper = np.array([2.2, 5.8, 9.1, 11.5])
+    assert np.all(np.abs(sol.frequencies_hz / paper - 1) < 0.15), sol.frequencies_hz
+    labels = [mode_measures(fe.nodes, s, fe.nodal_mass()).label for s in fe.translations(sol.shapes)]
+    assert labels[:2] == ["torsion", "breathing"]
 
 
 # -- mode classification on synthetic fields ------------------------------------------------

@@ -135,14 +135,17 @@ def frame_element_matrices(X1, X2, zdir, E, G, rho, area, i_y, i_z, torsion, off
         K[:, ix[:, None], ix[None, :]] += kb
         M[:, ix[:, None], ix[None, :]] += mb
     # local -> global rotation, T = blockdiag(Lam x 4)
-    Kb = K.reshape(nb, 4, 3, 4, 3)
-    Mb = M.reshape(nb, 4, 3, 4, 3)
-    Kg = np.einsum("eki,eakbl,elj->eaibj", Lam, Kb, Lam).reshape(nb, 12, 12)
-    Mg = np.einsum("eki,eakbl,elj->eaibj", Lam, Mb, Lam).reshape(nb, 12, 12)
+    T = np.zeros((nb, 12, 12))
+    for a in range(4):
+        T[:, 3 * a:3 * a + 3, 3 * a:3 * a + 3] = Lam
+    Tt = np.swapaxes(T, 1, 2)
+    Kg = Tt @ K @ T
+    Mg = Tt @ M @ T
     if offset1 is not None or offset2 is not None:
         To = np.tile(np.eye(12), (nb, 1, 1))
         To[:, 0:3, 3:6] = -_skew(o1)
         To[:, 6:9, 9:12] = -_skew(o2)
-        Kg = np.einsum("eki,ekl,elj->eij", To, Kg, To)
-        Mg = np.einsum("eki,ekl,elj->eij", To, Mg, To)
+        Tot = np.swapaxes(To, 1, 2)
+        Kg = Tot @ Kg @ To
+        Mg = Tot @ Mg @ To
     return Kg, Mg

@@ -44,7 +44,7 @@ from ..config import Config, ConfigError, in_range, positive
 from .beam import box_section, frame_element_matrices, rectangle_section
 from .classify import classify_modes
 from .eigen import ModalSolution, solve_modes
-from .fe import FEModel, assemble, element_dofs
+from .fe import AssemblyPattern, FEModel, assemble, element_dofs
 from .geometry import REGIONS, FairingGeometry, ShellMesh, mesh_half_shell
 from .modal import ModalModel
 from .shell import shell_mass_unit_matrices, shell_unit_matrices
@@ -244,17 +244,16 @@ class FairingAssembler:
         n = msh.n_nodes
         self.ndof = 6 * n
         X = msh.nodes[msh.triangles]
-        dofs = element_dofs(msh.triangles)
+        self.pattern = AssemblyPattern(element_dofs(msh.triangles), self.ndof)
         self._unit = []
         for code, mat in enumerate(cfg.materials):
-            sel = msh.tri_region == code
+            sel = np.flatnonzero(msh.tri_region == code)
             Km1, Kb1, area = shell_unit_matrices(X[sel], mat.youngs_modulus, mat.poisson_ratio)
             Mt1, Mr1 = shell_mass_unit_matrices(area)
-            d = dofs[sel]
+            pat = self.pattern
             self._unit.append({
-                "Km": assemble(Km1, d, self.ndof), "Kb": assemble(Kb1, d, self.ndof),
-                "Mt": assemble(Mt1, d, self.ndof), "Mr": assemble(Mr1, d, self.ndof),
-                "area": float(area.sum()), "rho": mat.density,
+                "Km": pat.data(Km1, sel), "Kb": pat.data(Kb1, sel), "Mt": pat.data(Mt1, sel),
+                "Mr": pat.data(Mr1, sel), "area": float(area.sum()), "rho": mat.density,
             })
         # Outward nodal normals (area-weighted triangle normals).
         nrm = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])  # |nrm| = 2 * area
@@ -298,13 +297,15 @@ class FairingAssembler:
             raise ConfigError("FairingAssembler.fe_model: the configuration's geometry, mesh size or skin "
                               "materials differ from the assembler's; build a new assembler")
         th = cfg.thickness
-        K = sp.csr_matrix((self.ndof, self.ndof))
-        M = sp.csr_matrix((self.ndof, self.ndof))
+        kd = np.zeros(self.pattern.nnz)
+        md = np.zeros(self.pattern.nnz)
         mass = {}
         for code, (u, t) in enumerate(zip(self._unit, th)):
-            K = K + t * u["Km"] + t**3 * u["Kb"]
-            M = M + (u["rho"] * t) * u["Mt"] + (u["rho"] * t**3 / 12.0) * u["Mr"]
+            kd += t * u["Km"] + t**3 * u["Kb"]
+            md += (u["rho"] * t) * u["Mt"] + (u["rho"] * t**3 / 12.0) * u["Mr"]
             mass[REGIONS[code]] = u["rho"] * t * u["area"]
+        K = self.pattern.matrix(kd)
+        M = self.pattern.matrix(md)
         for kind, (Kb, Mb, d, m) in self._beams(cfg, self.node_thickness(th)).items():
             K = K + assemble(Kb, d, self.ndof)
             M = M + assemble(Mb, d, self.ndof)

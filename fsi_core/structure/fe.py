@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["DOFS_PER_NODE", "element_dofs", "assemble", "rigid_body_modes", "FEModel"]
+__all__ = ["DOFS_PER_NODE", "element_dofs", "assemble", "AssemblyPattern", "rigid_body_modes", "FEModel"]
 
 DOFS_PER_NODE = 6
 
@@ -35,6 +35,50 @@ def assemble(mats: np.ndarray, dofs: np.ndarray, ndof: int) -> sp.csr_matrix:
     A = 0.5 * (A + A.T)  # remove round-off asymmetry of T^T K T products
     A.eliminate_zeros()
     return A.tocsr()
+
+
+class AssemblyPattern:
+    """CSR sparsity pattern of a set of elements, reused to assemble many matrices on it.
+
+    The COO -> CSR reduction (a sort of all element entries) is done once; each
+    :meth:`assemble` is then a single ``np.bincount`` into the CSR data array.
+    Every matrix assembled on one pattern has the same structure, so linear
+    combinations (``t K_m + t^3 K_b`` ...) are sums of data arrays.
+
+    Parameters
+    ----------
+    dofs : (ne, k) int
+        Global DOF indices of the elements.
+    ndof : int
+    """
+
+    def __init__(self, dofs: np.ndarray, ndof: int):
+        dofs = np.asarray(dofs, dtype=np.int64)
+        ne, k = dofs.shape
+        self.ndof = int(ndof)
+        self.n_elements = ne
+        self.k = k
+        lin = (dofs[:, :, None] * self.ndof + dofs[:, None, :]).ravel()
+        uniq, self._slot = np.unique(lin, return_inverse=True)
+        rows = uniq // self.ndof
+        self.indices = (uniq % self.ndof).astype(np.int32 if self.ndof < 2**31 else np.int64)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=self.ndof))])
+        self.nnz = uniq.size
+
+    def data(self, mats: np.ndarray, elements: np.ndarray | None = None) -> np.ndarray:
+        """CSR data of the sum of ``mats`` (ne_sel, k, k); ``elements`` selects which elements they are."""
+        mats = np.asarray(mats, dtype=float)
+        mats = 0.5 * (mats + np.swapaxes(mats, 1, 2))  # exact symmetry
+        slot = self._slot.reshape(self.n_elements, self.k * self.k)
+        if elements is not None:
+            slot = slot[elements]
+        return np.bincount(slot.ravel(), weights=mats.reshape(-1), minlength=self.nnz)
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.ndof, self.ndof))
+
+    def assemble(self, mats: np.ndarray, elements: np.ndarray | None = None) -> sp.csr_matrix:
+        return self.matrix(self.data(mats, elements))
 
 
 def rigid_body_modes(nodes: np.ndarray, origin=None) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Flat-facet thin-shell triangle: ANDES "OPT" membrane with drilling rotations + DKT bending.
 
-Element (vectorised over all triangles with numpy einsum)
+Element (vectorised over all triangles: batched numpy matmul / einsum)
 ---------------------------------------------------------
 Each three-node triangle is flat. In its local frame (e1 along edge 1-2,
 e3 the right-hand normal, e2 = e3 x e1) the 18 DOFs are, per node,
@@ -98,6 +98,11 @@ def triangle_frames(X: np.ndarray):
     return R, xy, 0.5 * nn
 
 
+def _congruence(T: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Batched T^T K T (batched matmul; einsum with three operands would not factorise)."""
+    return np.swapaxes(T, -1, -2) @ K @ T
+
+
 def plane_stress_matrix(E, nu) -> np.ndarray:
     """Isotropic plane-stress matrix E/(1-nu^2) [[1,nu,0],[nu,1,0],[0,0,(1-nu)/2]], broadcast over E, nu."""
     E = np.asarray(E, dtype=float)
@@ -148,7 +153,7 @@ def opt_membrane_stiffness(xy: np.ndarray, C: np.ndarray, nu) -> np.ndarray:
         np.stack([ab * y12 * (y32 - y13) / 6, ab * x21 * (x23 - x31) / 6, ab * (x23 * y32 - x31 * y13) / 3], -1),
     ], axis=1) * (h / 2)
     V = A * h
-    Kb = np.einsum("eik,ekl,ejl->eij", L, C, L) / V[:, None, None]
+    Kb = (L @ C @ np.swapaxes(L, 1, 2)) / V[:, None, None]
     # Deviatoric corner rotations theta_i - theta_0 (theta_0 = CST rotation): T_thu (3 x 9).
     A4 = 4 * A
     T = np.zeros((ne, 3, 9))
@@ -175,12 +180,12 @@ def opt_membrane_stiffness(xy: np.ndarray, C: np.ndarray, nu) -> np.ndarray:
     Q2 = Q([[b9, b7, b8], [b3, b1, b2], [b6, b4, b5]])
     Q3 = Q([[b5, b6, b4], [b8, b9, b7], [b2, b3, b1]])
     Q4, Q5, Q6 = 0.5 * (Q1 + Q2), 0.5 * (Q2 + Q3), 0.5 * (Q3 + Q1)
-    En = np.einsum("eki,ekl,elj->eij", Te, C, Te)
+    En = _congruence(Te, C)
     nu = np.broadcast_to(np.asarray(nu, dtype=float), (ne,))
     beta0 = np.maximum(0.5 * (1.0 - 4.0 * nu**2), 0.01)
-    Kq = sum(np.einsum("eki,ekl,elj->eij", q, En, q) for q in (Q4, Q5, Q6))
+    Kq = sum(_congruence(q, En) for q in (Q4, Q5, Q6))
     Kq *= (0.75 * beta0 * V)[:, None, None]
-    Kh = np.einsum("eki,ekl,elj->eij", T, Kq, T)
+    Kh = _congruence(T, Kq)
     return Kb + Kh
 
 
@@ -252,7 +257,7 @@ def dkt_bending_stiffness(xy: np.ndarray, Db: np.ndarray) -> np.ndarray:
     K = np.zeros((ne, 9, 9))
     for xi, eta, w in zip(_GAUSS_XI, _GAUSS_ETA, _GAUSS_W):
         B = dkt_curvature_matrix(xy, xi, eta, G)
-        K += (w * A)[:, None, None] * np.einsum("eki,ekl,elj->eij", B, Db, B)
+        K += (w * A)[:, None, None] * _congruence(B, Db)
     return K
 
 
@@ -265,8 +270,10 @@ def _embed(Kloc9, dofs, ne):
 def _to_global(Kloc, R):
     """Rotate an 18 x 18 local matrix to global axes: K_g = T^T K_l T, T = blockdiag(R x 6)."""
     ne = R.shape[0]
-    Kb = Kloc.reshape(ne, 6, 3, 6, 3)
-    return np.einsum("eki,eakbl,elj->eaibj", R, Kb, R).reshape(ne, 18, 18)
+    T = np.zeros((ne, 18, 18))
+    for a in range(6):
+        T[:, 3 * a:3 * a + 3, 3 * a:3 * a + 3] = R
+    return _congruence(T, Kloc)
 
 
 def shell_unit_matrices(X: np.ndarray, E, nu):

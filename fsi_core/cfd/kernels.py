@@ -7,6 +7,10 @@ flux[f_k]`` over the cell->face CSR table with signs ``s_k = +1`` (left cell) or
 
 The semi-discrete system is ``d(V U)/dt + R(U) = 0`` with ``R_i`` the net ALE
 flux out of cell ``i`` (Eq. 1-2 of the paper in finite-volume form).
+
+Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
+solver's divergence check) instead of a Python exception, which removes a branch
+from every division and makes the face loops about twice as fast.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ CONSTANT = 0
 SUTHERLAND = 1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def cons_to_prim(u, gamma, w):
     """Conservative ``(rho, rho u, rho v, rho w, rho E)`` -> primitive ``(rho, u, v, w, p)``."""
     for i in prange(u.shape[0]):
@@ -38,7 +42,7 @@ def cons_to_prim(u, gamma, w):
         w[i, 4] = (gamma - 1.0) * (u[i, 4] - 0.5 * r * (a * a + b * b + c * c))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def interior_flux(riemann, n_interior, face_left, face_right, face_normal, face_area,
                   face_centre, cell_centroid, vgn, w, grad, phi, order, rp, flux):
     """Pass 1, interior faces: ``flux[f] = F(W_L, W_R; n, vg) S`` with MUSCL states."""
@@ -66,7 +70,7 @@ def interior_flux(riemann, n_interior, face_left, face_right, face_normal, face_
                 flux[f, v] = out[v] * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def gather(cell_face_ptr, cell_face_idx, cell_face_sign, flux, res):
     """Pass 2: ``res[i] = sum_k sign_k flux[f_k]`` (net flux out of cell i)."""
     n_cells = cell_face_ptr.shape[0] - 1
@@ -96,7 +100,7 @@ def gather(cell_face_ptr, cell_face_idx, cell_face_sign, flux, res):
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def viscosity(t, law, mu0, t_ref, s):
     """Dynamic viscosity: constant ``mu0`` or Sutherland ``mu0 (T/T_ref)^1.5 (T_ref+S)/(T+S)``."""
     if law == CONSTANT:
@@ -104,7 +108,7 @@ def viscosity(t, law, mu0, t_ref, s):
     return mu0 * (t / t_ref) ** 1.5 * (t_ref + s) / (t + s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _temperature_gradient(i, w, grad, r_gas, k):
     """``grad T = (grad p - R T grad rho) / (rho R)`` from the primitive gradients."""
     rho = w[i, 0]
@@ -112,7 +116,7 @@ def _temperature_gradient(i, w, grad, r_gas, k):
     return (grad[i, 4, k] - r_gas * t * grad[i, 0, k]) / (rho * r_gas)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def viscous_interior(n_interior, face_left, face_right, face_normal, face_area, cell_centroid,
                      w, grad, vp, flux):
     """Subtract the viscous flux ``(0, tau.n, u.tau.n + k dT/dn) S`` on interior faces.
@@ -176,7 +180,7 @@ def viscous_interior(n_interior, face_left, face_right, face_normal, face_area, 
         flux[f, 4] -= (uf0 * tn0 + uf1 * tn1 + uf2 * tn2 + kc * (gt0 * nx + gt1 * ny + gt2 * nz)) * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def viscous_wall(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
                  cell_centroid, w, grad, vwall, vp, flux, shear):
     """No-slip adiabatic wall: subtract ``(0, tau.n, u_w.tau.n) S`` (no heat flux).
@@ -231,7 +235,7 @@ def viscous_wall(start, stop, n_interior, face_left, face_normal, face_area, fac
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _precond_radius(q, c, ur):
     """Spectral radius of the Weiss-Smith preconditioned system, ``|q|(1-a) + sqrt(a^2 q^2 + Ur^2)``.
 
@@ -243,7 +247,7 @@ def _precond_radius(q, c, ur):
     return aq * (1.0 - a) + math.sqrt(a * a * aq * aq + ur * ur)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def face_spectral_radius(n_interior, face_left, face_right, face_normal, face_area,
                          cell_centroid, face_centre, face_use, vgn, w, ur, gamma, nu_fac, vp,
                          lam_split, lam_dt):
@@ -290,7 +294,7 @@ def face_spectral_radius(n_interior, face_left, face_right, face_normal, face_ar
         lam_dt[f] = (_precond_radius(q, c, min(u_r, c)) + lv) * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def cell_sum(cell_face_ptr, cell_face_idx, face_value, out):
     """``out[i] = sum over the cell's faces of face_value[f]`` (no sign)."""
     n_cells = cell_face_ptr.shape[0] - 1
@@ -301,7 +305,7 @@ def cell_sum(cell_face_ptr, cell_face_idx, face_value, out):
         out[i] = s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def reference_velocity(w, h, gamma, vp, nu_fac, u_min, u_unsteady, ur):
     """Weiss-Smith reference velocity per cell (Weiss & Smith 1995; Venkateswaran & Merkle 1999):
 
@@ -320,7 +324,7 @@ def reference_velocity(w, h, gamma, vp, nu_fac, u_min, u_unsteady, ur):
         ur[i] = min(u, c)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def dual_time_residual(res, u, un, unm1, vol, vol_n, vol_nm1, a0, a1, a2, dt, out):
     """BDF residual ``R* = R + (a0 V^{n+1} U + a1 V^n U^n + a2 V^{n-1} U^{n-1}) / dt``.
 

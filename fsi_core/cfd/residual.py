@@ -198,6 +198,14 @@ class Discretization:
         RK.lsq_gradient(m.cell_face_ptr, m.cell_face_idx, m.face_left, m.face_right, m.n_interior,
                         self.lsq, w, self.wb, self.grad)
 
+    def gradients_limited(self, w: np.ndarray) -> None:
+        """Gradients and limiter in one fused pass (same result as gradients + limit)."""
+        m = self.mesh
+        RK.gradient_and_limiter(self.limiter_code, m.cell_face_ptr, m.cell_face_idx, m.face_left,
+                                m.face_right, m.n_interior, self.face_use, m.face_centre,
+                                m.cell_centroid, self.lsq, w, self.wb, self.grad, self.eps2_cell,
+                                self.eps2_var, self.phi)
+
     def limit(self, w: np.ndarray) -> None:
         m = self.mesh
         RK.limiter(self.limiter_code, m.cell_face_ptr, m.cell_face_idx, m.face_left, m.face_right,
@@ -213,10 +221,10 @@ class Discretization:
         order = self.order if order is None else order
         w = self.primitives(u)
         self.boundary_states(w)
-        if order == 2 or self.viscous:
-            self.gradients(w)
         if order == 2 and not self.limiter_frozen:
-            self.limit(w)
+            self.gradients_limited(w)
+        elif order == 2 or self.viscous:
+            self.gradients(w)
         K.interior_flux(self.riemann_code, m.n_interior, m.face_left, m.face_right, m.face_normal,
                         m.face_area, m.face_centre, m.cell_centroid, self.vgn, w, self.grad,
                         self.phi, order, self.rp, self.flux)

@@ -28,6 +28,10 @@ entropy and tangential velocity from the free stream on inflow (``q_b < 0``)
 and from the interior on outflow; supersonic in/outflow take the full free
 stream / interior state. The flux is then the Riemann flux between the
 reconstructed interior state and this boundary state.
+
+Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
+solver's divergence check) instead of a Python exception, which removes a branch
+from every division and makes the face loops about twice as fast.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ SYMMETRY = 3
 EMPTY = 4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, out):
     """MUSCL state of cell ``i`` at face ``f``; falls back to first order if not positive."""
     dx = face_centre[f, 0] - cell_centroid[i, 0]
@@ -64,7 +68,7 @@ def reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, out)
             out[v] = w[i, v]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def wall_pressure(rho, p, q, gamma):
     """Wall pressure of the mirror-state Riemann problem (module docstring)."""
     if q >= 0.0:
@@ -85,7 +89,7 @@ def wall_pressure(rho, p, q, gamma):
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf,
                    gamma, wb):
     """Characteristic far-field state (module docstring)."""
@@ -128,7 +132,7 @@ def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, 
         wb[b, 4] = rb * cb * cb / gamma
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def state_slip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma, wb):
     """Slip wall / symmetry: interior state with the relative normal velocity removed."""
     for f in prange(start, stop):
@@ -143,7 +147,7 @@ def state_slip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, w
         wb[b, 4] = w[i, 4]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def state_noslip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma,
                  wb):
     """No-slip adiabatic wall: wall velocity, interior density and pressure (so T_w = T_i)."""
@@ -157,7 +161,7 @@ def state_noslip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w,
         wb[b, 4] = w[i, 4]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def state_copy(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma, wb):
     """Empty (2-D front/back) faces: copy of the cell state (never used by a flux)."""
     for f in prange(start, stop):
@@ -172,7 +176,7 @@ def state_copy(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, w
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def flux_farfield(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
                   cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
     """Riemann flux between the reconstructed interior state and the far-field state."""
@@ -202,7 +206,7 @@ def flux_farfield(start, stop, n_interior, face_left, face_normal, face_area, fa
                 flux[f, v] = out[v] * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def flux_wall(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
               cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
     """Wall flux ``(0, p_w n, p_w vg) S`` with the mirror-state wall pressure."""
@@ -229,7 +233,7 @@ def flux_wall(start, stop, n_interior, face_left, face_normal, face_area, face_c
             flux[f, 4] = pw * vgn[f] * s
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def flux_zero(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
               cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
     """Empty faces carry no flux."""

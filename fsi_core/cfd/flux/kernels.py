@@ -16,6 +16,10 @@ The ALE flux of a state through a face moving with normal speed ``vg`` is
 
 so every solver here is consistent, ``solver(w, w, n, vg) == F(w)``, for any
 ``vg`` (the base of the free-stream/GCL preservation test).
+
+Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
+solver's divergence check) instead of a Python exception, which removes a branch
+from every division and makes the face loops about twice as fast.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ AUSM_UP = 2
 RUSANOV = 3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def ale_flux(w, n, vg, gamma, out):
     """Physical ALE flux of primitive state ``w`` through a face (see module docstring)."""
     rho, u, v, ww, p = w[0], w[1], w[2], w[3], w[4]
@@ -46,7 +50,7 @@ def ale_flux(w, n, vg, gamma, out):
     out[4] = rhoE * q + p * un
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def roe(wl, wr, n, vg, rp, out):
     """Roe (1981) flux-difference splitting with Harten's entropy fix.
 
@@ -126,7 +130,7 @@ def roe(wl, wr, n, vg, rp, out):
     out[4] = 0.5 * (el * ql + pl * unl + er * qr + pr * unr - d4)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def hllc(wl, wr, n, vg, rp, out):
     """HLLC flux (Toro, Spruce & Speares 1994; Toro 2009 Sec. 10.4) on a moving face.
 
@@ -187,12 +191,12 @@ def hllc(wl, wr, n, vg, rp, out):
     out[4] += sk * (fac * estar - rk * ek)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _m2(m, s):
     return s * 0.25 * (m + s) * (m + s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def ausm_up(wl, wr, n, vg, rp, out):
     """AUSM+-up for all speeds (Liou 2006, J. Comput. Phys. 214:137-170, eq. 19-27, 73).
 
@@ -265,7 +269,7 @@ def ausm_up(wl, wr, n, vg, rp, out):
         out[4] = mdot * hr + p12 * vg
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def rusanov(wl, wr, n, vg, rp, out):
     """Rusanov (local Lax-Friedrichs): ``(F_L + F_R)/2 - lambda_max (U_R - U_L)/2``."""
     g = rp[0]
@@ -286,7 +290,7 @@ def rusanov(wl, wr, n, vg, rp, out):
     out[4] = 0.5 * (f4 + out[4] - lam * (er - el))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def riemann_flux(kind, wl, wr, n, vg, rp, out):
     """Dispatch on the integer code of a registered Riemann solver.
 

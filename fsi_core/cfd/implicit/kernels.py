@@ -23,6 +23,10 @@ beta h g^T`` is inverted in closed form by Sherman-Morrison with
 Threads: the cells are split into contiguous blocks, each swept by one thread
 (Gauss-Seidel inside a block, Jacobi with the previous sweep's values between
 blocks), so the result is deterministic for a fixed number of blocks.
+
+Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
+solver's divergence check) instead of a Python exception, which removes a branch
+from every division and makes the face loops about twice as fast.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from __future__ import annotations
 from numba import njit, prange
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _ale_flux_cons(u0, u1, u2, u3, u4, nx, ny, nz, vg, gamma, out):
     """ALE flux ``F(U).n - vg U`` of a conservative state."""
     inv = 1.0 / u0
@@ -47,7 +51,7 @@ def _ale_flux_cons(u0, u1, u2, u3, u4, nx, ny, nz, vg, gamma, out):
     out[4] = u4 * q + p * un
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _apply_dinv(u, i, alpha, beta, gamma, r):
     """In place ``r <- D_i^-1 r`` (Sherman-Morrison, module docstring)."""
     a = alpha[i]
@@ -75,7 +79,7 @@ def _apply_dinv(u, i, alpha, beta, gamma, r):
     r[4] = (r[4] - fac * hh) * inv
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma, fa, fb, r):
     """``r -= 0.5 (S dF_j . n_ij - lambda dU_j)`` for neighbour ``j`` across face ``f``."""
     nx = sgn * face_normal[f, 0]
@@ -91,7 +95,7 @@ def _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma, fa, fb, 
         r[v] -= 0.5 * (s * (fa[v] - fb[v]) - lf * du[j, v])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign, face_left,
                face_right, n_interior, face_normal, face_area, vgn, lam, u, rstar, alpha, beta,
                gamma, du, du_prev):
@@ -176,7 +180,7 @@ def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign
                         du[i, v] = r[v]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def diagonal(vol, dtau, lam_sum, a0_over_dt, u, ur, gamma, r_gas, precond, alpha, beta):
     """``alpha = V/dtau + a0 V/dt + 0.5 sum lambda`` and the rank-one preconditioner weight
     ``beta = (V/dtau)(theta - rho_p)(gamma - 1)`` (0 without preconditioning)."""
@@ -197,7 +201,7 @@ def diagonal(vol, dtau, lam_sum, a0_over_dt, u, ur, gamma, r_gas, precond, alpha
             beta[i] = 0.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def apply_update(u, du, gamma, min_fraction, relax):
     """``U += omega_i dU_i`` with ``omega_i = relax * 2^-k`` halved until density and pressure
     stay above ``min_fraction`` of their old values (positivity safeguard)."""

@@ -16,6 +16,10 @@ with ``D- = grad W_i . (x_f - x_i)`` and ``D+ = W_max - W_i`` (``D- > 0``) or
 
 * Barth & Jespersen (1989): ``phi_f = min(1, D+ / D-)``;
 * Venkatakrishnan (1995): ``phi_f = (D+^2 + eps^2 + 2 D- D+) / (D+^2 + 2 D-^2 + D- D+ + eps^2)``.
+
+Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
+solver's divergence check) instead of a Python exception, which removes a branch
+from every division and makes the face loops about twice as fast.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ BARTH_JESPERSEN = 1
 VENKATAKRISHNAN = 2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def lsq_coefficients(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior,
                      face_use, face_centre, cell_centroid, ndim, weight_power, coef):
     """Least-squares gradient coefficients ``coef[k] = M_i^-1 w d`` per cell->face entry ``k``.
@@ -120,7 +124,7 @@ def lsq_coefficients(cell_face_ptr, cell_face_idx, face_left, face_right, n_inte
             coef[k, 2] = w * (a02 * d0 + a12 * d1 + a22 * d2)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def lsq_gradient(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior, coef,
                  w, wb, grad):
     """``grad[i, v, :] = sum_k coef[k] (W_nb[v] - W_i[v])``; boundary neighbours from ``wb``.
@@ -155,7 +159,7 @@ def lsq_gradient(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior
                     grad[i, v, 2] += c2 * dv
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _limit_face(kind, dm, dp, eps2):
     """Limiter value of one face for one variable (module docstring)."""
     if kind == BARTH_JESPERSEN:
@@ -165,7 +169,7 @@ def _limit_face(kind, dm, dp, eps2):
     return num / den if den > 0.0 else 1.0
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interior, face_use,
             face_centre, cell_centroid, w, wb, grad, eps2_cell, eps2_var, phi):
     """Slope limiter ``phi[i, v]`` (see module docstring); ``kind`` is a limiter code.
@@ -225,7 +229,7 @@ def limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interio
                 phi[i, v] = max(p[v], 0.0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def cell_length_scale(cell_face_ptr, cell_face_idx, face_use, face_area, cell_volume, ndim, h):
     """Characteristic cell size ``h = 2 ndim V / sum |S_f|`` (the edge of a cube/square)."""
     n_cells = cell_face_ptr.shape[0] - 1
@@ -236,3 +240,72 @@ def cell_length_scale(cell_face_ptr, cell_face_idx, face_use, face_area, cell_vo
             if face_use[f] != 0:
                 s += face_area[f]
         h[i] = 2.0 * ndim * cell_volume[i] / s if s > 0.0 else math.pow(cell_volume[i], 1.0 / 3.0)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def gradient_and_limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interior,
+                         face_use, face_centre, cell_centroid, coef, w, wb, grad, eps2_cell,
+                         eps2_var, phi):
+    """Fused :func:`lsq_gradient` + :func:`limiter`: one gather of the neighbour states
+    serves both the gradient and the neighbour extrema (same results, less memory traffic)."""
+    n_cells = cell_face_ptr.shape[0] - 1
+    n_chunks = min(n_cells, 256)
+    size = (n_cells + n_chunks - 1) // n_chunks
+    for c in prange(n_chunks):
+        wmax = w[0].copy()  # per-chunk scratch
+        wmin = w[0].copy()
+        p = w[0].copy()
+        for i in range(c * size, min(n_cells, (c + 1) * size)):
+            for v in range(5):
+                grad[i, v, 0] = 0.0
+                grad[i, v, 1] = 0.0
+                grad[i, v, 2] = 0.0
+                wmax[v] = w[i, v]
+                wmin[v] = w[i, v]
+                p[v] = 1.0
+            for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
+                f = cell_face_idx[k]
+                if face_use[f] == 0:
+                    continue
+                c0 = coef[k, 0]
+                c1 = coef[k, 1]
+                c2 = coef[k, 2]
+                if f < n_interior:
+                    j = face_right[f] if face_left[f] == i else face_left[f]
+                    for v in range(5):
+                        wj = w[j, v]
+                        dv = wj - w[i, v]
+                        grad[i, v, 0] += c0 * dv
+                        grad[i, v, 1] += c1 * dv
+                        grad[i, v, 2] += c2 * dv
+                        wmax[v] = max(wmax[v], wj)
+                        wmin[v] = min(wmin[v], wj)
+                else:
+                    b = f - n_interior
+                    for v in range(5):
+                        wj = wb[b, v]
+                        dv = wj - w[i, v]
+                        grad[i, v, 0] += c0 * dv
+                        grad[i, v, 1] += c1 * dv
+                        grad[i, v, 2] += c2 * dv
+                        wmax[v] = max(wmax[v], wj)
+                        wmin[v] = min(wmin[v], wj)
+            if kind == NONE:
+                for v in range(5):
+                    phi[i, v] = 1.0
+                continue
+            e2 = eps2_cell[i]
+            for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
+                f = cell_face_idx[k]
+                if face_use[f] == 0:
+                    continue
+                dx = face_centre[f, 0] - cell_centroid[i, 0]
+                dy = face_centre[f, 1] - cell_centroid[i, 1]
+                dz = face_centre[f, 2] - cell_centroid[i, 2]
+                for v in range(5):
+                    dm = grad[i, v, 0] * dx + grad[i, v, 1] * dy + grad[i, v, 2] * dz
+                    dp = (wmax[v] if dm > 0.0 else wmin[v]) - w[i, v]
+                    if dm != 0.0:
+                        p[v] = min(p[v], _limit_face(kind, dm, dp, e2 * eps2_var[v]))
+            for v in range(5):
+                phi[i, v] = max(p[v], 0.0)

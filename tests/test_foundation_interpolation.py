@@ -260,3 +260,20 @@ def test_settings_from_toml(tmp_path):
     case.write_text('[interpolation]\nkernel = "tps"\nradius = 0.5\n')
     with pytest.raises(ConfigError, match="unknown key 'radius'"):
         InterpolationSettings.from_toml(case, section="interpolation")
+
+
+@pytest.mark.parametrize("kernel", [k for k in KERNELS if not rbf_kernels.get(k).compact])
+def test_projected_cholesky_equals_full_lu(kernel):
+    """The null-space/Cholesky factorisation solves the same saddle system as
+    an LU of the full (p + r + 1) matrix (the fallback), incl. r2 != 0 (H^T)."""
+    rng = np.random.default_rng(10)
+    src = rng.uniform(-1, 1, (300, 3))
+    interp = RBFInterpolator(src, kernel, regularization=0.05)
+    assert interp._dense_mode == "cholesky"
+    r1, r2 = rng.normal(size=(300, 2)), rng.normal(size=(interp.n_poly, 2))
+    x1, x2 = interp.solve_saddle(r1, r2)
+    interp._factorise_dense_lu()
+    y1, y2 = interp.solve_saddle(r1, r2)
+    assert interp._dense_mode == "lu"
+    assert np.allclose(x1, y1, rtol=EXACT_RTOL, atol=EXACT_RTOL * np.abs(y1).max())
+    assert np.allclose(x2, y2, rtol=EXACT_RTOL, atol=EXACT_RTOL * np.abs(y2).max())

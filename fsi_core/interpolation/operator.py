@@ -18,8 +18,9 @@ from the :data:`~fsi_core.interpolation.rbf.rbf_kernels` registry:
   ``y`` (3 coordinates for a 3-D cloud, 2 for a planar one such as a flat
   plate, for which the 3-D affine block would be singular); collinear sets are
   refused (a 3-D field is undetermined about the line);
-* global kernels (TPS, polyharmonic) use a dense LU factorisation of the
-  ``(p + r + 1)`` system; the compactly supported Wendland kernel uses a sparse
+* global kernels (TPS, polyharmonic) project the system onto the null space
+  of ``P^T`` (Householder QR of P) and Cholesky-factorise the projected,
+  positive definite kernel matrix (LU of the full system as a fallback); the compactly supported Wendland kernel uses a sparse
   KD-tree assembly of ``W`` (SPD), a sparse LU of it and the small Schur
   complement of the affine block;
 * ``lambda > 0`` smooths (regularised TPS); affine fields are still reproduced
@@ -41,11 +42,13 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lu_factor, lu_solve
+from scipy import linalg
+from scipy.linalg import lapack, lu_factor, lu_solve
 from scipy.sparse.linalg import LinearOperator, splu
 from scipy.spatial import cKDTree
 
@@ -62,6 +65,22 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+try:  # shipped with scikit-learn (a project dependency)
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover
+    threadpool_limits = None
+
+#: Dense systems below this size are factorised and solved with one BLAS
+#: thread: for them the thread start-up costs more than the arithmetic (by
+#: 10-20x on an oversubscribed machine).
+SMALL_DENSE = 1500
+
+
+def _blas_limit(n: int):
+    if threadpool_limits is not None and n < SMALL_DENSE:
+        return threadpool_limits(limits=1, user_api="blas")
+    return nullcontext()
 
 
 @dataclass(frozen=True)
@@ -216,7 +235,8 @@ class RBFInterpolator:
         if self.kernel.compact:
             self._factorise_sparse()
         else:
-            self._factorise_dense()
+            with _blas_limit(p):
+                self._factorise_dense()
         self.build_time_s = time.perf_counter() - t0
         log.info("RBF %s on %d points (affine rank %d) factorised in %.3g s",
                  self.kernel.name, p, self.rank, self.build_time_s)
@@ -245,7 +265,65 @@ class RBFInterpolator:
                 out[s:s + 2048] = self.kernel(d)
         return out
 
+    # -- dense path: null-space projection + Cholesky --------------------------
+    def _q_apply(self, c, side: str, trans: str) -> np.ndarray:
+        """Q^T c, Q c (side "L") or c Q (side "R") with Q of P = Q R, via LAPACK dormqr."""
+        qr, tau = self._qr
+        c = np.asfortranarray(c)
+        lwork = 64 * (c.shape[1] if side == "L" else c.shape[0]) + 64
+        cq, _, info = lapack.dormqr(side.encode(), trans.encode(), qr, tau, c, lwork, overwrite_c=1)
+        if info != 0:  # pragma: no cover - LAPACK argument error
+            raise RuntimeError(f"dormqr failed (info = {info})")
+        return cq
+
     def _factorise_dense(self):
+        """Factorise the saddle system by projecting onto the null space of P^T.
+
+        With ``P = Q [R1; 0]`` (Householder QR) and ``w = Q2 z`` (so ``P^T w = 0``),
+        Eq. 11 becomes ``(Q2^T W Q2) z = Q2^T v``; for a kernel that is
+        conditionally positive definite of order <= 2 (TPS, -r, Wendland) and a
+        unisolvent point set, ``Q2^T W Q2`` is symmetric positive definite
+        (Wendland 2005, Sec. 8.5), so a Cholesky factorisation does (half the
+        flops of an LU of the full system). Should it fail (near-duplicate
+        points, a kernel that is not CPD), the full system is LU-factorised.
+        """
+        p, k = self.n_centres, self.n_poly
+        (qr, tau), r = linalg.qr(self._P, mode="raw")
+        self._qr = (qr, tau)
+        self._r1 = np.triu(r[:k, :k])
+        w = self._kernel_matrix(self.centres, self.centres)
+        w[np.arange(p), np.arange(p)] += self._diag_shift
+        w = self._q_apply(w, "L", "T")  # Q^T W
+        w = self._q_apply(w, "R", "N")  # Q^T W Q
+        self._w11 = np.ascontiguousarray(w[:k, :k])
+        self._w21 = np.ascontiguousarray(w[k:, :k])
+        w22 = np.array(w[k:, k:], order="F")
+        del w
+        try:
+            self._chol = linalg.cho_factor(w22, lower=True, overwrite_a=True, check_finite=False)
+            diag = np.abs(np.diag(self._chol[0]))
+            if not np.all(np.isfinite(diag)) or diag.min() <= 1e-8 * diag.max():
+                raise linalg.LinAlgError("ill-conditioned projected kernel matrix")
+            self._dense_mode = "cholesky"
+        except linalg.LinAlgError as exc:
+            log.warning("RBF %s: projected Cholesky failed (%s); using LU of the full system",
+                        self.kernel.name, exc)
+            self._factorise_dense_lu()
+            return
+        self._sparse = False
+
+    def _solve_dense_projected(self, r1, r2):
+        # x1 = Q [y1; z] with y1 = R1^{-T} r2 (so P^T x1 = r2), then
+        # Q^T (W x1 + P x2) = Q^T r1 gives z (rows k:) and x2 (rows :k)
+        k = self.n_poly
+        y1 = linalg.solve_triangular(self._r1, r2, trans="T", lower=False)
+        qtr = self._q_apply(np.array(r1, dtype=float), "L", "T")
+        z = linalg.cho_solve(self._chol, qtr[k:] - self._w21 @ y1, check_finite=False)
+        x2 = linalg.solve_triangular(self._r1, qtr[:k] - self._w11 @ y1 - self._w21.T @ z, lower=False)
+        x1 = self._q_apply(np.concatenate([y1, z], axis=0), "L", "N")
+        return np.ascontiguousarray(x1), x2
+
+    def _factorise_dense_lu(self):
         p, k = self.n_centres, self.n_poly
         lmat = np.zeros((p + k, p + k))
         lmat[:p, :p] = self._kernel_matrix(self.centres, self.centres)
@@ -259,6 +337,7 @@ class RBFInterpolator:
                 f"the {self.kernel.name} interpolation system on {p} points is singular "
                 f"(pivot ratio {piv.min() / piv.max():.2e}); check for near-duplicate points"
             )
+        self._dense_mode = "lu"
         self._sparse = False
 
     def _sparse_kernel(self, tree_t, tree_c, nt, p) -> sp.csr_matrix:
@@ -293,7 +372,10 @@ class RBFInterpolator:
             y = self._w_lu.solve(np.asfortranarray(r1))
             x2 = lu_solve(self._schur, self._P.T @ y - r2)
             return y - self._Z @ x2, x2
-        x = lu_solve(self._lu, np.concatenate([r1, r2], axis=0), check_finite=False)
+        with _blas_limit(self.n_centres):
+            if self._dense_mode == "cholesky":
+                return self._solve_dense_projected(r1, r2)
+            x = lu_solve(self._lu, np.concatenate([r1, r2], axis=0), check_finite=False)
         p = self.n_centres
         return x[:p], x[p:]
 

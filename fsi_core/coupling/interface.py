@@ -89,10 +89,15 @@ class FluidStructureInterface:
         self.faces = (mesh.faces_of(list(self.load_patches)) if self.load_patches
                       else np.zeros(0, np.int64))
         self.surface_nodes = np.asarray(surface_nodes, dtype=np.int64)
-        shapes = model.mode_shapes
-        self.interpolator = RBFInterpolator(model.node_coords, settings=self.settings)
+        self.planar = mesh.ndim == 2
+        centres, shapes = self._control_points(model)
+        self.control_points, self.control_shapes = centres, shapes
+        self.interpolator = RBFInterpolator(centres, settings=self.settings)
         x_faces = mesh.face_centre[self.faces] if self.faces.size else np.zeros((0, 3))
         x_nodes = mesh.nodes[self.surface_nodes] if self.surface_nodes.size else np.zeros((0, 3))
+        if self.planar:  # 2-D: interpolate in the x-y plane, both node layers alike
+            x_faces = x_faces * [1.0, 1.0, 0.0]
+            x_nodes = x_nodes * [1.0, 1.0, 0.0]
         self.face_operator = (self.interpolator.operator(x_faces) if self.faces.size else None)
         self.phi_faces = (self.face_operator.apply_modes(shapes) if self.faces.size
                           else np.zeros((m, 0, 3)))
@@ -101,7 +106,8 @@ class FluidStructureInterface:
             k = int(np.argmax(np.linalg.norm(shapes, axis=2).sum(axis=0)))
             monitor_point = model.node_coords[k]
         self.monitor_point = check_array("monitor_point", monitor_point, shape=(3,))
-        self.phi_monitor = self._apply(self.monitor_point[None, :], shapes)[:, 0, :]
+        mp = self.monitor_point * [1.0, 1.0, 0.0] if self.planar else self.monitor_point
+        self.phi_monitor = self._apply(mp[None, :], shapes)[:, 0, :]
         if mesh.ndim == 2 and self.phi_nodes.size:
             # a 2-D mesh moves in its plane: every mode must (to round-off) have no z part
             zmax = float(np.abs(self.phi_nodes[..., 2]).max())
@@ -116,6 +122,34 @@ class FluidStructureInterface:
         self.build_time_s = time.perf_counter() - t0
         log.info("interface: %d modes on %d load faces and %d surface nodes (%s), built in %.3g s",
                  m, self.faces.size, self.surface_nodes.size, self.settings.kernel, self.build_time_s)
+
+    def _control_points(self, model):
+        """Structural nodes and shapes; for a 2-D mesh projected onto the x-y plane.
+
+        A 2-D (one-layer extruded) mesh moves in its plane with both node layers
+        alike, so the interpolation is done in (x, y): structural nodes that
+        coincide in (x, y) (e.g. a model with nodes on both layers) are merged,
+        and must carry the same shape there.
+        """
+        x, phi = model.node_coords, model.mode_shapes
+        if not self.planar:
+            return x, phi
+        xy = x[:, :2]
+        tol = 1e-9 * max(float(np.linalg.norm(np.ptp(xy, axis=0))), 1e-300)
+        key = np.round(xy / tol).astype(np.int64)
+        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first)       # keep the structural node order (first occurrences)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        first, inv = first[order], rank[inv.ravel()]
+        merged = phi[:, first, :]
+        dev = np.abs(phi - merged[:, inv, :]).max() if phi.size else 0.0
+        if dev > 1e-9 * max(float(np.abs(phi).max()), 1e-300):
+            raise ConfigError(f"the modal model has nodes that coincide in (x, y) with different mode "
+                              f"shapes (up to {dev:.3e}); a 2-D case needs z-independent modes")
+        pts = np.zeros((first.size, 3))
+        pts[:, :2] = xy[first]
+        return pts, merged
 
     def _apply(self, targets, shapes):
         if targets.shape[0] == 0:
@@ -154,10 +188,14 @@ class FluidStructureInterface:
 
     # ------------------------------------------------------------------ transfer pairs
     def nodal_forces(self, face_forces) -> np.ndarray:
-        """Conservative transfer of face forces (nf, 3) to structural nodal forces ``H_f^T f``."""
+        """Conservative transfer of face forces (nf, 3) to structural nodal forces ``H_f^T f``.
+
+        The forces are at :attr:`control_points` (the structural nodes; for a 2-D
+        mesh their distinct (x, y) positions).
+        """
         f = check_array("face_forces", face_forces, shape=(self.faces.size, 3))
         if self.faces.size == 0:
-            return np.zeros((self.model.n_nodes, 3))
+            return np.zeros((self.control_points.shape[0], 3))
         return self.face_operator.transfer_forces(f)
 
     def virtual_work_check(self, face_forces, q) -> dict:
@@ -172,7 +210,7 @@ class FluidStructureInterface:
         q = check_array("q", np.atleast_1d(q), shape=(self.n_modes,))
         u_f = np.tensordot(q, self.phi_faces, axes=(0, 0))
         w_f = float(np.sum(u_f * f))
-        u_s = np.tensordot(q, self.model.mode_shapes, axes=(0, 0))
+        u_s = np.tensordot(q, self.control_shapes, axes=(0, 0))
         w_s = float(np.sum(u_s * self.nodal_forces(f)))
         w_q = float(q @ (self._phi_flat @ f.reshape(-1)))
         scale = max(abs(w_f), abs(w_s), 1e-300)

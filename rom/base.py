@@ -193,6 +193,7 @@ class GAFModel(BaseEstimator):
                              what=f"{type(self).__name__}")
 
     def _as_sequences(self, X) -> tuple[list[AeroSequence], bool]:
+        check_is_fitted(self)
         single = not isinstance(X, (list, tuple)) and not hasattr(X, "runs") and not isinstance(X, (str, Path))
         seqs = sequences_from(X, require_gaf=False)
         for sq in seqs:

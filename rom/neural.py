@@ -159,7 +159,7 @@ class NeuralGAF(GAFModel):
         Ensemble size (seeds ``seed .. seed + n_members - 1``).
     seed : int
     n_threads : int
-        torch threads during ``fit``.
+        torch threads during ``fit`` and prediction.
     max_time_s : float or None
         Wall-time budget per member (training stops, keeping the best state).
     extrapolation : str
@@ -356,7 +356,7 @@ class NeuralGAF(GAFModel):
         target = torch.zeros(n_cond, Y.shape[1], dtype=Y.dtype).index_add_(0, cid, Y) / counts[:, None]
         target = target / ratio
         w = counts / counts.sum()
-        opt = torch.optim.LBFGS(net.static.parameters(), lr=1.0, max_iter=500, tolerance_grad=1e-12,
+        opt = torch.optim.LBFGS(net.static.parameters(), lr=1.0, max_iter=200, tolerance_grad=1e-12,
                                 tolerance_change=1e-15, history_size=20, line_search_fn="strong_wolfe")
 
         def closure():
@@ -459,10 +459,19 @@ class NeuralGAF(GAFModel):
                                                                  dtype=torch.float32))
 
     def _forward_member(self, k: int, win: np.ndarray, cc: dict) -> np.ndarray:
-        """Coefficients (N, m) of member k for windows (N, 2m, W) and condition parts of N rows."""
+        """Coefficients (N, m) of member k for windows (N, 2m, W) and condition parts of N rows.
+
+        Runs with ``n_threads`` torch threads (restored after): for these small
+        networks more threads only add synchronisation, badly so on shared cores.
+        """
         torch = _torch()
-        with torch.no_grad():
-            dyn = self._networks()[k].dynamic(torch.as_tensor(win, dtype=torch.float32), cc)
+        old = torch.get_num_threads()
+        torch.set_num_threads(int(self.n_threads))
+        try:
+            with torch.no_grad():
+                dyn = self._networks()[k].dynamic(torch.as_tensor(win, dtype=torch.float32), cc)
+        finally:
+            torch.set_num_threads(old)
         return (self.coeff_mean_ + self.static_scale_ * cc["static"].double().numpy()
                 + self.coeff_scale_ * dyn.double().numpy())
 

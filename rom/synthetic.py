@@ -509,7 +509,7 @@ def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fr
             x[:, i], xd[:, i] = e * np.sin(theta), de * np.sin(theta) + e * omega * np.cos(theta)
     elif kind == "3211":
         # unit from the band centre, shortened if one staggered sequence would not fit the run
-        t0 = min(np.pi / math.sqrt(lo * hi), T / (7.5 + 0.5 * (n_modes - 1)))
+        t0 = min(np.pi / math.sqrt(lo * hi), T / (8.0 + 0.5 * (n_modes - 1)))
         width = t0 / 3.0
         period = 8.0 * t0
         # steps (time in units of T0, jump): 0 -> +1 -> -1 -> +1 -> -1 -> 0

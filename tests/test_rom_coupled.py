@@ -1,0 +1,144 @@
+"""ROM-coupled stability: the coupling loop, delta against the exact coupled system, the predictor."""
+
+import numpy as np
+import pytest
+
+from fsi_core.structure.thickness import scale_thickness
+from rom import ROMStabilityPredictor, stability_map
+from rom import testing as T
+from rom.coupled import simulate_rom
+from rom.metrics import class_agreement, delta_mae
+from rom.scaling import flight_reference
+
+#: Training conditions at other dynamic pressures and thickness factors, with
+#: convergent, divergent and mixed modes (exact deltas from -0.08 to +0.13).
+CASES = [(0.4, 0.0, 1000.0, 1.0), (0.4, 0.0, 1000.0, 1.5), (0.7, 90.0, 1000.0, 1.0),
+         (0.7, 0.0, 600.0, 1.0), (0.55, 45.0, 700.0, 1.2)]
+
+
+def _exact_delta(mach, alpha, q, tau):
+    v = flight_reference(mach, q, 220.0, length=T.shell().length, area=T.shell().ref_area)["velocity"]
+    return T.aero().exact_delta(scale_thickness(T.shell().model, tau), mach=mach, alpha_deg=alpha,
+                                q_dyn=q, velocity=v)
+
+
+def test_coupling_loop_reproduces_the_coupled_eigenvalues():
+    """The weak coupling loop + RK4 + decay analysis give the exact system's delta.
+
+    Tolerance 0.004 per cycle: the zero-order hold delays the force by dt/2
+    (phase omega dt / 2 <= 0.04 rad at 11.5 Hz), which shifts delta by about
+    2 pi zeta_aero omega dt / 2 ~ 1e-3, plus the decay estimator's own 1e-3.
+    """
+    for case in CASES[:3]:
+        rec = T.free_response(*case)
+        ex = _exact_delta(*case)
+        assert np.max(np.abs(np.array(rec.summary["delta"]) - ex)) < 0.004, (case, rec.summary["delta"], ex)
+
+
+@pytest.mark.parametrize("family,tol", [("volterra", 0.005), ("neural", 0.02)])
+def test_rom_delta_matches_the_exact_coupled_system(family, tol):
+    """ROM in place of the aerodynamics, same structure, integrator and perturbation.
+
+    Tolerances (mean |delta error| per cycle): Volterra 0.005 (its GAF NRMSE
+    ~1e-3 on these conditions; delta inherits the error of the out-of-phase
+    part); neural 0.02 (tiny network, 30 epochs: GAF NRMSE ~1e-2). Issue 7's
+    target on full-solver data is 0.01.
+    """
+    pred = ROMStabilityPredictor(T.tiny_model(family), T.shell().model, temperature=220.0)
+    mach, alpha, q, tau = np.array(CASES).T
+    delta, sigma = pred.predict_delta(mach, alpha, q, tau)
+    full = np.array([T.free_response(*c).summary["delta"] for c in CASES])
+    full_cls = np.array([T.free_response(*c).summary["class"] for c in CASES])
+    assert delta.shape == (5, 4) and sigma.shape == (5, 4)
+    assert delta_mae(delta, full) < tol, np.round(delta - full, 4)
+    rom_cls = pred.predict(mach, alpha, q, tau)["class"]
+    assert class_agreement(rom_cls, full_cls) >= 0.9
+    assert (full_cls == "divergent").sum() >= 5 and (full_cls == "convergent").sum() >= 5
+
+
+def test_volterra_beats_quasi_steady_on_delta():
+    mach, alpha, q, tau = np.array(CASES).T
+    full = np.array([T.free_response(*c).summary["delta"] for c in CASES])
+    err = {}
+    for fam in ("volterra", "quasi_steady"):
+        pred = ROMStabilityPredictor(T.tiny_model(fam), T.shell().model, temperature=220.0)
+        err[fam] = delta_mae(pred.predict_delta(mach, alpha, q, tau)[0], full)
+    assert err["volterra"] < 0.5 * err["quasi_steady"], err
+
+
+def test_rom_response_follows_the_full_response():
+    """Same initial perturbation: the ROM's q(t) tracks the exact coupled response."""
+    case = (0.55, 45.0, 700.0, 1.2)
+    rec = T.free_response(*case)
+    rom = T.tiny_model("volterra")
+    res = rom.simulate(T.shell().model, mach=case[0], alpha_deg=case[1], q_dyn=case[2], temperature=220.0,
+                       tau=case[3], t=rec.histories["t"], qdot0=rec.histories["qdot"][0])
+    assert res.q.shape == (rec.histories["t"].shape[0], 1, 1, 4)
+    q_rom, q_full = res.q[:, 0, 0], rec.histories["q"]
+    err = np.sqrt(np.mean((q_rom - q_full) ** 2, axis=0)) / q_full.std(axis=0)
+    assert err.max() < 0.05, err                          # 5 %: phase drift of a 1e-3 frequency error over 5 s
+    # at t = 0 (static part plus the release velocity's damping term): GAF NRMSE level, 1e-3
+    f0, g0 = res.force[0, 0, 0], rec.histories["gaf"][0]
+    np.testing.assert_allclose(f0, g0, rtol=0, atol=1e-3 * np.abs(g0).max())
+
+
+def test_a_divergent_rom_response_ends_as_a_classified_result():
+    rom = T.tiny_model("volterra")
+    t = np.arange(1001) * 0.005
+    res = simulate_rom(rom, T.shell().model, mach=0.4, alpha_deg=0.0, q_dyn=1000.0, temperature=220.0, t=t,
+                       amplitude_guard=2.0)
+    assert res.status[0, 0] == "amplitude_limit"
+    assert 0 < res.n_valid[0, 0] < t.shape[0]
+    assert np.all(np.isnan(res.q[res.n_valid[0, 0]:]))
+    pred = ROMStabilityPredictor(rom, T.shell().model, amplitude_guard=2.0)
+    out = pred.predict(0.4, 0.0, 1000.0, 1.0)
+    tripped = res.tripped[0, 0]
+    assert tripped.any()
+    assert np.all(out["class"][tripped] == "divergent")
+    assert np.all(out["delta"][tripped] > 0)
+
+
+def test_predictor_interface_and_sigma():
+    vol = T.tiny_model("volterra")
+    qs = T.tiny_model("quasi_steady")
+    pred = ROMStabilityPredictor(vol, T.shell().model, temperature=lambda m, q: 220.0 + 0 * m)
+    assert pred.n_modes == 4
+    mach = np.array([[0.45], [0.6]])
+    alpha = np.array([10.0, 45.0, 80.0])
+    delta, sigma = pred.predict_delta(mach, alpha, 800.0, 1.2)
+    assert delta.shape == (2, 3, 4) and sigma.shape == (2, 3, 4)
+    assert np.all(sigma == 0.0)                           # one member: no ensemble spread
+    assert pred.trusted(mach, alpha).shape == (2, 3) and pred.trusted(mach, alpha).all()
+    assert not pred.trusted(0.9, 45.0)
+    fam = ROMStabilityPredictor([vol, qs], T.shell().model, sigma="family")
+    d2, s2 = fam.predict_delta(0.55, 45.0, 800.0, 1.0)
+    d_qs = ROMStabilityPredictor(qs, T.shell().model).predict_delta(0.55, 45.0, 800.0, 1.0)[0]
+    np.testing.assert_allclose(d2, pred.predict_delta(0.55, 45.0, 800.0, 1.0)[0])
+    np.testing.assert_allclose(s2, np.abs(d2 - d_qs) / np.sqrt(2.0), rtol=1e-12)   # std (ddof 1) of two
+
+
+def test_bootstrap_ensemble_gives_a_delta_sigma():
+    from rom import VolterraGAF
+
+    runs = list(T.training_records(conditions=((0.7, 90.0),), signals=("random", "chirp", "random"),
+                                   noise=0.05, seed=60))
+    rom = VolterraGAF(n_basis=4, pole=0.8, n_bootstrap=4).fit(runs)
+    pred = ROMStabilityPredictor(rom, T.shell().model)
+    delta, sigma = pred.predict_delta(0.7, 90.0, 1000.0, 1.0)
+    assert np.all(sigma > 0) and np.all(np.isfinite(delta))
+    exact = _exact_delta(0.7, 90.0, 1000.0, 1.0)
+    # the 1-sigma band is a usable margin: the error is within a few sigma (5) or 0.005
+    assert np.all(np.abs(delta - exact) < np.maximum(5 * sigma, 0.005)), (delta - exact, sigma)
+
+
+def test_stability_map_on_a_grid():
+    pred = ROMStabilityPredictor(T.tiny_model("volterra"), T.shell().model)
+    out = stability_map(pred, [0.4, 0.55, 0.7], [0.0, 90.0], [600.0, 1000.0], [1.0, 1.5])
+    assert out["delta"].shape == (3, 2, 2, 2, 4) and out["class"].shape == (3, 2, 2, 2, 4)
+    assert out["trusted"].all()
+    d, _ = pred.predict_delta(0.7, 90.0, 1000.0, 1.5)
+    np.testing.assert_allclose(out["delta"][2, 1, 1, 1], d)
+    # dynamic pressure destabilises, thickness stabilises (the synthetic system's physics)
+    assert np.all(out["delta"][0, 0, 1, 0] > out["delta"][0, 0, 0, 0])
+    assert np.all(out["delta"][0, 0, 1, 1] < out["delta"][0, 0, 1, 0])
+    assert out["wall_s"] > 0

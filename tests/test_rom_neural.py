@@ -1,0 +1,77 @@
+"""Neural GAF model: accuracy against the quasi-steady baseline, determinism, ensembles."""
+
+import numpy as np
+import pytest
+
+from rom import NeuralGAF
+from rom import testing as T
+
+
+def test_beats_quasi_steady_on_held_out_runs():
+    """Issue 7's CI check for the neural family (held-out motions, q, tau at training conditions)."""
+    nn = T.tiny_model("neural")
+    qs = T.tiny_model("quasi_steady")
+    held = T.held_out_records()[:2]
+    e_nn = np.array([nn.nrmse(r) for r in held])
+    e_qs = np.array([qs.nrmse(r) for r in held])
+    assert np.all(e_nn < e_qs), (e_nn, e_qs)
+    hist = nn.training_history_[0]
+    assert hist["static_loss"] < 1e-8                      # stage 1 fits the static part exactly
+    assert min(hist["val_loss"]) < hist["val_loss"][0]      # stage 2 improved on the start
+
+
+def test_fit_is_deterministic_for_a_seed():
+    recs = list(T.training_records()[:4])
+    params = dict(T.TINY_PARAMS["neural"], max_epochs=5)
+    a = NeuralGAF(**params, seed=7).fit(recs)
+    b = NeuralGAF(**params, seed=7).fit(recs)
+    c = NeuralGAF(**params, seed=8).fit(recs)
+    rec = T.held_out_records()[1]
+    pa, pb, pc = a.predict(rec), b.predict(rec), c.predict(rec)
+    np.testing.assert_array_equal(pa, pb)
+    assert np.max(np.abs(pa - pc)) > 0
+    for k, v in a.members_[0].items():
+        assert np.array_equal(v.numpy(), b.members_[0][k].numpy()), k
+
+
+def test_validation_runs_leave_every_condition_in_training():
+    nn = T.tiny_model("neural")
+    ids = {r.run_id: r for r in T.training_records()}
+    held = [ids[i] for i in nn.validation_run_ids_]
+    assert len(held) == 2                                   # 20 % of 10 runs
+    conds = {(r.config["flight"]["mach"], r.config["flight"]["alpha_deg"]) for r in held}
+    assert len(conds) == len(held)                          # never both runs of one condition
+
+
+def test_ensemble_members_give_a_spread():
+    recs = list(T.training_records()[:4])
+    ens = NeuralGAF(**dict(T.TINY_PARAMS["neural"], max_epochs=5), n_members=2, seed=1).fit(recs)
+    rec = T.held_out_records()[1]
+    assert ens.n_members_ == 2
+    mean, sigma = ens.predict_coefficients(rec, return_std=True)
+    members = ens._predict(__import__("rom").sequence_from_record(rec))
+    np.testing.assert_allclose(mean, members.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(sigma, members.std(axis=0, ddof=1), rtol=1e-12)
+    assert np.all(sigma.max(axis=0) > 0)
+
+
+def test_window_is_resampled_at_any_step():
+    """The same motion sampled at half the step gives the same prediction at the common times.
+
+    At half the step the lags ``j * lag_step`` fall on samples of both runs, so
+    the interpolated windows coincide exactly at common times.
+    """
+    from fsi_core.coupling import RunRecord
+    from rom.scaling import flight_reference
+    from rom.synthetic import forced_motion_record
+
+    nn = T.tiny_model("neural")
+    v = flight_reference(0.4, 800.0, 220.0, length=9.0, area=27.0)["velocity"]
+    step = nn.lag_step_ * 9.0 / v                           # one lag per coarse sample
+    fine = forced_motion_record(T.aero(), mach=0.4, alpha_deg=90.0, q_dyn=800.0, dt=step / 2,
+                                duration=200 * step, signal="random", seed=5)
+    coarse = RunRecord(run_id="coarse", kind=fine.kind, config=fine.config, summary=fine.summary,
+                       histories={k: v[::2] for k, v in fine.histories.items()})
+    pf, pc = nn.predict_coefficients(fine), nn.predict_coefficients(coarse)
+    # float32 network: 1e-5 of the signal
+    np.testing.assert_allclose(pf[::2], pc, rtol=0, atol=1e-5 * np.abs(pc).max())

@@ -192,6 +192,9 @@ def test_elastic_modes_are_mass_normalised_and_k_orthogonal(coarse):
     np.testing.assert_allclose(P.T @ (fe.M @ P), np.eye(P.shape[1]), atol=1e-8)
     om2 = (2 * np.pi * sol.frequencies_hz) ** 2
     np.testing.assert_allclose(P.T @ (fe.K @ P), np.diag(om2), atol=1e-7 * om2.max())
+    # deterministic sign: phi . g > 0 for g_k = 1 + cos(0.7071 k)
+    g = 1.0 + np.cos(0.7071 * np.arange(P.shape[0]))
+    assert np.all(g @ P > 0)
 
 
 def test_mass_matrix_symmetric_positive_definite(coarse):

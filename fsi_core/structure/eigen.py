@@ -12,6 +12,11 @@ the count must equal ``n_rigid`` (6 for a free-free body) or the solve is
 refused with :class:`ModalError`, since a different count means a mechanism
 (missing stiffness) or an unintended constraint. The remaining (elastic)
 modes are mass-normalised, ``phi_i^T M phi_j = delta_ij``.
+
+Sign convention: an eigenvector's sign is arbitrary, but generalized forces and
+coordinates recorded in datasets depend on it, so every mode is signed such
+that ``phi^T g > 0`` for the fixed vector ``g_k = 1 + cos(0.7071 k)`` over the
+(free) DOF index k; the same mesh then gives the same signs on every machine.
 """
 
 from __future__ import annotations
@@ -122,9 +127,10 @@ def solve_modes(K: sp.spmatrix, M: sp.spmatrix, n_modes: int, *, n_rigid: int = 
                " (the structure is constrained)" if n_rigid else ""))
     if np.any(lam[~near_zero] < 0):
         raise ModalError(f"negative eigenvalue {lam[~near_zero].min():.4g}: K is not positive semi-definite")
-    # Mass-normalise (ARPACK already returns M-orthonormal vectors; make it exact).
+    # Mass-normalise (ARPACK already returns M-orthonormal vectors; make it exact) and fix the sign.
     gm = np.einsum("ij,ij->j", vec, M @ vec)
     vec = vec / np.sqrt(gm)
+    vec = vec * np.where(v0 @ vec < 0, -1.0, 1.0)
     el = np.flatnonzero(~near_zero)[:n_modes]
     rg = np.flatnonzero(near_zero)
     log.debug("modes: rigid %s Hz, elastic %s Hz", freq[rg], freq[el])

@@ -438,3 +438,4 @@ def modal_in_vacuo(config: dict) -> RunRecord:
 
 
 runners.add("modal_in_vacuo", "data.runners:modal_in_vacuo")
+runners.add("fairing", "fsi_core.coupling.fairing:run")

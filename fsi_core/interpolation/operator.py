@@ -291,7 +291,9 @@ class RBFInterpolator:
         (qr, tau), r = linalg.qr(self._P, mode="raw")
         self._qr = (qr, tau)
         self._r1 = np.triu(r[:k, :k])
-        w = self._kernel_matrix(self.centres, self.centres)
+        # W is symmetric: its transpose is the same matrix in Fortran order, which
+        # LAPACK updates in place (no p x p copy)
+        w = self._kernel_matrix(self.centres, self.centres).T
         w[np.arange(p), np.arange(p)] += self._diag_shift
         w = self._q_apply(w, "L", "T")  # Q^T W
         w = self._q_apply(w, "R", "N")  # Q^T W Q

@@ -32,7 +32,7 @@ _EXPORTS = {
     "AeroSequence": "scaling", "sequences_from": "scaling", "sequence_from_record": "scaling",
     "mode_scale": "scaling", "flight_reference": "scaling", "scaling_collapse": "scaling",
     "simulate_rom": "coupled", "simulate_coupled": "coupled", "CoupledResult": "coupled",
-    "classify_histories": "coupled",
+    "classify_histories": "coupled", "simulate_like": "coupled", "modal_model_from_record": "coupled",
     "ROMStabilityPredictor": "stability", "stability_map": "stability",
     "nrmse": "metrics", "delta_mae": "metrics", "class_agreement": "metrics",
 }

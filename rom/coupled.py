@@ -46,6 +46,8 @@ __all__ = [
     "classify_histories",
     "default_qdot0",
     "DEFAULT_AMPLITUDE_GUARD",
+    "modal_model_from_record",
+    "simulate_like",
 ]
 
 log = logging.getLogger(__name__)
@@ -349,3 +351,69 @@ def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay
             rows["window"].append(win)
         out.append(rows)
     return out
+
+
+def modal_model_from_record(rec) -> ModalModel:
+    """The structure of a run, reduced to what the ROM-coupled Eq. 8 needs.
+
+    A ROM-coupled simulation uses only the natural frequencies, the modal
+    damping ratios and the shape scales ``s_i`` (the aerodynamics enters
+    through ``eta = s q / L``); this builds a one-node :class:`ModalModel` with
+    exactly those (shapes ``s_i e_x``) from the record: summary
+    ``mode_frequencies_hz`` (at the run's thickness factor) and ``mode_scale``,
+    damping from config ``structure.damping_ratios`` or
+    ``structure.model.damping_ratio`` (0 when absent, as the fairing default).
+    Use it with ``tau = 1`` (the frequencies are already the run's).
+    """
+    rid = str(rec.run_id)
+    summ, st = rec.summary, rec.config.get("structure") or {}
+    for key in ("mode_frequencies_hz", "mode_scale"):
+        if key not in summ:
+            raise ConfigError(f"run {rid!r}: summary has no {key!r} (needed to rebuild the structure)")
+    f = np.asarray(summ["mode_frequencies_hz"], dtype=float)
+    s = np.asarray(summ["mode_scale"], dtype=float)
+    if "damping_ratios" in st:
+        zeta = np.broadcast_to(np.asarray(st["damping_ratios"], dtype=float), f.shape)
+    else:
+        zeta = np.full(f.shape, float((st.get("model") or {}).get("damping_ratio", 0.0)))
+    shapes = np.zeros((f.size, 1, 3))
+    shapes[:, 0, 0] = s
+    return ModalModel(node_coords=np.zeros((1, 3)), frequencies_hz=f, damping_ratios=zeta, mode_shapes=shapes,
+                      mode_names=tuple(summ.get("mode_names") or ()),
+                      metadata={"source": f"reduced from run {rid}", "tau": (st.get("tau") or 1.0)})
+
+
+def simulate_like(rom, rec, *, model: ModalModel | None = None, scheme: str = "rk4", hold: str = "zero",
+                  amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, **decay_kw) -> dict:
+    """Replay a free-response run with the ROM in place of CFD and judge it the same way.
+
+    Same flight condition and velocity (summary ``reference``), same structure
+    (``model`` at the run's thickness factor, or :func:`modal_model_from_record`),
+    same release (the state at ``summary["t_release"]``, else the first
+    sample), same time grid, and delta judged from the same window start
+    (``summary["window"][0]``, else a quarter of the record).
+
+    Returns ``{"t", "q" (nt, K, m), "delta", "class", "result"}`` with
+    ``delta``/``class`` of shape (K, m) over the ROM's members.
+    """
+    from .scaling import sequence_from_record
+
+    sq = sequence_from_record(rec, require_gaf=False)
+    h = rec.histories
+    t_all = np.asarray(h["t"], dtype=float)
+    i0 = 0
+    if rec.summary.get("t_release") is not None:
+        i0 = int(np.searchsorted(t_all, float(rec.summary["t_release"]) - 1e-9))
+    t = t_all[i0:] - t_all[i0]
+    mm = modal_model_from_record(rec) if model is None else model
+    res = simulate_rom(rom, mm, mach=sq.mach, alpha_deg=sq.alpha_deg, q_dyn=sq.q_dyn, velocity=sq.velocity,
+                       t=t, q0=h["q"][i0], qdot0=h["qdot"][i0], tau=1.0, scheme=scheme, hold=hold,
+                       amplitude_guard=amplitude_guard, record=("q", "force"))
+    win = rec.summary.get("window")
+    t_start = (float(win[0]) - t_all[i0]) if win else 0.25 * float(t[-1])
+    decay_kw.setdefault("t_start", max(t_start, 0.0))
+    K = res.q.shape[1]
+    dec = classify_histories(t, res.q[:, :, 0, :], n_valid=res.n_valid[:, 0], tripped=res.tripped[:, 0],
+                             **decay_kw)
+    return {"t": t, "q": res.q[:, :, 0, :], "delta": np.array([d["delta"] for d in dec]).reshape(K, -1),
+            "class": np.array([d["class"] for d in dec], dtype=object).reshape(K, -1), "result": res}

@@ -77,8 +77,11 @@ class ROMStabilityPredictor:
         full-solver-like release of :func:`rom.coupled.simulate_rom`.
     sigma : {"ensemble", "family", "both"}
     decay_options : dict, optional
-        :class:`fsi_core.analysis.DecayOptions` fields (e.g. ``t_start``), the
-        same as those judging the full-solver runs.
+        :class:`fsi_core.analysis.DecayOptions` fields, the same as those
+        judging the full-solver runs.
+    transient_fraction : float
+        Judge delta after this fraction of the record (the full solver's
+        ``analysis.transient_fraction``), unless ``decay_options`` sets ``t_start``.
     amplitude_guard : float
         See :func:`rom.coupled.simulate_rom`.
     batch_size : int
@@ -88,6 +91,7 @@ class ROMStabilityPredictor:
     def __init__(self, roms, model: ModalModel, *, temperature=220.0, duration: float = 5.0,
                  dt: float = 0.005, scheme: str = "rk4", hold: str = "zero", q0=None, qdot0=None,
                  sigma: str = "ensemble", decay_options: dict | None = None,
+                 transient_fraction: float = 0.25,
                  amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, batch_size: int = 256):
         self.roms = list(roms) if isinstance(roms, (list, tuple)) else [roms]
         if not self.roms:
@@ -111,7 +115,11 @@ class ROMStabilityPredictor:
         self.q0 = q0
         self.qdot0 = qdot0
         self.sigma = sigma
-        self.decay_options = DecayOptions(**(decay_options or {}))
+        opts = dict(decay_options or {})
+        if not (0.0 <= transient_fraction < 1.0):
+            raise ConfigError(f"transient_fraction = {transient_fraction!r}: must lie in [0, 1)")
+        opts.setdefault("t_start", transient_fraction * self.duration)
+        self.decay_options = DecayOptions(**opts)
         self.amplitude_guard = amplitude_guard
         self.batch_size = int(batch_size)
         self.last_wall_s = 0.0

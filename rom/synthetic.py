@@ -221,8 +221,8 @@ class SyntheticAero:
             raise ConfigError(f"mach = {mach!r}: the synthetic aerodynamics is defined for 0 < M < 0.95")
         pg = 1.0 / math.sqrt(1.0 - mach**2)          # Prandtl-Glauert factor
         sa = math.sin(math.radians(alpha_deg))
-        lo = math.exp(-((mach - 0.4) / 0.12) ** 2) / (1.0 + math.exp((alpha_deg - 50.0) / 8.0))
-        hi = math.exp(-((mach - 0.7) / 0.15) ** 2) / (1.0 + math.exp(-(alpha_deg - 40.0) / 8.0))
+        lo = math.exp(-((mach - 0.4) / 0.15) ** 2) / (1.0 + math.exp((alpha_deg - 50.0) / 20.0))
+        hi = math.exp(-((mach - 0.7) / 0.18) ** 2) / (1.0 + math.exp(-(alpha_deg - 40.0) / 20.0))
         return {
             "k0": self.stiffness_gain * pg * (0.6 + 0.4 * sa),
             "k1": self.damping_gain * pg * (1.0 + 0.5 * sa) - self.damping_loss * (lo + hi),
@@ -546,7 +546,8 @@ def _config(kind, shell, model, *, mach, q_dyn, temperature, alpha_deg, tau, dt,
     return {
         "flight": {"mach": float(mach), "q_dyn": float(q_dyn), "temperature": float(temperature),
                    "alpha_deg": float(alpha_deg), "beta_deg": 0.0},
-        "structure": {"tau": float(tau), "n_modes": int(model.n_modes), "source": "synthetic"},
+        "structure": {"tau": float(tau), "n_modes": int(model.n_modes), "source": "synthetic",
+                      "damping_ratios": model.damping_ratios.tolist()},
         "mesh": {"preset": "synthetic"},
         "solver": {"kind": "synthetic", "model": "rom.synthetic.SyntheticAero",
                    "lag_poles": aero.lag_poles.tolist(), "damping_gain": aero.damping_gain,
@@ -607,12 +608,14 @@ def free_response_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alph
                          temperature: float = 220.0, tau: float = 1.0, duration: float = 5.0,
                          dt: float = 0.005, qdot0=None, scheme: str = "rk4", hold: str = "zero",
                          n_modes: int | None = None, amplitude_limit: float = 0.05,
-                         **decay_kw) -> RunRecord:
+                         transient_fraction: float = 0.25, **decay_kw) -> RunRecord:
     """A free-response run of the synthetic system coupled with the modal equations.
 
     The coupling loop is :func:`rom.coupled.simulate_coupled` (the same weak
     scheme and integrator as the full solver and the ROM); delta and class per
-    mode come from ``fsi_core.analysis.decay_rate`` (``decay_kw`` passed on).
+    mode come from ``fsi_core.analysis.decay_rate`` (``decay_kw`` passed on),
+    judged after the first ``transient_fraction`` of the record as the full
+    solver's runs are (``analysis.transient_fraction``).
     """
     shell = aero.shell
     model = scale_thickness(shell.model, tau) if tau != 1.0 else shell.model
@@ -633,10 +636,11 @@ def free_response_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alph
                            mass=model.generalized_masses[None], q_limit=q_limit)
     wall = time.perf_counter() - t0
     n_ok = int(res.n_valid[0, 0])
+    decay_kw.setdefault("t_start", transient_fraction * float(t[-1]))
     dec = classify_histories(t, res.q[:, 0, 0], n_valid=[n_ok], tripped=res.tripped[0], **decay_kw)[0]
     status = "completed" if res.status[0, 0] == "completed" else "mesh_inverted"
     extra = {"delta": dec["delta"], "delta_stderr": dec["delta_stderr"], "class": dec["class"],
-             "window": dec["window"]}
+             "window": [float(decay_kw["t_start"]), float(t[n_ok - 1])], "delta_window": dec["window"]}
     run_extra = {"excitation": {"qdot0": qd0.tolist()}, "scheme": scheme, "hold": hold}
     cfg = _config("free_response", shell, model, mach=mach, q_dyn=q_dyn, temperature=temperature,
                   alpha_deg=alpha_deg, tau=tau, dt=dt, n_steps=n_steps, run_extra=run_extra, aero=aero)

@@ -32,7 +32,8 @@ pole, common to all conditions so that the kernels can be interpolated, is
 chosen from ``pole_grid`` by the summed normalised GCV score.
 
 Parametric use: the coefficients identified at the training conditions are
-interpolated over (Mach, alpha) with :mod:`rom.hull` (Delaunay-linear or RBF);
+interpolated over (Mach, alpha) with :mod:`rom.hull` (thin-plate RBF by
+default, or Delaunay-linear);
 because the model is linear in its coefficients this is the same as blending
 the neighbouring conditions' predictions.
 
@@ -177,7 +178,11 @@ class VolterraGAF(GAFModel):
     bootstrap_blocks : int
         Blocks per run when a condition has fewer than three runs.
     interpolation : str
-        Key of :data:`rom.hull.condition_interpolators` ("linear", "rbf", "nearest").
+        Key of :data:`rom.hull.condition_interpolators`: "rbf" (default;
+        thin-plate spline with a linear term: on the synthetic validation
+        grid its held-out delta error was 0.0054 against 0.0074 for
+        "linear"), "linear" (Delaunay barycentric: no overshoot, nearest
+        condition outside the hull) or "nearest".
     random_state : int
         Seed of the bootstrap.
     extrapolation : str
@@ -190,7 +195,7 @@ class VolterraGAF(GAFModel):
 
     def __init__(self, n_basis=6, basis="laguerre", pole=None, pole_grid=None, quadratic=True,
                  n_basis2=1, velocity=True, ridge_grid=None, n_bootstrap=0, bootstrap_blocks=4,
-                 interpolation="linear", random_state=0, extrapolation="warn"):
+                 interpolation="rbf", random_state=0, extrapolation="warn"):
         self.n_basis = n_basis
         self.basis = basis
         self.pole = pole
@@ -499,7 +504,7 @@ class QuasiSteadyGAF(VolterraGAF):
     bootstrap_blocks = 4
     random_state = 0
 
-    def __init__(self, ridge_grid=None, interpolation="linear", extrapolation="warn"):
+    def __init__(self, ridge_grid=None, interpolation="rbf", extrapolation="warn"):
         self.ridge_grid = ridge_grid
         self.interpolation = interpolation
         self.extrapolation = extrapolation

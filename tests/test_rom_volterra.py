@@ -105,16 +105,25 @@ def test_beats_quasi_steady_on_held_out_runs():
     assert e_vol.max() < 0.05
 
 
-def test_interpolated_model_blends_neighbouring_conditions():
-    rom = T.tiny_model("volterra")
+@pytest.mark.parametrize("method", ["linear", "rbf"])
+def test_interpolated_model_blends_neighbouring_conditions(method):
+    rom = T.tiny_model("volterra", interpolation=method)
     c, i = rom.coefficients_at([0.4, 0.55], [0.0, 22.5])
     j = {tuple(p): n for n, p in enumerate(rom.conditions_.tolist())}
-    # at a training condition: exactly that condition's kernels
-    np.testing.assert_array_equal(c[0, 0], rom.coef_[0, j[(0.4, 0.0)]])
-    # (0.55, 22.5) lies in the triangle (0.4, 0), (0.7, 0), (0.55, 45) of the hull with
-    # barycentric weights 1/4, 1/4, 1/2: the kernels are blended with those weights
-    blend = (0.25 * rom.coef_[0, j[(0.4, 0.0)]] + 0.25 * rom.coef_[0, j[(0.7, 0.0)]]
-             + 0.5 * rom.coef_[0, j[(0.55, 45.0)]])
+    # at a training condition: that condition's kernels (to the round-off of the RBF solve)
+    own = rom.coef_[0, j[(0.4, 0.0)]]
+    np.testing.assert_allclose(c[0, 0], own, rtol=1e-9, atol=1e-9 * np.abs(own).max())
+    if method == "linear":
+        # (0.55, 22.5) lies in the triangle (0.4, 0), (0.7, 0), (0.55, 45) of the hull with
+        # barycentric weights 1/4, 1/4, 1/2: the kernels are blended with those weights
+        w = np.zeros(5)
+        w[[j[(0.4, 0.0)], j[(0.7, 0.0)], j[(0.55, 45.0)]]] = (0.25, 0.25, 0.5)
+    else:
+        from rom.hull import interpolation_weights
+
+        w = interpolation_weights(rom.hull_, [0.55], [22.5], "rbf")[0]
+        assert w.sum() == pytest.approx(1.0, abs=1e-12) and np.count_nonzero(np.abs(w) > 1e-12) > 3
+    blend = np.tensordot(w, rom.coef_[0], axes=(0, 0))
     np.testing.assert_allclose(c[0, 1], blend, rtol=1e-12, atol=1e-12 * np.abs(blend).max())
 
 

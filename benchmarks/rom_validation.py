@@ -1,0 +1,214 @@
+"""Validation of the GAF reduced-order models against full-solver runs (issue 7).
+
+Protocol (:mod:`rom.validation`): whole flight conditions (Mach, alpha) are held
+out (inside the hull of the others); both families (Volterra, neural) and the
+quasi-steady baseline train on the forced-motion runs of the other conditions;
+the held-out forced-motion runs give the GAF NRMSE, the held-out free-response
+runs are replayed with each ROM (same structure, flight condition, release and
+judging window) for the delta error and class agreement; the speed-up is the
+full run's wall time over one ROM stability evaluation.
+
+Writes ``benchmarks/results/rom_validation.json`` (top-level keys ``volterra``,
+``neural``: ``gaf_nrmse``, ``delta_mae``, ``class_agreement``, ``speedup``,
+``n_train_runs``, ``n_test_runs``; also ``quasi_steady``, ``dataset``,
+``targets``) and plots (predicted vs full GAF histories, ROM vs full q(t) for a
+convergent and a divergent case, ROM stability map beside the full-solver
+points).
+
+Run on a dataset folder (the shipped reference dataset, or any ``data.Dataset``)::
+
+    python benchmarks/rom_validation.py --dataset PATH
+
+or, until the reference dataset exists, on the synthetic system of
+:mod:`rom.synthetic` (clearly labelled; written to ``rom_validation_synthetic.json``
+so it is never taken for the real validation)::
+
+    python benchmarks/rom_validation.py --synthetic [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import figure_path, write_result  # noqa: E402
+
+from rom import ROMStabilityPredictor, modal_model_from_record  # noqa: E402
+from rom.validation import (  # noqa: E402
+    TARGETS,
+    evaluate_family,
+    load_records,
+    split_by_condition,
+    synthetic_records_for_validation,
+    train_families,
+)
+
+NAME = "rom_validation"
+
+
+def _say(msg):
+    print(msg, flush=True)
+
+
+def _plots(name, results, held, records, models, synthetic, label, q_map, tau_map):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fams = [f for f in ("volterra", "neural") if f in results]
+    # 1. predicted vs full GAF histories (first held-out forced run, first two modes)
+    forced = results[fams[0]]["forced"]
+    if forced:
+        d0 = forced[0]
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+        for i, ax in enumerate(axes):
+            ax.plot(d0["t"], d0["true"][:, i], "k-", lw=1.6, label="full solver" + label)
+            for f, st in zip(fams, ("--", ":")):
+                ax.plot(d0["t"], results[f]["forced"][0]["pred"][:, i], st, lw=1.2, label=f)
+            ax.set_ylabel(f"GAF mode {i + 1}")
+        axes[0].set_title(f"held-out forced motion at Mach {d0['condition'][0]:.3g}, "
+                          f"alpha {d0['condition'][1]:.3g} deg{label}")
+        axes[0].legend(fontsize=8)
+        axes[-1].set_xlabel("t [s]")
+        fig.tight_layout()
+        fig.savefig(figure_path(name, "_gaf"), dpi=110)
+        plt.close(fig)
+    # 2. ROM vs full q(t): a convergent and a divergent held-out free response
+    free = results[fams[0]]["free"]
+    if free:
+        growth = np.array([np.nanmax(d["delta_full"]) for d in free])
+        picks = [int(np.nanargmin(growth)), int(np.nanargmax(growth))]
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5.5))
+        for ax, k, kind in zip(axes, picks, ("most convergent", "most divergent")):
+            mode = int(np.nanargmax(free[k]["delta_full"]))
+            ax.plot(free[k]["t_full"], free[k]["q_full"][:, mode], "k-", lw=1.6, label="full solver" + label)
+            for f, st in zip(fams, ("--", ":")):
+                dd = results[f]["free"][k]
+                ax.plot(dd["t"], dd["q_rom"][:, mode], st, lw=1.2, label=f"{f} (delta {dd['delta_rom'][mode]:+.3f})")
+            c = free[k]["condition"]
+            ax.set_title(f"{kind}: Mach {c[0]:.3g}, alpha {c[1]:.3g}, q {free[k]['q_dyn']:.0f} Pa, "
+                         f"tau {free[k]['tau']:.2g}, mode {mode + 1} (full delta {free[k]['delta_full'][mode]:+.3f})",
+                         fontsize=9)
+            ax.set_ylabel("q")
+            ax.legend(fontsize=8)
+        axes[-1].set_xlabel("t [s]")
+        fig.tight_layout()
+        fig.savefig(figure_path(name, "_response"), dpi=110)
+        plt.close(fig)
+    # 3. ROM stability map (max delta over modes) beside the full-solver points
+    vol = models["volterra"]
+    conds = vol.conditions_
+    mach = np.linspace(conds[:, 0].min(), conds[:, 0].max(), 9)
+    alpha = np.linspace(conds[:, 1].min(), conds[:, 1].max(), 7)
+    struct = next((r for r in records if r.kind == "free_response"), records[0])
+    model = (synthetic["model"] if synthetic else modal_model_from_record(struct))
+    temp = float(struct.config["flight"].get("temperature", 220.0))
+    pred = ROMStabilityPredictor(vol, model, temperature=temp)
+    M, A = np.meshgrid(mach, alpha, indexing="ij")
+    t0 = time.perf_counter()
+    dmap = pred.predict_delta(M, A, q_map, tau_map if synthetic else 1.0)[0].max(axis=-1)
+    map_s = time.perf_counter() - t0
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    lim = max(0.05, float(np.nanmax(np.abs(dmap))))
+    cs = axes[0].contourf(M, A, dmap, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
+    axes[0].contour(M, A, dmap, levels=[0.0], colors="k")
+    axes[0].set_title(f"Volterra ROM: max delta, q {q_map:.0f} Pa, tau {tau_map:g} ({map_s:.1f} s)", fontsize=9)
+    pts = [(r.config["flight"]["mach"], r.config["flight"]["alpha_deg"], np.nanmax(r.summary.get("delta", [np.nan])))
+           for r in records if r.kind == "free_response"]
+    if synthetic:
+        ex = np.array([[synthetic["aero"].exact_delta(synthetic["scaled"], mach=m, alpha_deg=a, q_dyn=q_map,
+                                                      velocity=synthetic["velocity"](m)).max()
+                        for a in alpha] for m in mach])
+        axes[1].contourf(M, A, ex, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
+        axes[1].contour(M, A, ex, levels=[0.0], colors="k")
+        axes[1].set_title("exact synthetic system (eigenvalues) + free-response runs" + label, fontsize=9)
+    else:
+        axes[1].set_title("full-solver free-response runs (max delta)", fontsize=9)
+    if pts:
+        p = np.array(pts, dtype=float)
+        axes[1].scatter(p[:, 0], p[:, 1], c=p[:, 2], cmap="RdBu_r", vmin=-lim, vmax=lim, edgecolors="k", s=60)
+    for h in held:
+        axes[0].plot(h[0], h[1], "kx")
+    for ax in axes:
+        ax.set_xlabel("Mach")
+    axes[0].set_ylabel("alpha [deg]")
+    fig.colorbar(cs, ax=axes, label="max delta per cycle")
+    fig.savefig(figure_path(name, "_map"), dpi=110)
+    plt.close(fig)
+    return map_s
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--dataset", type=Path, help="dataset folder (data.Dataset)")
+    src.add_argument("--synthetic", action="store_true", help="use the synthetic system (labelled as such)")
+    ap.add_argument("--quick", action="store_true", help="smaller models (and synthetic grid)")
+    ap.add_argument("--held-out-fraction", type=float, default=0.25)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    label = " [SYNTHETIC]" if args.synthetic else ""
+    synthetic = None
+    if args.synthetic:
+        _say("SYNTHETIC validation: the 'full solver' is the known system of rom.synthetic, not CFD.")
+        records = synthetic_records_for_validation(quick=args.quick, seed=args.seed)
+        from fsi_core.structure.thickness import scale_thickness
+        from rom.scaling import flight_reference
+        from rom.synthetic import SyntheticAero, synthetic_shell
+
+        sh = synthetic_shell()
+        synthetic = {"aero": SyntheticAero(sh), "model": sh.model, "scaled": scale_thickness(sh.model, 1.0),
+                     "velocity": lambda m: flight_reference(m, 800.0, 220.0, length=sh.length,
+                                                            area=sh.ref_area)["velocity"]}
+        name = NAME + "_synthetic"
+        dataset = {"synthetic": True, "source": "rom.synthetic (dimensional panel aerodynamics)",
+                   "n_runs": len(records)}
+    else:
+        records = load_records(args.dataset)
+        name = NAME
+        dataset = {"synthetic": False, "path": str(args.dataset), "n_runs": len(records)}
+    train, test_forced, test_free, held = split_by_condition(records, held_out_fraction=args.held_out_fraction,
+                                                             seed=args.seed)
+    _say(f"{len(records)} runs; held-out conditions {held}; {len(train)} training forced-motion runs, "
+         f"{len(test_forced)} + {len(test_free)} test runs (forced + free response){label}")
+    size = "quick" if args.quick else "default"
+    fitted = train_families(train, size=size, families=("volterra", "neural", "quasi_steady"), progress=_say)
+    models = {k: v[0] for k, v in fitted.items()}
+    results = {}
+    for fam, model in models.items():
+        results[fam] = evaluate_family(model, test_forced, test_free)
+        results[fam]["metrics"]["fit_s"] = fitted[fam][1]
+    map_s = _plots(name, results, held, records, models, synthetic, label, q_map=800.0, tau_map=1.0)
+    payload = {fam: results[fam]["metrics"] for fam in ("volterra", "neural", "quasi_steady")}
+    payload.update({
+        "dataset": dataset,
+        "held_out_conditions": [list(h) for h in held],
+        "targets": TARGETS,
+        "map_wall_s": map_s,
+        "wall_s": time.perf_counter() - t_start,
+        "notes": ("SYNTHETIC data: the 'full solver' is rom.synthetic; speedup compares with that "
+                  "system, not with CFD." if args.synthetic else "full-solver dataset"),
+    })
+    path = write_result(name, payload)
+    _say(f"\nvalidation{label} (targets: delta_mae <= {TARGETS['delta_mae']}, class agreement >= "
+         f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})")
+    _say(f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
+         f"{'train':>7}{'test':>6}{'fit s':>8}")
+    for fam in ("volterra", "neural", "quasi_steady"):
+        r = payload[fam]
+        _say(f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
+             f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
+             f"{r['fit_s']:>8.1f}")
+    _say(f"wrote {path}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()

@@ -109,10 +109,10 @@ def test_observed_order_free_decay(name):
     """Error ratio on halving dt: 16 for RK4, 4 for Newmark; round-off for 'exact'."""
     integ = integrators.get(name)
     t_end = 1.0
-    errs = [run_error(name, dt, t_end) for dt in (1 / 400, 1 / 800, 1 / 1600)]
-    if integ.order is None:
-        assert max(errs) < EXACT_TOL
+    if integ.order is None:  # exact: round-off at any dt, nothing to converge
+        assert run_error(name, 1 / 400, t_end) < EXACT_TOL
         return
+    errs = [run_error(name, dt, t_end) for dt in (1 / 400, 1 / 800, 1 / 1600)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     # asymptotic range: w dt <= 0.18; observed order within 0.15 of the theory
     assert np.all(np.abs(orders - integ.order) < 0.15), (name, orders)
@@ -294,3 +294,18 @@ def test_free_transition_matches_expm(k, c):
     ref = expm(np.array([[0.0, 1.0], [-k, -c]]) * h)
     # 1e-13: a few ulps of the O(1..sqrt(k)) entries
     assert np.allclose(free_transition(k, c, h), ref, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_simulate_compiled_march_equals_step_loop(name):
+    """simulate() marches an array force with the compiled one-step map; it must
+    equal stepping the scheme itself (RK4: its four stages) step by step."""
+    integ = make_integrator(name, kc())
+    dt = 0.004
+    t = np.arange(0.0, 1.0, dt)
+    f = np.stack([30 * np.sin(7 * t), 5 + t, np.cos(20 * t)], axis=1)
+    res = simulate(integ, t, f, Q0, V0)
+    q, v = Q0.copy(), V0.copy()
+    for n in range(t.size - 1):
+        q, v = integ.step(q, v, dt, f[n], f[n + 1])
+    assert np.allclose(res.q[-1], q, rtol=1e-11, atol=1e-12) and np.allclose(res.qdot[-1], v, rtol=1e-11, atol=1e-12)

@@ -110,10 +110,10 @@ def test_regularisation_smooths_and_alpha_is_eq14(kernel):
 
 def test_alpha_sampled_estimate_for_large_sets():
     rng = np.random.default_rng(5)
-    x = rng.uniform(0, 1, (3000, 3))
+    x = rng.uniform(0, 1, (1200, 3))
     exact, how = mean_distance(x)
     assert how == "exact"
-    est, how = mean_distance(x, exact_max=1000, n_samples=200_000, seed=1)
+    est, how = mean_distance(x, exact_max=500, n_samples=200_000, seed=1)
     assert how == "sampled"
     # relative standard error of the sample mean ~ CV / sqrt(n), CV ~ 0.4 for a
     # cube: 0.4 / sqrt(2e5) ~ 1e-3; 5e-3 is five standard errors

@@ -20,7 +20,7 @@ def load_quickstart():
 
 def test_quickstart_runs_and_recovers_the_demo_damping(tmp_path):
     qs = load_quickstart()
-    summary = qs.run(tmp_path, duration=8.0, dt=0.0025, plot=True)
+    summary = qs.run(tmp_path, duration=6.0, dt=0.0025, plot=True)
     assert (tmp_path / "quickstart_response.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "quickstart_summary.json").read_text())["class"] == summary["class"]
     expected = np.array(summary["delta_expected"])

@@ -47,6 +47,7 @@ from scipy.linalg import expm
 
 from ..config import ConfigError, check_array
 from ..registry import Registry
+from .kernels import march_linear
 from .modal import ModalModel
 
 __all__ = [
@@ -193,6 +194,9 @@ class ModalIntegrator:
     def _step(self, q, qdot, dt, f0, f1):
         return self._apply_coefficients(q, qdot, dt, f0, f1)
 
+    def check_step(self, dt: float) -> None:
+        """Hook called before marching with step dt (stability warnings)."""
+
     def _coefficients(self, dt):  # pragma: no cover - abstract
         raise NotImplementedError
 
@@ -265,6 +269,9 @@ class RK4(ModalIntegrator):
         a[..., 1, 0] = -self.stiffness
         a[..., 1, 1] = -self.damping
         return a
+
+    def check_step(self, dt: float) -> None:
+        self._check_stability(float(dt))
 
     def _check_stability(self, dt):
         if self._warned or dt in self._checked_dt:
@@ -576,6 +583,27 @@ def simulate(model, t, force, q0, qdot0, scheme: str = "rk4", *,
             raise ConfigError(f"force: expected shape ({nt}, ...{shape}), got {np.shape(force)}") from None
         if not np.all(np.isfinite(farr)):
             raise ConfigError("force: non-finite values in the force history")
+
+    if not callable_force and nt > 1 and np.allclose(dts, dts[0], rtol=1e-9, atol=0.0):
+        # array force on a uniform grid: every scheme is a fixed linear one-step
+        # map y_{n+1} = Phi y_n + G0 f_n + G1 f_{n+1} (for RK4 identical to its
+        # stages on this linear system), marched in a compiled loop
+        integ.check_step(dts[0])
+        phi, g0, g1 = integ.coefficients(dts[0])
+        nflat = int(np.prod(shape))
+        bshape = shape[:-1] + (integ.shape[-1],)
+        phi = np.ascontiguousarray(np.broadcast_to(phi, bshape + (2, 2)).reshape(nflat, 2, 2))
+        g0 = np.ascontiguousarray(np.broadcast_to(g0, bshape + (2,)).reshape(nflat, 2))
+        g1 = np.ascontiguousarray(np.broadcast_to(g1, bshape + (2,)).reshape(nflat, 2))
+        f2 = np.ascontiguousarray(farr.reshape(nt, nflat))
+        qf = q_hist.reshape(nt, nflat)
+        vf = v_hist.reshape(nt, nflat)
+        written = march_linear(phi, g0, g1, f2, q.reshape(nflat), v.reshape(nflat), qf, vf)
+        if written < nt:  # diverged: the last row is non-finite, the rest stays NaN
+            q_hist[written:] = np.nan
+            v_hist[written:] = np.nan
+        f_hist[:] = farr
+        return SimulationResult(t, q_hist, v_hist, f_hist, integ.name)
 
     f_prev = None
     for n in range(nt):

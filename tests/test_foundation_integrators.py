@@ -309,3 +309,15 @@ def test_simulate_compiled_march_equals_step_loop(name):
     for n in range(t.size - 1):
         q, v = integ.step(q, v, dt, f[n], f[n + 1])
     assert np.allclose(res.q[-1], q, rtol=1e-11, atol=1e-12) and np.allclose(res.qdot[-1], v, rtol=1e-11, atol=1e-12)
+
+
+def test_unstable_rk4_array_march_is_flagged():
+    """RK4 beyond its limit: a StabilityWarning, then a run that ends flagged as
+    diverged (NaN after the first non-finite state), not an exception."""
+    w = 2 * np.pi * 11.5
+    integ = RK4(np.array([w**2]), np.array([0.0]))
+    dt = 2.0 * integ.max_stable_dt()
+    t = np.arange(0, 5000) * dt
+    with pytest.warns(StabilityWarning):
+        res = simulate(integ, t, np.zeros((t.size, 1)), 1.0, 0.0)
+    assert res.diverged and np.isfinite(res.q[10, 0]) and np.isnan(res.q[-1, 0])

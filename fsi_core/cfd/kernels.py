@@ -100,7 +100,7 @@ def gather(cell_face_ptr, cell_face_idx, cell_face_sign, flux, res):
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def viscosity(t, law, mu0, t_ref, s):
     """Dynamic viscosity: constant ``mu0`` or Sutherland ``mu0 (T/T_ref)^1.5 (T_ref+S)/(T+S)``."""
     if law == CONSTANT:
@@ -108,7 +108,7 @@ def viscosity(t, law, mu0, t_ref, s):
     return mu0 * (t / t_ref) ** 1.5 * (t_ref + s) / (t + s)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _temperature_gradient(i, w, grad, r_gas, k):
     """``grad T = (grad p - R T grad rho) / (rho R)`` from the primitive gradients."""
     rho = w[i, 0]
@@ -235,7 +235,7 @@ def viscous_wall(start, stop, n_interior, face_left, face_normal, face_area, fac
 # ---------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _precond_radius(q, c, ur):
     """Spectral radius of the Weiss-Smith preconditioned system, ``|q|(1-a) + sqrt(a^2 q^2 + Ur^2)``.
 

@@ -90,12 +90,14 @@ class Discretization:
         for g in self.groups:
             if g.kind.name == "empty":
                 self.face_use[g.start:g.stop] = 0
+        # empty faces never carry flux and their states are never read: skip their kernels
+        self.active_groups = [g for g in self.groups if g.kind.name != "empty"]
         # work arrays
         self.w = np.zeros((nc, 5))
         self.wb = np.zeros((self.n_boundary, 5))
         self.grad = np.zeros((nc, 5, 3))
         self.phi = np.ones((nc, 5))
-        self.flux = np.zeros((nf, 5))
+        self.flux = np.zeros((nf, 5))  # empty faces keep their zero flux
         self.res = np.zeros((nc, 5))
         self.vgn = np.zeros(nf)                       # normal grid speed per face (ALE)
         self.vwall = np.zeros((self.n_boundary, 3))   # wall velocity per boundary face
@@ -189,7 +191,7 @@ class Discretization:
 
     def boundary_states(self, w: np.ndarray) -> None:
         m = self.mesh
-        for g in self.groups:
+        for g in self.active_groups:
             g.kind.state_kernel(g.start, g.stop, m.n_interior, m.face_left, m.face_normal, self.vgn,
                                 self.vwall, w, self.winf, self.gamma, self.wb)
 
@@ -228,7 +230,7 @@ class Discretization:
         K.interior_flux(self.riemann_code, m.n_interior, m.face_left, m.face_right, m.face_normal,
                         m.face_area, m.face_centre, m.cell_centroid, self.vgn, w, self.grad,
                         self.phi, order, self.rp, self.flux)
-        for g in self.groups:
+        for g in self.active_groups:
             g.kind.flux_kernel(g.start, g.stop, m.n_interior, m.face_left, m.face_normal,
                                m.face_area, m.face_centre, m.cell_centroid, self.vgn, w, self.grad,
                                self.phi, order, self.wb, self.riemann_code, self.rp, self.flux)

@@ -50,7 +50,7 @@ SYMMETRY = 3
 EMPTY = 4
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, out):
     """MUSCL state of cell ``i`` at face ``f``; falls back to first order if not positive."""
     dx = face_centre[f, 0] - cell_centroid[i, 0]
@@ -68,7 +68,7 @@ def reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, out)
             out[v] = w[i, v]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def wall_pressure(rho, p, q, gamma):
     """Wall pressure of the mirror-state Riemann problem (module docstring)."""
     if q >= 0.0:

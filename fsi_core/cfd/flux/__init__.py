@@ -37,6 +37,8 @@ riemann_solvers = Registry("Riemann solver")
 
 riemann_solvers.add("roe", RiemannSolver(
     "roe", _k.roe, _k.ROE, "Roe flux-difference splitting with Harten entropy fix"))
+riemann_solvers.add("roe_lm", RiemannSolver(
+    "roe_lm", _k.roe_lm, _k.ROE_LM, "low-Mach Roe (Rieper 2011), for M << 1 flows"))
 riemann_solvers.add("hllc", RiemannSolver(
     "hllc", _k.hllc, _k.HLLC, "HLLC (Toro, Spruce & Speares 1994), Einfeldt wave speeds"))
 riemann_solvers.add("ausm_up", RiemannSolver(

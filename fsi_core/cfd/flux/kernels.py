@@ -33,9 +33,10 @@ ROE = 0
 HLLC = 1
 AUSM_UP = 2
 RUSANOV = 3
+ROE_LM = 4
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def ale_flux(w, n, vg, gamma, out):
     """Physical ALE flux of primitive state ``w`` through a face (see module docstring)."""
     rho, u, v, ww, p = w[0], w[1], w[2], w[3], w[4]
@@ -50,7 +51,7 @@ def ale_flux(w, n, vg, gamma, out):
     out[4] = rhoE * q + p * un
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def roe(wl, wr, n, vg, rp, out):
     """Roe (1981) flux-difference splitting with Harten's entropy fix.
 
@@ -61,6 +62,24 @@ def roe(wl, wr, n, vg, rp, out):
     ``delta = rp[1] (|q~| + c~)`` (the contact/shear waves are left unfixed so
     that shear layers at low Mach number are not smeared).
     """
+    _roe(wl, wr, n, vg, rp, out, False)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def roe_lm(wl, wr, n, vg, rp, out):
+    """Low-Mach Roe flux of Rieper (2011, J. Comput. Phys. 230:5263-5287, eq. 19-20).
+
+    As :func:`roe`, but the normal-velocity jump in the acoustic wave strengths is
+    scaled by ``z = min(1, max(|u_L - vg n|/c_L, |u_R - vg n|/c_R))``, so the
+    pressure dissipation is O(M) instead of O(1/M) and the pressure field keeps
+    its correct O(M^2) fluctuations at low Mach number; ``z = 1`` (plain Roe) for
+    ``M >= 1``.
+    """
+    _roe(wl, wr, n, vg, rp, out, True)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _roe(wl, wr, n, vg, rp, out, lowmach):
     g = rp[0]
     nx, ny, nz = n[0], n[1], n[2]
     rl, ul, vl, wl_, pl = wl[0], wl[1], wl[2], wl[3], wl[4]
@@ -92,8 +111,18 @@ def roe(wl, wr, n, vg, rp, out):
     du = ur - ul
     dv = vr - vl
     dw = wr_ - wl_
-    a1 = (dp - rho * c * dun) / (2.0 * c2)
-    a5 = (dp + rho * c * dun) / (2.0 * c2)
+    if lowmach:
+        # local Mach number relative to the moving face (velocity magnitude)
+        ml = math.sqrt((ul - vg * nx) ** 2 + (vl - vg * ny) ** 2 + (wl_ - vg * nz) ** 2
+                       ) / math.sqrt(g * pl / rl)
+        mr = math.sqrt((ur - vg * nx) ** 2 + (vr - vg * ny) ** 2 + (wr_ - vg * nz) ** 2
+                       ) / math.sqrt(g * pr / rr)
+        z = min(1.0, max(ml, mr))
+        dun_a = z * dun
+    else:
+        dun_a = dun
+    a1 = (dp - rho * c * dun_a) / (2.0 * c2)
+    a5 = (dp + rho * c * dun_a) / (2.0 * c2)
     a2 = dr - dp / c2
     # eigenvalues relative to the moving face, with Harten's entropy fix
     l1 = abs(q - c)
@@ -130,7 +159,7 @@ def roe(wl, wr, n, vg, rp, out):
     out[4] = 0.5 * (el * ql + pl * unl + er * qr + pr * unr - d4)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def hllc(wl, wr, n, vg, rp, out):
     """HLLC flux (Toro, Spruce & Speares 1994; Toro 2009 Sec. 10.4) on a moving face.
 
@@ -191,12 +220,12 @@ def hllc(wl, wr, n, vg, rp, out):
     out[4] += sk * (fac * estar - rk * ek)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _m2(m, s):
     return s * 0.25 * (m + s) * (m + s)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def ausm_up(wl, wr, n, vg, rp, out):
     """AUSM+-up for all speeds (Liou 2006, J. Comput. Phys. 214:137-170, eq. 19-27, 73).
 
@@ -269,7 +298,7 @@ def ausm_up(wl, wr, n, vg, rp, out):
         out[4] = mdot * hr + p12 * vg
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rusanov(wl, wr, n, vg, rp, out):
     """Rusanov (local Lax-Friedrichs): ``(F_L + F_R)/2 - lambda_max (U_R - U_L)/2``."""
     g = rp[0]
@@ -290,7 +319,7 @@ def rusanov(wl, wr, n, vg, rp, out):
     out[4] = 0.5 * (f4 + out[4] - lam * (er - el))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def riemann_flux(kind, wl, wr, n, vg, rp, out):
     """Dispatch on the integer code of a registered Riemann solver.
 
@@ -303,5 +332,7 @@ def riemann_flux(kind, wl, wr, n, vg, rp, out):
         hllc(wl, wr, n, vg, rp, out)
     elif kind == AUSM_UP:
         ausm_up(wl, wr, n, vg, rp, out)
+    elif kind == ROE_LM:
+        roe_lm(wl, wr, n, vg, rp, out)
     else:
         rusanov(wl, wr, n, vg, rp, out)

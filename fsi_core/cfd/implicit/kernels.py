@@ -34,7 +34,7 @@ from __future__ import annotations
 from numba import njit, prange
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _ale_flux_cons(u0, u1, u2, u3, u4, nx, ny, nz, vg, gamma, out):
     """ALE flux ``F(U).n - vg U`` of a conservative state."""
     inv = 1.0 / u0
@@ -51,7 +51,7 @@ def _ale_flux_cons(u0, u1, u2, u3, u4, nx, ny, nz, vg, gamma, out):
     out[4] = u4 * q + p * un
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _apply_dinv(u, i, alpha, beta, gamma, r):
     """In place ``r <- D_i^-1 r`` (Sherman-Morrison, module docstring)."""
     a = alpha[i]
@@ -79,7 +79,7 @@ def _apply_dinv(u, i, alpha, beta, gamma, r):
     r[4] = (r[4] - fac * hh) * inv
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma, fa, fb, r):
     """``r -= 0.5 (S dF_j . n_ij - lambda dU_j)`` for neighbour ``j`` across face ``f``."""
     nx = sgn * face_normal[f, 0]

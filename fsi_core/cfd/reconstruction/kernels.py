@@ -159,7 +159,7 @@ def lsq_gradient(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior
                     grad[i, v, 2] += c2 * dv
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _limit_face(kind, dm, dp, eps2):
     """Limiter value of one face for one variable (module docstring)."""
     if kind == BARTH_JESPERSEN:

@@ -1,0 +1,241 @@
+"""2-D laminar flow past a circular cylinder at Re = 100 (low Mach): Strouhal number,
+mean drag, lift amplitude, against the literature and OpenFOAM (issue 3).
+
+References: St 0.164-0.165, mean Cd 1.33-1.35, Cl amplitude ~0.33 (Williamson
+1996; Park, Kwon & Choi 1998; Liu, Zheng & Sung 1998, incompressible); the
+peer's OpenFOAM rhoPimpleFoam on the 36,466-cell mesh at Mach 0.2: St 0.1646,
+Cd 1.366, Cl amplitude 0.3335, 4.0 s wall per convective time D/U on 2 ranks.
+
+Set-up (non-dimensional, rho = U = D = 1): Mach 0.2, mu = 1/Re, Pr 0.7, constant
+viscosity; far field on inlet/outlet/sides, no-slip adiabatic cylinder; dual
+time stepping (BDF2, inner LU-SGS until the residual dropped 2 orders, Weiss-Smith
+preconditioning with the unsteady reference-velocity bound); an asymmetric
+velocity blob in the near wake starts the shedding. Statistics as the peer's
+``analyse_cyl.py``: St from upward zero crossings of Cl over the last whole
+periods, mean Cd over the same periods, Cl amplitude = mean over periods of
+(max - min)/2.
+
+Runs (``--only`` picks some):
+
+* ``peer``   -- the peer's 36k mesh (``cylinder_2d()`` defaults), dt 0.04, t = 150: the
+  headline numbers and ``wall_s_per_convective_time``;
+* ``grid``   -- coarse / medium / peer mesh at dt 0.04 (grid sensitivity);
+* ``domain`` -- coarse mesh in domains of half, default and double size;
+* ``dt``     -- coarse mesh at dt 0.1, 0.05, 0.025.
+
+``--quick``: the coarse mesh only, dt 0.08, t = 90 (minutes, not hours). Long runs
+checkpoint every 500 steps into ``$FSI_BENCH_CACHE``; ``--resume`` continues them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import figure_path, write_result  # noqa: E402
+
+from fsi_core.cfd import (FlowSolver, FreeStreamSettings, GasSettings, NumericsSettings,  # noqa: E402
+                          ReferenceSettings, SolverSettings, TimeSettings)
+from fsi_core.mesh.gmsh_cases import cylinder_2d  # noqa: E402
+
+NAME = "cylinder_re100"
+CACHE = Path(os.environ.get("FSI_BENCH_CACHE", Path(tempfile.gettempdir()) / "fsi_bench_cache"))
+LITERATURE = {"strouhal": (0.164, 0.165), "cd_mean": (1.33, 1.35), "cl_amplitude": 0.33}
+OPENFOAM = {"strouhal": 0.1646, "cd_mean": 1.366, "cl_amplitude": 0.3335,
+            "wall_s_per_convective_time": 4.0, "cells": 36466, "ranks": 2}
+MESHES = {
+    "coarse": dict(n_quarter=20, n_radial=20, first_cell=0.02, wake_size=0.2, far_size=2.0),
+    "medium": dict(n_quarter=28, n_radial=28, first_cell=0.014, wake_size=0.14, far_size=1.6),
+    "peer": dict(),  # the defaults rebuild the peer's 36,466-cell mesh
+}
+DOMAIN = (-20.0, 40.0, -20.0, 20.0)
+
+
+def settings(mach, dt, riemann, span):
+    return SolverSettings(
+        gas=GasSettings(viscosity="constant", reynolds=100.0, prandtl=0.7),
+        freestream=FreeStreamSettings(mach=mach, nondimensional=True),
+        numerics=NumericsSettings(riemann=riemann, limiter="venkatakrishnan"),
+        time=TimeSettings(mode="unsteady", dt=dt, inner_iterations=30, inner_orders=2.0,
+                          pseudo_cfl=1e3, preconditioning=True),
+        boundaries={"inlet": "farfield", "outlet": "farfield", "sides": "farfield",
+                    "cylinder": "wall"},
+        reference=ReferenceSettings(area=1.0 * span, length=1.0))
+
+
+def analyse(t, cd, cl, n_periods):
+    """St, mean Cd and Cl amplitude over the last ``n_periods`` whole shedding periods."""
+    t, cd, cl = map(np.asarray, (t, cd, cl))
+    tail = t > t[-1] - 0.5 * (t[-1] - t[0])
+    clm = cl - np.mean(cl[tail])
+    idx = np.flatnonzero((clm[:-1] < 0) & (clm[1:] >= 0))
+    if idx.size < 3:
+        return {"strouhal": None, "cd_mean": float(np.mean(cd[tail])), "cl_amplitude":
+                float(0.5 * (cl[tail].max() - cl[tail].min())), "periods_used": 0,
+                "shedding": False}
+    tz = t[idx] - clm[idx] * (t[idx + 1] - t[idx]) / (clm[idx + 1] - clm[idx])
+    tz = tz[-(n_periods + 1):]
+    period = np.diff(tz)
+    m = (t >= tz[0]) & (t <= tz[-1])
+    cd_mean = float(np.trapezoid(cd[m], t[m]) / (t[m][-1] - t[m][0]))
+    amps = [0.5 * (cl[(t >= a) & (t < b)].max() - cl[(t >= a) & (t < b)].min())
+            for a, b in zip(tz[:-1], tz[1:])]
+    half = len(amps) // 2
+    growth = (np.mean(amps[half:]) / np.mean(amps[:half]) - 1.0) if half else None
+    return {"strouhal": float(1.0 / period.mean()), "period_std": float(np.std(period)),
+            "cd_mean": cd_mean, "cl_amplitude": float(np.mean(amps)),
+            "periods_used": int(period.size), "t_window": [float(tz[0]), float(tz[-1])],
+            "amplitude_growth_over_window": growth, "shedding": True}
+
+
+def run_case(label, mesh_name, *, dt, t_end, mach=0.2, riemann="roe_lm", domain=DOMAIN,
+             n_periods=10, resume=False):
+    t0 = time.perf_counter()
+    mesh = cylinder_2d(**MESHES[mesh_name], domain=domain)
+    span = float(np.ptp(mesh.nodes[:, 2]))
+    print(f"[{label}] {mesh_name} mesh {mesh.n_cells} cells, domain {domain}, dt {dt}, "
+          f"t_end {t_end} ({time.perf_counter() - t0:.0f} s to mesh)", flush=True)
+    sol = FlowSolver(mesh, settings(mach, dt, riemann, span))
+    work = CACHE / f"cylinder_{label}"
+    ck = work / "checkpoint.npz"
+    hist = {"t": [], "cd": [], "cl": [], "inner": [], "wall": []}
+    if resume and ck.exists():
+        sol.load_checkpoint(ck)
+        hist = json.loads((work / "history.json").read_text())
+        print(f"[{label}] resumed at t = {sol.time:.2f}", flush=True)
+    else:
+        x = mesh.cell_centroid
+        w = np.tile(sol.freestream.primitive(), (mesh.n_cells, 1))
+        w[:, 2] += 0.3 * np.exp(-((x[:, 0] - 1.5) ** 2 + (x[:, 1] - 0.25) ** 2) / 0.25)
+        sol.set_primitive(w)
+    last_print = time.perf_counter()
+    while sol.time < t_end - 1e-9:
+        r = sol.step()
+        c = sol.coefficients(["cylinder"])
+        hist["t"].append(sol.time)
+        hist["cd"].append(c["cd"])
+        hist["cl"].append(c["cl"])
+        hist["inner"].append(r.inner_iterations)
+        hist["wall"].append(r.wall_s)
+        if sol.step_count % 500 == 0:
+            work.mkdir(parents=True, exist_ok=True)
+            sol.save_checkpoint(ck)
+            (work / "history.json").write_text(json.dumps(hist))
+        if time.perf_counter() - last_print > 60:
+            last_print = time.perf_counter()
+            print(f"[{label}] t = {sol.time:.2f}  cd {c['cd']:.4f}  cl {c['cl']:+.4f}  inner "
+                  f"{r.inner_iterations} ({r.residual_drop_orders:.2f} orders)  "
+                  f"{r.wall_s:.2f} s/step", flush=True)
+    res = analyse(hist["t"], hist["cd"], hist["cl"], n_periods)
+    t = np.asarray(hist["t"])
+    wall = np.asarray(hist["wall"])
+    win = (t >= res["t_window"][0]) & (t <= res["t_window"][1]) if res.get("t_window") else t > 0
+    res.update({
+        "label": label, "mesh": mesh_name, "cells": mesh.n_cells, "domain": list(domain),
+        "dt": dt, "t_end": t_end, "mach": mach, "riemann": riemann,
+        "wall_s_per_convective_time": float(wall[win].sum() / (t[win][-1] - t[win][0] + dt)),
+        "inner_iterations_mean": float(np.mean(hist["inner"][len(hist["inner"]) // 2:])),
+        "inner_iterations_max": int(np.max(hist["inner"][len(hist["inner"]) // 2:])),
+        "steps_per_convective_time": 1.0 / dt, "threads": sol.threads,
+        "memory_bytes_per_cell": sol.memory_bytes()["per_cell"],
+    })
+    print(f"[{label}] -> St {res['strouhal']}, Cd {res['cd_mean']:.4f}, Cl amp "
+          f"{res['cl_amplitude']:.4f}, {res['wall_s_per_convective_time']:.1f} s per D/U", flush=True)
+    return res, hist
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", default=None, help="comma list of peer,grid,domain,dt")
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--riemann", default="roe_lm")
+    args = ap.parse_args(argv)
+    runs = {}
+    hist_main = None
+    if args.quick:
+        res, hist_main = run_case("quick", "coarse", dt=0.08, t_end=90.0, riemann=args.riemann,
+                                  n_periods=6, resume=args.resume)
+        runs["quick"] = res
+        main_res = res
+    else:
+        only = set(args.only.split(",")) if args.only else {"peer", "grid", "domain", "dt"}
+        main_res = None
+        if "peer" in only or "grid" in only:
+            res, hist_main = run_case("peer", "peer", dt=0.04, t_end=150.0, riemann=args.riemann,
+                                      resume=args.resume)
+            runs["peer"] = main_res = res
+        if "grid" in only:
+            for mname in ("coarse", "medium"):
+                runs[f"grid_{mname}"], _ = run_case(f"grid_{mname}", mname, dt=0.04, t_end=150.0,
+                                                    riemann=args.riemann, resume=args.resume)
+        if "domain" in only:
+            for lab, dom in (("half", (-10.0, 20.0, -10.0, 10.0)), ("default", DOMAIN),
+                             ("double", (-40.0, 80.0, -40.0, 40.0))):
+                runs[f"domain_{lab}"], _ = run_case(f"domain_{lab}", "coarse", dt=0.05,
+                                                    t_end=150.0, domain=dom, riemann=args.riemann,
+                                                    resume=args.resume)
+        if "dt" in only:
+            for dt in (0.1, 0.05, 0.025):
+                runs[f"dt_{dt}"], _ = run_case(f"dt_{dt}", "coarse", dt=dt, t_end=150.0,
+                                               riemann=args.riemann, resume=args.resume)
+        if main_res is None:
+            main_res = next(iter(runs.values()))
+    payload = {
+        "strouhal": main_res["strouhal"],
+        "cd_mean": main_res["cd_mean"],
+        "cl_amplitude": main_res["cl_amplitude"],
+        "mach": main_res["mach"],
+        "wall_s_per_convective_time": main_res["wall_s_per_convective_time"],
+        "headline_run": main_res["label"],
+        "literature": LITERATURE,
+        "openfoam_peer": OPENFOAM,
+        "runs": runs,
+        "quick": args.quick,
+        "note": "wall times on a 2-core machine shared with other jobs unless stated otherwise",
+    }
+    if hist_main is not None:
+        k = max(1, len(hist_main["t"]) // 4000)
+        payload["history"] = {key: hist_main[key][::k] for key in ("t", "cd", "cl", "inner")}
+    path = write_result(NAME, payload)
+    plot(hist_main, runs)
+    print("wrote", path)
+
+
+def plot(hist, runs):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    if hist is not None:
+        ax[0].plot(hist["t"], hist["cl"], lw=0.8, label="Cl")
+        ax[0].plot(hist["t"], hist["cd"], lw=0.8, label="Cd")
+        ax[0].axhline(OPENFOAM["cd_mean"], color="k", ls=":", lw=0.8, label="OpenFOAM Cd mean")
+        ax[0].set(xlabel="t U/D", title="force coefficients", ylim=(-1.0, 2.0))
+        ax[0].legend(fontsize=8)
+    labels = list(runs)
+    x = np.arange(len(labels))
+    for a, key, ref in ((ax[1], "strouhal", LITERATURE["strouhal"]),
+                        (ax[2], "cd_mean", LITERATURE["cd_mean"])):
+        vals = [runs[k][key] if runs[k][key] is not None else np.nan for k in labels]
+        a.plot(x, vals, "o")
+        a.axhspan(ref[0], ref[1], color="g", alpha=0.2, label="literature")
+        a.axhline(OPENFOAM[key], color="k", ls=":", label="OpenFOAM (peer)")
+        a.set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
+        a.set(title=key)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figure_path(NAME), dpi=120)
+
+
+if __name__ == "__main__":
+    main()

@@ -290,7 +290,9 @@ class FlowSolver:
         over ``time.cfl_ramp_iterations`` and is halved (then slowly restored)
         when the residual jumps by more than a factor 10 over its running minimum.
         Stops at ``max_iterations`` or when the residual dropped
-        ``tolerance_orders`` orders below its first value.
+        ``tolerance_orders`` orders below its first value. Afterwards the time
+        levels are reset to the steady state, so that :meth:`step` continues from
+        it (first step BDF1), as in the frozen-structure start of a coupled run.
         """
         ts = self.settings.time
         max_iterations = ts.max_iterations if max_iterations is None else int(max_iterations)
@@ -333,6 +335,10 @@ class FlowSolver:
         if not converged:
             norm = self._inner_residual(None)  # loads consistent with the final state
             self._check(self.rstar, norm, -1, self._payload_current)
+        # the converged flow is the initial condition of any following unsteady run
+        np.copyto(self.u_n, self.u)
+        np.copyto(self.u_nm1, self.u)
+        self.dt_prev = None
         self._outputs_due(final=True)
         wall = _time.perf_counter() - t0
         log.info("steady: %d iterations, residual drop %.2f orders, %.1f s", self.iteration, drop, wall)

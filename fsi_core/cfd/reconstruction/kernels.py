@@ -242,19 +242,31 @@ def cell_length_scale(cell_face_ptr, cell_face_idx, face_use, face_area, cell_vo
         h[i] = 2.0 * ndim * cell_volume[i] / s if s > 0.0 else math.pow(cell_volume[i], 1.0 / 3.0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _phi_var(kind, i, v, grad, dx, dy, dz, wmax, wmin, wi, eps2, p):
+    """min(p, limiter value of variable v at a face displaced (dx, dy, dz) from the centroid)."""
+    dm = grad[i, v, 0] * dx + grad[i, v, 1] * dy + grad[i, v, 2] * dz
+    dp = (wmax if dm > 0.0 else wmin) - wi
+    if dm == 0.0:
+        return p
+    return min(p, _limit_face(kind, dm, dp, eps2))
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def gradient_and_limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interior,
                          face_use, face_centre, cell_centroid, coef, w, wb, grad, eps2_cell,
                          eps2_var, phi):
     """Fused :func:`lsq_gradient` + :func:`limiter`: one gather of the neighbour states
-    serves both the gradient and the neighbour extrema (same results, less memory traffic)."""
+    serves both the gradient and the neighbour extrema (same results, less memory traffic).
+    The five variables are unrolled into scalars so that the per-face limiter values of
+    different variables are independent (no aliasing through scratch arrays)."""
     n_cells = cell_face_ptr.shape[0] - 1
     n_chunks = min(n_cells, 256)
     size = (n_cells + n_chunks - 1) // n_chunks
+    e0, e1, e2_, e3, e4 = eps2_var[0], eps2_var[1], eps2_var[2], eps2_var[3], eps2_var[4]
     for c in prange(n_chunks):
         wmax = w[0].copy()  # per-chunk scratch
         wmin = w[0].copy()
-        p = w[0].copy()
         for i in range(c * size, min(n_cells, (c + 1) * size)):
             for v in range(5):
                 grad[i, v, 0] = 0.0
@@ -262,7 +274,6 @@ def gradient_and_limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_rig
                 grad[i, v, 2] = 0.0
                 wmax[v] = w[i, v]
                 wmin[v] = w[i, v]
-                p[v] = 1.0
             for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
                 f = cell_face_idx[k]
                 if face_use[f] == 0:
@@ -294,18 +305,28 @@ def gradient_and_limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_rig
                 for v in range(5):
                     phi[i, v] = 1.0
                 continue
-            e2 = eps2_cell[i]
+            ec = eps2_cell[i]
+            x0 = cell_centroid[i, 0]
+            x1 = cell_centroid[i, 1]
+            x2 = cell_centroid[i, 2]
+            a0, a1, a2, a3, a4 = wmax[0], wmax[1], wmax[2], wmax[3], wmax[4]
+            b0, b1, b2, b3, b4 = wmin[0], wmin[1], wmin[2], wmin[3], wmin[4]
+            w0, w1, w2, w3, w4 = w[i, 0], w[i, 1], w[i, 2], w[i, 3], w[i, 4]
+            p0 = p1 = p2 = p3 = p4 = 1.0
             for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
                 f = cell_face_idx[k]
                 if face_use[f] == 0:
                     continue
-                dx = face_centre[f, 0] - cell_centroid[i, 0]
-                dy = face_centre[f, 1] - cell_centroid[i, 1]
-                dz = face_centre[f, 2] - cell_centroid[i, 2]
-                for v in range(5):
-                    dm = grad[i, v, 0] * dx + grad[i, v, 1] * dy + grad[i, v, 2] * dz
-                    dp = (wmax[v] if dm > 0.0 else wmin[v]) - w[i, v]
-                    if dm != 0.0:
-                        p[v] = min(p[v], _limit_face(kind, dm, dp, e2 * eps2_var[v]))
-            for v in range(5):
-                phi[i, v] = max(p[v], 0.0)
+                dx = face_centre[f, 0] - x0
+                dy = face_centre[f, 1] - x1
+                dz = face_centre[f, 2] - x2
+                p0 = _phi_var(kind, i, 0, grad, dx, dy, dz, a0, b0, w0, ec * e0, p0)
+                p1 = _phi_var(kind, i, 1, grad, dx, dy, dz, a1, b1, w1, ec * e1, p1)
+                p2 = _phi_var(kind, i, 2, grad, dx, dy, dz, a2, b2, w2, ec * e2_, p2)
+                p3 = _phi_var(kind, i, 3, grad, dx, dy, dz, a3, b3, w3, ec * e3, p3)
+                p4 = _phi_var(kind, i, 4, grad, dx, dy, dz, a4, b4, w4, ec * e4, p4)
+            phi[i, 0] = max(p0, 0.0)
+            phi[i, 1] = max(p1, 0.0)
+            phi[i, 2] = max(p2, 0.0)
+            phi[i, 3] = max(p3, 0.0)
+            phi[i, 4] = max(p4, 0.0)

@@ -4,13 +4,14 @@ the thickness shortcut, the fairing half-shell FE model and Nastran import."""
 from .fairing import FairingStructure, fairing_modal_model, thickness_reanalysis
 from .geometry import FairingGeometry
 from .integrators import integrators, make_integrator, simulate
-from .loads import generalized_force
+from .loads import GeneralizedForceOperator, face_traction, generalized_force
 from .modal import ModalModel
 from .nastran import export_nastran, read_nastran_modes
 from .thickness import scale_thickness
 
 __all__ = [
     "ModalModel", "integrators", "make_integrator", "simulate", "generalized_force",
+    "GeneralizedForceOperator", "face_traction",
     "scale_thickness", "FairingGeometry", "FairingStructure", "fairing_modal_model",
     "thickness_reanalysis", "read_nastran_modes", "export_nastran",
 ]

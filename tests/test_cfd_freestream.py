@@ -122,3 +122,36 @@ def test_2d_mesh_must_move_in_plane(tri_rect):
     x[0, 2] += 0.01
     with pytest.raises(ConfigError, match="x-y plane"):
         sol.step(0.05, nodes_next=x)
+
+
+@pytest.mark.parametrize("mesh_name", ["tet_box", "tri_rect"])
+def test_noslip_walls_moving_with_the_flow_keep_it_uniform(mesh_name, request):
+    """Viscous flow, the whole mesh (no-slip wall included) translating with the free-stream
+    velocity: the wall velocity (BDF derivative of the face centres, normal part from the
+    swept volumes) equals the fluid velocity, so there is no shear and the flow stays uniform."""
+    from fsi_core.cfd import GasSettings
+    mesh = request.getfixturevalue(mesh_name)
+    x0 = mesh.nodes_ref.copy()
+    wall = mesh.patches[0].name
+    s = SolverSettings(gas=GasSettings(viscosity="constant", mu=0.05),
+                       **_settings(mesh, time=TimeSettings(mode="unsteady", dt=0.05,
+                                                           inner_iterations=3)))
+    s = s.replace(boundaries={**s.boundaries, wall: "wall"})
+    sol = FlowSolver(mesh, s)
+    v = sol.freestream.velocity.copy()
+    if mesh.ndim == 2:
+        v[2] = 0.0
+    u0 = sol.u.copy()
+    try:
+        for n in range(4):
+            sol.step(0.05, nodes_next=x0 + (n + 1) * 0.05 * v)
+            assert np.abs(sol.u - u0).max() < MACHINE_ZERO
+        g = next(g for g in sol.disc.groups if g.name == wall)
+        vw = sol.disc.vwall[g.start - mesh.n_interior:g.stop - mesh.n_interior]
+        assert np.abs(vw - v).max() < 1e-12
+        # control: a wall at rest under the same moving flow feels shear
+        sol.disc.vwall[:] = 0.0
+        sol.disc.residual(sol.u)
+        assert np.abs(sol.wall_loads([wall]).shear).max() > 1e-3
+    finally:
+        mesh.update_geometry(x0)

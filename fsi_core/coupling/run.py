@@ -298,15 +298,15 @@ class CoupledSimulation:
                 self._geometry_cost = time.perf_counter() - t0
         return self._geometry_cost
 
-    def _move_to(self, q_target, n_steps: int, show) -> None:
+    def _move_to(self, q_target, n_steps: int, show=None) -> None:
         """Prescribed raised-cosine motion of the frozen structure from q = 0 to ``q_target``."""
         dt = self.cfg.run.dt
         s = np.arange(1, n_steps + 1) / n_steps
         e, _ = raised_cosine_ramp(s, 1.0)
-        for k in progress(range(n_steps), desc="ramp to q0", disable=not show):
+        for k in progress(range(n_steps), desc="ramp to q0", disable=_disable(show)):
             self.fluid.advance(dt, e[k] * q_target)
 
-    def prepare(self, show: bool = False) -> None:
+    def prepare(self, show: bool | None = None) -> None:
         """Steps 2-3 of the procedure: frozen flow, frozen unsteady steps, ramp to the start position."""
         rs = self.cfg.run
         if rs.initial_state is not None:
@@ -316,7 +316,7 @@ class CoupledSimulation:
                                                    show_progress=show)
         if rs.kind == "steady":
             return
-        for _ in progress(range(rs.frozen_steps), desc="frozen", disable=not show):
+        for _ in progress(range(rs.frozen_steps), desc="frozen", disable=_disable(show)):
             self.solver.step(rs.dt)
         q0 = self.start_position()
         if np.any(q0 != 0.0):
@@ -343,13 +343,13 @@ class CoupledSimulation:
         self.t_release = float(self.solver.time)
         self.driver.release(q0, v0, t0=0.0)
 
-    def march(self, n_steps: int | None = None, *, show: bool = False, checkpoint=None) -> None:
+    def march(self, n_steps: int | None = None, *, show: bool | None = None, checkpoint=None) -> None:
         """Advance to ``n_steps`` steps after the release (checkpoints every ``run.checkpoint_every``)."""
         rs = self.cfg.run
         total = rs.n_steps if n_steps is None else int(n_steps)
         d = self.driver
         every = rs.checkpoint_every
-        bar = progress(total=total, initial=d.n, desc=rs.kind, disable=not show)
+        bar = progress(total=total, initial=d.n, desc=rs.kind, disable=_disable(show))
         try:
             while d.n < total:
                 if rs.kind == "free_response":
@@ -516,6 +516,11 @@ class CoupledSimulation:
                         "+ Eq. 9) + structure + mesh update + mesh check + sub-iteration state copies"}
 
 
+def _disable(show):
+    """tqdm ``disable`` from a show flag (None: automatic, see fsi_core.progress)."""
+    return None if show is None else not show
+
+
 def _per_mode(name, values, m) -> np.ndarray:
     v = np.asarray(values, dtype=float)
     if v.size == 0:
@@ -546,8 +551,7 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
     resolved = cfg.resolved()
     sim = CoupledSimulation(mesh, model, cfg)
     rs = cfg.run
-    show = rs.show_progress if rs.show_progress is not None else None
-    show = bool(show) if show is not None else False
+    show = rs.show_progress  # None: progress bars when stderr is a terminal (fsi_core.progress)
     status, reason, extra = "completed", "", {}
     if restart is None and rs.resume and rs.directory is not None:
         cand = Path(rs.directory) / CHECKPOINT_NAME

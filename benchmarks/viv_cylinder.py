@@ -37,12 +37,13 @@ split (interpolation + structure + mesh update + mesh check vs the CFD step).
 
 Usage::
 
-    python benchmarks/viv_cylinder.py --quick            # 3 + 1 Ur values, coarse mesh
-    python benchmarks/viv_cylinder.py --workers 2        # full sweep (hours; resumes per Ur)
+    python benchmarks/viv_cylinder.py --quick            # 3 + 1 Ur values, coarse mesh (~10 min)
+    python benchmarks/viv_cylinder.py                    # 14 + 14 Ur values, coarse mesh (~1 h/core)
+    python benchmarks/viv_cylinder.py --fine --workers 8 # 15 + 15 Ur values, finer mesh (hours)
 
 Each (set-up, Ur) result is saved in benchmarks/work/viv_cylinder/<preset>/ as
 a run record (.h5) and a JSON; a rerun skips finished values (``--fresh``
-recomputes). Results: benchmarks/results/viv_cylinder[_quick].json and .png.
+recomputes). Results: benchmarks/results/viv_cylinder[_quick|_fine].json and .png.
 """
 
 from __future__ import annotations
@@ -80,7 +81,15 @@ PRESETS = {
         "ur_1dof": [3.0, 5.5, 8.0], "ur_2dof": [5.5],
         "scheme_ur": 5.5, "scheme_duration": 8.0,
     },
-    "full": {
+    "coarse": {   # the default sweep: every Ur on the quick mesh (about an hour on one core)
+        "mesh": dict(n_quarter=12, n_radial=12, first_cell=0.02, wake_size=0.4, far_size=3.0,
+                     domain=(-12.0, 25.0, -12.0, 12.0)),
+        "dt": 0.2, "develop": 80.0, "duration": 80.0,
+        "ur_1dof": [2.4, 3.0, 4.0, 4.5, 5.0, 5.25, 5.5, 5.75, 6.0, 6.5, 7.0, 8.0, 10.0, 12.0],
+        "ur_2dof": [2.4, 3.0, 4.0, 4.5, 5.0, 5.25, 5.5, 5.75, 6.0, 6.5, 7.0, 8.0, 10.0, 12.0],
+        "scheme_ur": 5.5, "scheme_duration": 8.0,
+    },
+    "fine": {     # 6,447 cells, dt = 0.1, 200 D/U per run: hours per run on this machine
         "mesh": dict(n_quarter=20, n_radial=16, first_cell=0.015, wake_size=0.25, far_size=2.5,
                      domain=(-15.0, 30.0, -15.0, 15.0)),
         "dt": 0.1, "develop": 150.0, "duration": 200.0,
@@ -150,13 +159,13 @@ def develop_shedding(preset: str, fresh: bool) -> dict:
     from fsi_core.coupling import build_mesh, load_case
 
     p = PRESETS[preset]
-    out = WORK / preset
+    cfg = load_case(case(preset, 5.0, ("y",), state="", duration=p["dt"]))
+    settings = cfg.solver_settings()
+    want = _key({"mesh": p["mesh"], "solver": settings.to_dict(), "develop": p["develop"]})
+    out = WORK / f"shedding_{want}"   # shared by the presets with the same mesh and solver
     out.mkdir(parents=True, exist_ok=True)
     path = out / "shedding.npz"
     meta_path = out / "shedding.json"
-    cfg = load_case(case(preset, 5.0, ("y",), state=str(path), duration=p["dt"]))
-    settings = cfg.solver_settings()
-    want = _key({"mesh": p["mesh"], "solver": settings.to_dict(), "develop": p["develop"]})
     if not fresh and path.exists() and meta_path.exists():
         meta = json.loads(meta_path.read_text())
         if meta.get("key") == want:
@@ -183,7 +192,8 @@ def develop_shedding(preset: str, fresh: bool) -> dict:
     st = dominant_frequency(t[last], cl[last]) * D / U
     meta = {"key": want, "cells": int(mesh.n_cells), "strouhal": st,
             "cl_amplitude": float(0.5 * np.ptp(cl[last])), "cd_mean": float(cd[last].mean()),
-            "wall_s": time.perf_counter() - t0, "t_end": float(t[-1]), "mesh_hash": mesh.hash()}
+            "wall_s": time.perf_counter() - t0, "t_end": float(t[-1]), "mesh_hash": mesh.hash(),
+            "path": str(path)}
     tmp = meta_path.with_suffix(".tmp")
     tmp.write_text(json.dumps(meta, indent=1))
     tmp.replace(meta_path)
@@ -293,16 +303,20 @@ def _plot(preset, rows1, rows2, st, path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="a few Ur values on a coarse mesh")
+    ap.add_argument("--quick", action="store_true", help="a few Ur values on the coarse mesh")
+    ap.add_argument("--fine", action="store_true", help="the full sweep on the finer mesh (hours)")
     ap.add_argument("--workers", type=int, default=1, help="parallel runs (process pool)")
     ap.add_argument("--fresh", action="store_true", help="recompute finished Ur values")
     ap.add_argument("--no-schemes", action="store_true", help="skip the energy-balance comparison")
     args = ap.parse_args(argv)
-    preset = "quick" if args.quick else "full"
+    if args.quick and args.fine:
+        ap.error("--quick and --fine exclude each other")
+    preset = "quick" if args.quick else ("fine" if args.fine else "coarse")
     p = PRESETS[preset]
     t_start = time.perf_counter()
     shed = develop_shedding(preset, args.fresh)
-    state = str(WORK / preset / "shedding.npz")
+    state = shed["path"]
+    (WORK / preset).mkdir(parents=True, exist_ok=True)
     tasks = []
     for setup, dofs, urs in (("1dof", ("y",), p["ur_1dof"]), ("2dof", ("x", "y"), p["ur_2dof"])):
         for ur in urs:
@@ -397,7 +411,7 @@ def main(argv=None):
         "wall_s": time.perf_counter() - t_start,
         "workers": args.workers,
     }
-    name = "viv_cylinder" + ("_quick" if args.quick else "")
+    name = "viv_cylinder" + {"quick": "_quick", "coarse": "", "fine": "_fine"}[preset]
     _plot(preset, rows["1dof"], rows["2dof"], shed["strouhal"], figure_path(name))
     path = write_result(name, payload)
     print(f"[viv] wrote {path} and {figure_path(name)} in {payload['wall_s']:.0f} s")

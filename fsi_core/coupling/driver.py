@@ -242,7 +242,7 @@ class CouplingDriver:
             self._merge(info, self.fluid.advance(self.dt, qp))
             loads1 = self.fluid.loads()
             q1, v1 = self._timed_integrate(loads1.gaf, info)
-            self._check_amplitude(q1, step)
+            # the fluid has moved: the step is accepted, the limit acts on the next prediction
             self._accept(q1, v1, qp, loads1, info, f1=loads1.gaf)
             return info
         t0 = time.perf_counter()
@@ -262,26 +262,34 @@ class CouplingDriver:
         self.accelerator.start_step()
         converged = False
         res = np.inf
-        for k in range(s.max_subiterations):
-            q1, v1 = self._timed_integrate(x, info)
-            self._check_amplitude(q1, step)
-            if k > 0:
+        advanced = False
+        try:
+            for k in range(s.max_subiterations):
+                q1, v1 = self._timed_integrate(x, info)
+                self._check_amplitude(q1, step)
+                if advanced:
+                    t0 = time.perf_counter()
+                    self.fluid.restore(snap)
+                    advanced = False
+                    info["subiteration_state"] += time.perf_counter() - t0
+                advanced = True
+                self._merge(info, self.fluid.advance(self.dt, q1))
+                loads1 = self.fluid.loads()
+                info["interpolation"] = info.get("interpolation", 0.0) + loads1.wall_s
+                hx = loads1.gaf
+                scale = max(self.f_scale, float(np.linalg.norm(hx)))
+                res = float(np.linalg.norm(hx - x)) / scale if scale > 0 else 0.0
+                info["subiterations"] = k + 1
+                if res <= s.tolerance:
+                    converged = True
+                    break
                 t0 = time.perf_counter()
+                x = self.accelerator.update(x, hx)
+                info["structure"] += time.perf_counter() - t0
+        except BaseException:
+            if advanced:  # leave the fluid at the last accepted state for the caller
                 self.fluid.restore(snap)
-                info["subiteration_state"] += time.perf_counter() - t0
-            self._merge(info, self.fluid.advance(self.dt, q1))
-            loads1 = self.fluid.loads()
-            info["interpolation"] = info.get("interpolation", 0.0) + loads1.wall_s
-            hx = loads1.gaf
-            scale = max(self.f_scale, float(np.linalg.norm(hx)))
-            res = float(np.linalg.norm(hx - x)) / scale if scale > 0 else 0.0
-            info["subiterations"] = k + 1
-            if res <= s.tolerance:
-                converged = True
-                break
-            t0 = time.perf_counter()
-            x = self.accelerator.update(x, hx)
-            info["structure"] += time.perf_counter() - t0
+            raise
         self.accelerator.end_step()
         info["coupling_residual"] = res
         if not converged:

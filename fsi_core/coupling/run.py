@@ -598,7 +598,13 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
             extra["traceback"] = "".join(traceback.format_exception(exc))
             if isinstance(exc, SubiterationError):
                 extra["stop"] = "subiterations"
-    if status != "completed" and rs.directory is not None and sim.driver.released:
+    if status == "diverged" and extra.get("flow_state"):
+        try:  # the flow solver saved its last good (start-of-step) state: go back to it
+            sim.solver.load_checkpoint(extra["flow_state"])
+        except Exception as exc:  # noqa: BLE001 - keep the classification, report the problem
+            extra["saved_state_error"] = f"{type(exc).__name__}: {exc}"
+    if (status != "completed" and rs.directory is not None and sim.driver.released
+            and "saved_state_error" not in extra):
         try:  # the last accepted state, for inspection or a restart with other settings
             extra["saved_state"] = str(sim.save_checkpoint(Path(rs.directory) / "diverged_state.npz"))
         except Exception as exc:  # noqa: BLE001 - a failed save must not hide the result

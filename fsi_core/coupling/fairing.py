@@ -41,8 +41,11 @@ Config (sections of the run record, interfaces.md)
     (``steady_iterations``, ``frozen_steps``), the release (``release_eta``)
     or the forced motion (``excitation``), ``max_displacement``.
 ``output``
-    VTK snapshots on request (``structure_snapshots``, ``flow_every``,
-    ``directory``).
+    VTK snapshots on request: ``structure_snapshots`` frames of the deformed
+    structure over the last cycle of mode ``snapshot_mode`` (Fig. 15),
+    ``flow_every`` (flow fields every that many steps), ``directory``;
+    ``histories``: ``"essential"`` (default, :data:`ESSENTIAL_HISTORIES`) or
+    ``"all"`` (also the coupling loop's per-step energy and cost records).
 
 Run procedure (DESIGN.md)
 -------------------------
@@ -79,11 +82,20 @@ body, and the inviscid model keeps the ROM's dimensional analysis exact (one
 non-dimensional aerodynamic system per Mach and angle). Spatial scheme: Roe's
 flux with Harten's entropy fix, second order (least-squares gradients,
 MUSCL) with the Venkatakrishnan limiter (smooth, so the inner iterations
-converge; bounded near the shocks that appear at Mach 0.8+). Time: dual time
+converge; bounded near the shocks that appear at Mach 0.8+) with ``K = 0.05``:
+the solver's threshold is ``eps^2 = (K h)^3`` with the cell size ``h`` in
+metres, so K = 0.05 is SU2's default ``VENKAT_LIMITER_COEFF`` for a mesh in
+metres; the solver's own default K = 5 (meant for unit-length
+non-dimensional cases) switches the limiting off on a 9 m body, and the
+unsteady runs then blew up within a few steps on the tiny and coarse meshes. Time: dual time
 stepping, BDF2, ``dt = 0.005`` s as the paper, with inner LU-SGS iterations to
-a residual drop of 2 orders or at most ``inner_iterations``; the pseudo-time
-CFL is limited to 20 (larger values destabilised the inner iterations at the
-coarse far-field cells). None of these is tuned to any reference result; the
+a residual drop of 2 orders or at most ``inner_iterations = 10``; measured on
+the tiny mesh (Ma 0.6, 90 deg, one step from a developed flow), the integrated
+force's change over a step is reached to 24 % after 5 inner iterations, 14 %
+after 8, 8 % after 12 and 5 % after 20 (against 80); 10 is the compromise
+between that lag error and the cost (one coarse run is ~1100 steps). The
+pseudo-time CFL ramps from 5 to 20 (the convergence rate did not improve
+beyond). None of these is tuned to any reference result; the
 grid study (``benchmarks/fairing_grid_study.py``) measures what the coarse
 mesh does to delta. A user with a RANS-capable setup changes the ``solver``
 section; the case does not depend on it.
@@ -125,6 +137,7 @@ __all__ = [
     "write_structure_snapshots",
     "RANGES",
     "SECTIONS",
+    "ESSENTIAL_HISTORIES",
 ]
 
 log = logging.getLogger(__name__)
@@ -137,6 +150,12 @@ log = logging.getLogger(__name__)
 #: atmosphere below 100 km spans 180-290 K.
 RANGES = {"mach": (0.05, 3.0), "q_dyn": (0.0, 2.0e5), "temperature": (150.0, 400.0),
           "alpha_deg": (-180.0, 180.0), "beta_deg": (-90.0, 90.0)}
+
+#: Histories a fairing record keeps with ``output.histories = "essential"`` (the default):
+#: what the ROM, the studies and Figs. 10-14 use, plus the inner-iteration record of the CFD.
+#: The coupling loop's per-step diagnostics (energy, cost) are summarised in the summary.
+ESSENTIAL_HISTORIES = ("t", "q", "qdot", "gaf", "monitor_displacement", "force", "moment",
+                       "inner_iterations", "inner_drop")
 
 #: Top-level config sections of a fairing run (plus "runner" and "meta").
 SECTIONS = ("flight", "structure", "mesh", "solver", "interface", "coupling", "run", "analysis", "output")
@@ -268,7 +287,7 @@ def _default_solver(geometry) -> dict:
         "numerics": {"riemann": "roe", "order": 2, "limiter": "venkatakrishnan", "venkat_k": 0.05,
                      "entropy_fix": 0.1},
         "time": {"scheme": "dual_time", "cfl": 5.0, "cfl_max": 20.0, "cfl_ramp_iterations": 50,
-                 "pseudo_cfl": 20.0, "pseudo_cfl_start": 5.0, "inner_iterations": 5,
+                 "pseudo_cfl": 20.0, "pseudo_cfl_start": 5.0, "inner_iterations": 10,
                  "inner_orders": 2.0, "min_inner_iterations": 2},
         "boundaries": {"farfield": "farfield", "fairing": "slip_wall"},
         "reference": {"area": math.pi * R * R, "length": L, "point": [0.5 * L, 0.0, 0.0]},
@@ -427,11 +446,18 @@ def resolve_config(config: dict) -> dict:
     out["run"] = rs
 
     outp = dict(_section(config, "output"))
-    unknown = sorted(set(outp) - {"structure_snapshots", "flow_every", "directory", "snapshot_scale"})
+    keys = ("structure_snapshots", "snapshot_mode", "snapshot_scale", "flow_every", "directory", "histories")
+    unknown = sorted(set(outp) - set(keys))
     if unknown:
-        raise ConfigError(f"output: unknown key {unknown[0]!r}; keys are ['directory', 'flow_every', "
-                          "'snapshot_scale', 'structure_snapshots']")
-    o = {"structure_snapshots": 0, "flow_every": 0, "directory": None, "snapshot_scale": None, **outp}
+        raise ConfigError(f"output: unknown key {unknown[0]!r}; keys are {sorted(keys)}")
+    o = {"structure_snapshots": 0, "snapshot_mode": 1, "snapshot_scale": None, "flow_every": 0,
+         "directory": None, "histories": "essential", **outp}
+    if o["histories"] not in ("essential", "all"):
+        raise ConfigError(f"output.histories = {o['histories']!r}: must be 'essential' "
+                          f"({list(ESSENTIAL_HISTORIES)}) or 'all'")
+    if not (isinstance(o["snapshot_mode"], int) and 1 <= o["snapshot_mode"] <= int(n_modes)):
+        raise ConfigError(f"output.snapshot_mode = {o['snapshot_mode']!r}: must be a mode number in "
+                          f"[1, {n_modes}] (snapshots span one cycle of that mode)")
     if (o["structure_snapshots"] or o["flow_every"]) and not o["directory"]:
         raise ConfigError("output.directory = None: VTK snapshots need a directory")
     for k in ("structure_snapshots", "flow_every"):
@@ -587,7 +613,7 @@ class FairingCase:
         if rec.kind == "free_response":
             s["release_qdot0"] = self.release_velocity().tolist()
         h = rec.histories
-        if "monitor_displacement" in h and h["t"].shape[0] >= 64:
+        if "monitor_displacement" in h and h["t"].shape[0] >= 16:
             t, x = h["t"], h["monitor_displacement"]
             t0 = s.get("window", [0.0])[0]
             sel = t >= t0
@@ -606,11 +632,13 @@ class FairingCase:
                 s["snapshots"] = write_structure_snapshots(
                     Path(out["directory"]) / "structure", self.model, self._structure_mesh(), h["t"], h["q"],
                     n_frames=int(out["structure_snapshots"]), scale=out["snapshot_scale"],
-                    frequency_hz=float(self.model.frequencies_hz[0]))
+                    frequency_hz=float(self.model.frequencies_hz[out["snapshot_mode"] - 1]))
             except (OSError, ConfigError) as exc:
                 s["snapshots"] = {"error": f"{type(exc).__name__}: {exc}"}
         if out["flow_every"]:
             s["flow_snapshots"] = str(Path(out["directory"]) / "flow")
+        if out["histories"] == "essential":
+            rec.histories = {k: v for k, v in rec.histories.items() if k in ESSENTIAL_HISTORIES}
         rec.summary = s
 
     def _structure_mesh(self):

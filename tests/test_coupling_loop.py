@@ -348,3 +348,24 @@ def test_run_case_builds_mesh_and_model_from_the_config():
     assert rec.summary["n_cells"] == 12
     with pytest.raises(ConfigError, match="not registered and not a dotted path"):
         run_case({**case, "mesh": {"builder": "no_such_mesh"}})
+
+
+def test_incremental_mesh_deformation_matches_modal_at_small_amplitude(cylinder_mesh):
+    """The re-linearised (incremental) spring option runs through the loop, also strongly coupled,
+    and agrees with the modal precomputation where the motion is small."""
+    model = _viv_model()
+    v0 = 0.05 * math.sqrt(mass_from_mass_ratio(10.0, 1.0, 1.0, 1.0))
+    out = {}
+    for mode in ("modal", "incremental"):
+        case = _cyl_case(n_steps=4, qdot0=[v0])
+        case["interface"] = {"spring": {"mode": mode}}
+        case["coupling"] = {"scheme": "strong", "accelerator": "aitken", "tolerance": 1e-6}
+        rec = run_coupled(copy.deepcopy(cylinder_mesh), model, case)
+        assert rec.status == "completed"
+        out[mode] = rec.histories
+    # y ~ 0.01 D: the spring stiffnesses change by O(1e-2) between the two linearisations,
+    # the interior node positions by O(1e-4) D, the loads by far less than their own size
+    np.testing.assert_allclose(out["incremental"]["q"], out["modal"]["q"], rtol=1e-3,
+                               atol=1e-6 * np.abs(out["modal"]["q"]).max())
+    np.testing.assert_allclose(out["incremental"]["gaf"], out["modal"]["gaf"], rtol=0,
+                               atol=1e-2 * np.abs(out["modal"]["gaf"]).max())

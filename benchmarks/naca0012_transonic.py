@@ -16,7 +16,7 @@ positive, i.e. nose-down positive for this x-y orientation).
 Usage::
 
     python benchmarks/naca0012_transonic.py           # coarse, medium, fine
-    python benchmarks/naca0012_transonic.py --quick   # coarse and medium, fewer iterations
+    python benchmarks/naca0012_transonic.py --quick   # coarse and medium only
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def main(argv=None):
     levels = ["coarse", "medium"] if args.quick else ["coarse", "medium", "fine"]
     runs, hists, tracks, cps = {}, {}, {}, {}
     for lv in levels:
-        n = ITERATIONS[lv] // (2 if args.quick else 1)
+        n = ITERATIONS[lv]
         runs[lv], hists[lv], tracks[lv], cps[lv] = solve(lv, n, args.riemann)
     finest = runs[levels[-1]]
     payload = {"cl": finest["cl"], "cd": finest["cd"], "cm": finest["cm"], "mesh": levels[-1],

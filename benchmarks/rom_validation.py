@@ -20,8 +20,9 @@ Run on a dataset folder (the shipped reference dataset, or any ``data.Dataset``)
     python benchmarks/rom_validation.py --dataset PATH
 
 or, until the reference dataset exists, on the synthetic system of
-:mod:`rom.synthetic` (clearly labelled; written to ``rom_validation_synthetic.json``
-so it is never taken for the real validation)::
+:mod:`rom.synthetic` (clearly labelled; written to the git-ignored
+``benchmarks/work/rom_validation_synthetic.json`` and PNGs, so it is never
+taken for, or committed as, the real validation)::
 
     python benchmarks/rom_validation.py --synthetic [--quick]
 """
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common  # noqa: E402
 from _common import figure_path, write_result  # noqa: E402
 
 from rom import ROMStabilityPredictor, modal_model_from_record  # noqa: E402
@@ -49,6 +51,25 @@ from rom.validation import (  # noqa: E402
 )
 
 NAME = "rom_validation"
+#: Synthetic runs go here (git-ignored), never to benchmarks/results.
+SYNTHETIC_DIR = Path(__file__).resolve().parent / "work"
+
+
+def _synthetic_figure(name, suffix=""):
+    SYNTHETIC_DIR.mkdir(parents=True, exist_ok=True)
+    return SYNTHETIC_DIR / f"{name}{suffix}.png"
+
+
+def _write_synthetic(name, payload) -> Path:
+    import datetime as _dt
+    import json
+
+    out = dict(payload, date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+               machine=_common.machine(), git_commit=_common.git_commit())
+    SYNTHETIC_DIR.mkdir(parents=True, exist_ok=True)
+    path = SYNTHETIC_DIR / f"{name}.json"
+    path.write_text(json.dumps(_common._clean(out), indent=1) + "\n")
+    return path
 
 
 def _say(msg):
@@ -56,6 +77,7 @@ def _say(msg):
 
 
 def _plots(name, results, held, records, models, synthetic, label, q_map, tau_map):
+    fig_path = _synthetic_figure if synthetic else figure_path
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,7 +99,7 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
         axes[0].legend(fontsize=8)
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
-        fig.savefig(figure_path(name, "_gaf"), dpi=110)
+        fig.savefig(fig_path(name, "_gaf"), dpi=110)
         plt.close(fig)
     # 2. ROM vs full q(t): a convergent and a divergent held-out free response
     free = results[fams[0]]["free"]
@@ -99,7 +121,7 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
             ax.legend(fontsize=8)
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
-        fig.savefig(figure_path(name, "_response"), dpi=110)
+        fig.savefig(fig_path(name, "_response"), dpi=110)
         plt.close(fig)
     # 3. ROM stability map (max delta over modes) beside the full-solver points
     vol = models["volterra"]
@@ -118,18 +140,21 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
     lim = max(0.05, float(np.nanmax(np.abs(dmap))))
     cs = axes[0].contourf(M, A, dmap, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
     axes[0].contour(M, A, dmap, levels=[0.0], colors="k")
-    axes[0].set_title(f"Volterra ROM: max delta, q {q_map:.0f} Pa, tau {tau_map:g} ({map_s:.1f} s)", fontsize=9)
+    axes[0].set_title(f"Volterra ROM{label}: max delta, q {q_map:.0f} Pa, tau {tau_map:g}\n"
+                      f"({M.size} conditions in {map_s:.1f} s; x: held-out conditions)", fontsize=8)
     pts = [(r.config["flight"]["mach"], r.config["flight"]["alpha_deg"], np.nanmax(r.summary.get("delta", [np.nan])))
-           for r in records if r.kind == "free_response"]
+           for r in records if r.kind == "free_response" and abs(float(r.config["flight"]["q_dyn"]) - q_map) < 1e-6
+           and abs(float((r.config.get("structure") or {}).get("tau", 1.0)) - tau_map) < 1e-9]
     if synthetic:
         ex = np.array([[synthetic["aero"].exact_delta(synthetic["scaled"], mach=m, alpha_deg=a, q_dyn=q_map,
-                                                      velocity=synthetic["velocity"](m)).max()
+                                                      velocity=synthetic["velocity"](m, q_map)).max()
                         for a in alpha] for m in mach])
         axes[1].contourf(M, A, ex, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
         axes[1].contour(M, A, ex, levels=[0.0], colors="k")
-        axes[1].set_title("exact synthetic system (eigenvalues) + free-response runs" + label, fontsize=9)
+        axes[1].set_title("exact synthetic system (eigenvalues)\n+ its free-response runs (dots)" + label,
+                          fontsize=8)
     else:
-        axes[1].set_title("full-solver free-response runs (max delta)", fontsize=9)
+        axes[1].set_title(f"full-solver free-response runs (max delta), q {q_map:.0f} Pa", fontsize=8)
     if pts:
         p = np.array(pts, dtype=float)
         axes[1].scatter(p[:, 0], p[:, 1], c=p[:, 2], cmap="RdBu_r", vmin=-lim, vmax=lim, edgecolors="k", s=60)
@@ -139,7 +164,7 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
         ax.set_xlabel("Mach")
     axes[0].set_ylabel("alpha [deg]")
     fig.colorbar(cs, ax=axes, label="max delta per cycle")
-    fig.savefig(figure_path(name, "_map"), dpi=110)
+    fig.savefig(fig_path(name, "_map"), dpi=110)
     plt.close(fig)
     return map_s
 
@@ -165,8 +190,8 @@ def main(argv=None):
 
         sh = synthetic_shell()
         synthetic = {"aero": SyntheticAero(sh), "model": sh.model, "scaled": scale_thickness(sh.model, 1.0),
-                     "velocity": lambda m: flight_reference(m, 800.0, 220.0, length=sh.length,
-                                                            area=sh.ref_area)["velocity"]}
+                     "velocity": lambda m, q: flight_reference(m, q, 220.0, length=sh.length,
+                                                               area=sh.ref_area)["velocity"]}
         name = NAME + "_synthetic"
         dataset = {"synthetic": True, "source": "rom.synthetic (dimensional panel aerodynamics)",
                    "n_runs": len(records)}
@@ -185,7 +210,9 @@ def main(argv=None):
     for fam, model in models.items():
         results[fam] = evaluate_family(model, test_forced, test_free)
         results[fam]["metrics"]["fit_s"] = fitted[fam][1]
-    map_s = _plots(name, results, held, records, models, synthetic, label, q_map=800.0, tau_map=1.0)
+    free_q = [float(r.config["flight"]["q_dyn"]) for r in records if r.kind == "free_response"]
+    q_map = float(max(set(free_q), key=free_q.count)) if free_q else 800.0
+    map_s = _plots(name, results, held, records, models, synthetic, label, q_map=q_map, tau_map=1.0)
     payload = {fam: results[fam]["metrics"] for fam in ("volterra", "neural", "quasi_steady")}
     payload.update({
         "dataset": dataset,
@@ -196,7 +223,7 @@ def main(argv=None):
         "notes": ("SYNTHETIC data: the 'full solver' is rom.synthetic; speedup compares with that "
                   "system, not with CFD." if args.synthetic else "full-solver dataset"),
     })
-    path = write_result(name, payload)
+    path = _write_synthetic(name, payload) if args.synthetic else write_result(name, payload)
     _say(f"\nvalidation{label} (targets: delta_mae <= {TARGETS['delta_mae']}, class agreement >= "
          f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})")
     _say(f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"

@@ -172,6 +172,8 @@ class GAFModel(BaseEstimator):
     def _combine(self, members: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Central prediction and 1-sigma spread over the member axis (axis 0)."""
         k = members.shape[0]
+        if k == 0:
+            raise ConfigError("the model has no members")
         if self.central == "first":
             centre = members[0]
             boot = members[1:]
@@ -179,8 +181,6 @@ class GAFModel(BaseEstimator):
             centre = members.mean(axis=0)
             boot = members
         sigma = boot.std(axis=0, ddof=1) if boot.shape[0] >= 2 else np.zeros_like(centre)
-        if k == 0:
-            raise ConfigError("the model has no members")
         return centre, sigma
 
     def trusted(self, mach, alpha_deg) -> np.ndarray:

@@ -140,9 +140,9 @@ def simulate_coupled(forces, stiffness, damping, t, *, q0, qdot0, scheme: str = 
     q = np.broadcast_to(np.asarray(q0, dtype=float), shape).copy()
     v = np.broadcast_to(np.asarray(qdot0, dtype=float), shape).copy()
     lim = None if q_limit is None else np.broadcast_to(np.asarray(q_limit, dtype=float), shape)
-    hist = {name: np.full((nt,) + shape, np.nan) for name in record}
     if set(record) - {"q", "qdot", "force"}:
         raise ConfigError(f"record = {record!r}: names must be among 'q', 'qdot', 'force'")
+    hist = {name: np.full((nt,) + shape, np.nan) for name in record}
     n_valid = np.full((K, B), nt, dtype=np.int64)
     status = np.full((K, B), "completed", dtype=object)
     active = np.ones((K, B), dtype=bool)

@@ -13,13 +13,15 @@ Network (one per ensemble member), conditioned on the flight condition
 :math:`c = (\mathrm{Mach}, \alpha)` mapped to [-1, 1]^2 over the training hull:
 
 * condition encoder :math:`h_c = \tanh(W_2 \tanh(W_1 c))`;
-* static head :math:`b(c)`, its own small MLP (the mean GAF of the
-  condition), fitted first to the training conditions' mean GAFs by
-  full-batch L-BFGS and then frozen: the static part is one to two orders
-  larger than the fluctuations and must be exact at the training conditions;
-* linear skip :math:`L(h_c)\,u` with the weight matrix generated from
-  :math:`h_c` (a hypernetwork): the condition-dependent first-order kernel,
-  which carries most of the aerodynamic stiffness and damping;
+* static head :math:`b(c)`, its own small MLP (the GAF at rest, ``eta = 0``),
+  fitted by full-batch L-BFGS (float64) to the training conditions' static
+  parts and then frozen: the static part is one to two orders larger than
+  the fluctuations and must be exact at the training conditions;
+* linear skip :math:`L(h_c)\,(u\,\Phi)` with the weight matrix generated
+  from :math:`h_c` (a hypernetwork) acting on the window projected on a few
+  smooth lag functions :math:`\Phi` (:func:`lag_basis`: the current sample
+  plus sampled Laguerre functions): the condition-dependent first-order
+  kernel, which carries most of the aerodynamic stiffness and damping;
 * nonlinear branch: a strided temporal convolution over the window (GELU),
   then a two-layer MLP whose hidden layers are FiLM-modulated by :math:`h_c`
   (Perez et al. 2018), giving memory effects and nonlinearity.
@@ -30,9 +32,16 @@ the runs' mean GAFs and :math:`\sigma_\mathrm{dyn}` the RMS of the GAFs about
 each run's mean; the loss is the mean squared error in units of
 :math:`\sigma_\mathrm{dyn}`.
 
-Training: Adam, mini-batches, early stopping on validation runs held out from
-training (``validation_fraction``; with a single run, its last fifth), the
-best validation state kept. Deterministic for a given ``seed``: seeded torch
+Training: first a linear model per training condition on the projected
+windows (ridge, GCV penalty): its kernel is where the hypernetwork's output
+layer starts (solved by least squares through every condition's kernel) and
+its response at rest is what the static head is fitted to; then the rest is
+trained with Adam
+(mini-batches, a two-epoch linear learning-rate warm-up, then halving on
+plateaus) with early stopping on validation runs held out from training
+(``validation_fraction``, never the last run of a condition; with one run per
+condition, the last fifth of each run). The best validation state is kept,
+the least-squares start included. Deterministic for a given ``seed``: seeded torch
 generator, ``torch.use_deterministic_algorithms(True)`` and ``n_threads``
 threads during ``fit`` (the previous settings are restored). Ensemble: members
 trained with seeds ``seed, seed + 1, ...``; the point prediction is their mean
@@ -66,8 +75,35 @@ def _torch():
     return torch
 
 
+def lag_basis(n_lags: int, window: float, n_basis: int) -> np.ndarray:
+    """Orthonormal basis (n_lags, n_basis) of the linear skip's lag weights.
+
+    Column 0 is the current sample (the instantaneous stiffness/damping
+    term); the others are continuous Laguerre functions (:mod:`rom.basis`,
+    pole ``a = 2 (n_basis - 1) / window`` so that they span the window)
+    sampled at the lags, made orthogonal to the first column and to each
+    other (QR). Expanding the first-order kernel on a few smooth decaying
+    functions instead of one weight per lag regularises the FIR: a few runs
+    per condition determine 2 m n_basis weights, not 2 m n_lags.
+    ``n_basis = 0`` returns the identity (one weight per lag).
+    """
+    if n_basis == 0:
+        return np.eye(n_lags)
+    from .basis import make_basis
+
+    lags = np.arange(n_lags) * window / (n_lags - 1)
+    cols = [np.eye(n_lags)[:, 0]]
+    if n_basis > 1:
+        from scipy.linalg import expm
+
+        A, B = make_basis("laguerre", n_basis - 1, 2.0 * (n_basis - 1) / window)
+        cols += list(np.array([expm(A * t) @ B for t in lags]).T)
+    q, _ = np.linalg.qr(np.column_stack(cols))
+    return q * np.sign(q[0:1, :] + (q[0:1, :] == 0))
+
+
 def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, cond_hidden: int,
-               linear_skip: bool):
+               linear_skip: bool, skip_basis: np.ndarray | None = None):
     torch = _torch()
     nn = torch.nn
 
@@ -85,7 +121,10 @@ def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, con
             self.static = nn.Sequential(nn.Linear(2, cond_hidden), nn.Tanh(),
                                         nn.Linear(cond_hidden, cond_hidden), nn.Tanh(),
                                         nn.Linear(cond_hidden, m))
-            self.skip = nn.Linear(cond_hidden, m * n_in * n_lags) if linear_skip else None
+            nb = n_lags if skip_basis is None else skip_basis.shape[1]
+            self.register_buffer("lag_basis", torch.as_tensor(
+                np.eye(n_lags) if skip_basis is None else skip_basis, dtype=torch.float32))
+            self.skip = nn.Linear(cond_hidden, m * n_in * nb) if linear_skip else None
             for lin in (self.head, self.film) + ((self.skip,) if linear_skip else ()):
                 nn.init.zeros_(lin.weight)
                 nn.init.zeros_(lin.bias)
@@ -104,7 +143,8 @@ def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, con
             h = torch.nn.functional.gelu(self.fc2(h) * (1.0 + g2) + b2)
             dyn = self.head(h)
             if cc["skip"] is not None:
-                dyn = dyn + torch.einsum("bmi,bi->bm", cc["skip"], win.flatten(1))
+                z = torch.einsum("bcl,lk->bck", win, self.lag_basis).flatten(1)
+                dyn = dyn + torch.einsum("bmi,bi->bm", cc["skip"], z)
             return dyn
 
         def forward(self, win, ucond, cid):
@@ -150,6 +190,9 @@ class NeuralGAF(GAFModel):
         Widths of the MLP and of the condition encoder.
     linear_skip : bool
         Condition-dependent linear skip connection (hypernetwork).
+    skip_basis : int
+        Lag basis functions of the linear skip (:func:`lag_basis`; 0: one
+        weight per lag).
     max_epochs, batch_size, learning_rate, weight_decay, patience : training settings
         Adam with early stopping after ``patience`` epochs without a better
         validation loss (relative improvement > 1e-4).
@@ -170,8 +213,8 @@ class NeuralGAF(GAFModel):
     file_suffix = ".pt"
     central = "mean"
 
-    def __init__(self, n_lags=48, window=10.0, channels=8, kernel_size=4, hidden=32, cond_hidden=16,
-                 linear_skip=True, max_epochs=300, batch_size=256, learning_rate=1e-3, weight_decay=0.0,
+    def __init__(self, n_lags=48, window=10.0, channels=8, kernel_size=4, hidden=32, cond_hidden=48,
+                 linear_skip=True, skip_basis=8, max_epochs=300, batch_size=256, learning_rate=1e-4, weight_decay=0.0,
                  patience=25, validation_fraction=0.2, n_members=1, seed=0, n_threads=1, max_time_s=None,
                  extrapolation="warn"):
         self.n_lags = n_lags
@@ -181,6 +224,7 @@ class NeuralGAF(GAFModel):
         self.hidden = hidden
         self.cond_hidden = cond_hidden
         self.linear_skip = linear_skip
+        self.skip_basis = skip_basis
         self.max_epochs = max_epochs
         self.batch_size = batch_size
         self.learning_rate = learning_rate
@@ -205,6 +249,8 @@ class NeuralGAF(GAFModel):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 bad(name, "must be an integer >= 1")
+        if not (isinstance(self.skip_basis, (int, np.integer)) and 0 <= self.skip_basis <= self.n_lags):
+            bad("skip_basis", f"must be an integer in [0, n_lags = {self.n_lags}]")
         if self.n_lags % self.kernel_size:
             bad("n_lags", f"must be a multiple of kernel_size = {self.kernel_size}")
         if self.n_lags < 2:
@@ -319,76 +365,107 @@ class NeuralGAF(GAFModel):
                 left[cid_of[r]] -= 1
         return val
 
-    @staticmethod
-    def _linear_init(X, Y, cid, hc):
-        """Least-squares start of the linear skip: the best linear FIR model of each condition.
+    def _new_net(self, m: int):
+        return _build_net(m, self.n_lags, self.channels, self.kernel_size, self.hidden, self.cond_hidden,
+                          self.linear_skip, lag_basis(self.n_lags, self.window, self.skip_basis))
 
-        For each training condition c a ridge fit ``Y ~ W_c x + b_c`` on its
-        windows (float64); then the hypernetwork's output layer, which is
-        linear in the condition code ``h_c``, is solved (minimum-norm least
-        squares) so that it reproduces ``W_c`` at every training condition
-        (exactly when there are at most ``cond_hidden + 1`` conditions). Training
-        then refines the condition dependence and adds the nonlinearity
-        instead of searching for the linear maps from zero.
+    @staticmethod
+    def _condition_fits(z, Y, cid, n_cond):
+        """Per-condition linear models ``Y ~ W_c z + b_c`` (ridge, penalty by GCV, float64).
+
+        ``z`` are the windows projected on the lag basis; a window of
+        2 m n_lags raw inputs from a few runs per condition would over-fit, the
+        projection and the GCV penalty keep the fit well posed. ``b_c`` is the
+        response at rest (``eta = 0`` over the whole window): the static part.
         """
-        Xf = X.reshape(X.shape[0], -1).astype(np.float64)
-        n_cond = hc.shape[0]
-        Ws, bs = [], []
+        from .volterra import DEFAULT_RIDGE_GRID, ridge_gcv
+
+        zf = z.reshape(z.shape[0], -1)
+        W, b = [], []
         for c in range(n_cond):
             sel = cid == c
-            Xc, Yc = Xf[sel], Y[sel]
-            mu, ym = Xc.mean(axis=0), Yc.mean(axis=0)
-            G = (Xc - mu).T @ (Xc - mu)
-            lam = 1e-6 * np.trace(G) / G.shape[0] + 1e-12
-            W = np.linalg.solve(G + lam * np.eye(G.shape[0]), (Xc - mu).T @ (Yc - ym)).T   # (m, n_in)
-            Ws.append(W.ravel())
-            bs.append(ym - W @ mu)
-        H = np.column_stack([hc, np.ones(n_cond)])                   # (n_cond, cond_hidden + 1)
-        sol = np.linalg.lstsq(H, np.array(Ws), rcond=None)[0]        # (cond_hidden + 1, m n_in)
-        return {"skip_weight": sol[:-1].T.astype(np.float32), "skip_bias": sol[-1].astype(np.float32),
-                "head_bias": np.mean(bs, axis=0).astype(np.float32)}
+            Wc, bc, _, _ = ridge_gcv(zf[sel], Y[sel], DEFAULT_RIDGE_GRID)
+            W.append(Wc.ravel())
+            b.append(bc)
+        return np.array(W), np.array(b)
 
-    def _fit_static(self, net, ucond, cid, Y, ratio):
-        """Stage 1: the static head to each training condition's mean target (L-BFGS, full batch)."""
+    def _fit_static(self, net, ucond, target, weight):
+        """Fit the static head to per-condition targets (L-BFGS, float64), then freeze it.
+
+        Full batch, repeated until the loss stops falling: the static part is
+        one to two orders above the fluctuations, so it must interpolate the
+        training conditions to about 1e-6 of its spread. Returns the final loss
+        (weighted mean squared error in units of that spread).
+        """
         torch = _torch()
-        n_cond = ucond.shape[0]
-        counts = torch.bincount(cid, minlength=n_cond).to(Y.dtype)
-        target = torch.zeros(n_cond, Y.shape[1], dtype=Y.dtype).index_add_(0, cid, Y) / counts[:, None]
-        target = target / ratio
-        w = counts / counts.sum()
-        opt = torch.optim.LBFGS(net.static.parameters(), lr=1.0, max_iter=200, tolerance_grad=1e-12,
-                                tolerance_change=1e-15, history_size=20, line_search_fn="strong_wolfe")
+        uc = ucond.double()
+        tg = torch.as_tensor(target, dtype=torch.float64)
+        w = torch.as_tensor(weight, dtype=torch.float64)
+        head = net.static.double()
+        opt = torch.optim.LBFGS(head.parameters(), lr=1.0, max_iter=500, tolerance_grad=1e-14,
+                                tolerance_change=1e-16, history_size=50, line_search_fn="strong_wolfe")
 
         def closure():
             opt.zero_grad()
-            loss = torch.sum(w[:, None] * (net.static(ucond) - target) ** 2)
+            loss = torch.sum(w[:, None] * (head(uc) - tg) ** 2)
             loss.backward()
             return loss
 
-        opt.step(closure)
+        prev = math.inf
+        for _ in range(10):                      # up to 5000 iterations
+            loss = float(opt.step(closure).detach())
+            if loss < 1e-14 or loss > 0.999 * prev:
+                break
+            prev = loss
+        with torch.no_grad():
+            final = float(torch.sum(w[:, None] * (head(uc) - tg) ** 2))
+        net.static.float()
         for p in net.static.parameters():
             p.requires_grad_(False)
-        with torch.no_grad():
-            return float(torch.sum(w[:, None] * (net.static(ucond) - target) ** 2))
+        return final
 
     def _train_member(self, seed, data, ratio, m, linear_init=True):
         torch = _torch()
         Xtr, Ctr, Ytr, Xva, Cva, Yva, ucond = data
         torch.manual_seed(int(seed))
-        net = _build_net(m, self.n_lags, self.channels, self.kernel_size, self.hidden, self.cond_hidden,
-                         self.linear_skip)
-        static_loss = self._fit_static(net, ucond, Ctr, Ytr, ratio)
-        if linear_init and self.linear_skip:
+        net = self._new_net(m)
+        n_cond = ucond.shape[0]
+        cid = Ctr.numpy()
+        counts = np.bincount(cid, minlength=n_cond).astype(float)
+        Y = Ytr.double().numpy()
+        r = ratio.double().numpy()
+        if self.linear_skip and linear_init:
+            # 1. per-condition linear models on the projected windows: kernels W_c, static b_c
+            z = np.einsum("ncl,lk->nck", Xtr.numpy().astype(np.float64), net.lag_basis.double().numpy())
+            W, b = self._condition_fits(z, Y, cid, n_cond)
+            # 2. static head through b_c (the response at rest)
+            static_loss = self._fit_static(net, ucond, b / r, counts / counts.sum())
+            # 3. hypernetwork output layer through W_c: linear in the condition code h_c, so the
+            #    minimum-norm least-squares solution reproduces every W_c exactly when there are
+            #    at most cond_hidden + 1 training conditions
             with torch.no_grad():
-                res = (Ytr - ratio * net.static(ucond)[Ctr]).double().numpy()
                 hc = net.cond(ucond).double().numpy()
-            init = self._linear_init(Xtr.numpy(), res, Ctr.numpy(), hc)
+            sol = np.linalg.lstsq(np.column_stack([hc, np.ones(n_cond)]), W, rcond=None)[0]
             with torch.no_grad():
-                net.skip.weight.copy_(torch.as_tensor(init["skip_weight"]))
-                net.skip.bias.copy_(torch.as_tensor(init["skip_bias"]))
-                net.head.bias.copy_(torch.as_tensor(init["head_bias"]))
-        opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=self.learning_rate,
-                               weight_decay=self.weight_decay)
+                net.skip.weight.copy_(torch.as_tensor(sol[:-1].T, dtype=torch.float32))
+                net.skip.bias.copy_(torch.as_tensor(sol[-1], dtype=torch.float32))
+        else:
+            # no linear skip: the static head takes each condition's mean
+            mean = np.zeros((n_cond, m))
+            np.add.at(mean, cid, Y)
+            static_loss = self._fit_static(net, ucond, mean / counts[:, None] / r, counts / counts.sum())
+        params = [p for p in net.parameters() if p.requires_grad]
+        skip = [p for p in (net.skip.parameters() if net.skip is not None else ()) if p.requires_grad]
+        skip += list(net.cond.parameters())
+        ids = {id(p) for p in skip}
+        # Adam moves every parameter by ~lr whatever its gradient; the hypernetwork (condition
+        # encoder and output layer) drives m * 2m * skip_basis weights acting together on each
+        # output, so its rate is divided by the number of weights it generates per output
+        n_gen = max(1, (net.skip.out_features // m) if net.skip is not None else 1)
+        opt = torch.optim.Adam([{"params": [p for p in params if id(p) not in ids], "lr": self.learning_rate},
+                                {"params": skip, "lr": self.learning_rate / n_gen}],
+                               lr=self.learning_rate, weight_decay=self.weight_decay)
+        base_lr = [g["lr"] for g in opt.param_groups]
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, self.patience // 4))
         gen = torch.Generator().manual_seed(int(seed))
         n = Xtr.shape[0]
@@ -397,24 +474,39 @@ class NeuralGAF(GAFModel):
             st, dyn = net(X, ucond, C)
             return torch.mean((ratio * st + dyn - Y) ** 2)
 
-        best, best_state, bad_epochs, t0 = math.inf, None, 0, time.perf_counter()
-        hist = {"train_loss": [], "val_loss": [], "best_epoch": 0, "stopped": "max_epochs",
-                "static_loss": static_loss}
+        # the least-squares start is a candidate too: training can only improve on it
+        net.eval()
+        with torch.no_grad():
+            best = float(loss_of(Xva, Cva, Yva))
+        best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        bad_epochs, t0 = 0, time.perf_counter()
+        hist = {"train_loss": [], "val_loss": [], "best_epoch": -1, "stopped": "max_epochs",
+                "static_loss": static_loss, "initial_val_loss": best}
+        n_batches = -(-n // self.batch_size)
+        warmup = 2 * n_batches          # linear learning-rate warm-up over two epochs
+        step = 0
         for epoch in range(self.max_epochs):
             net.train()
             perm = torch.randperm(n, generator=gen)
             tot = 0.0
             for a in range(0, n, self.batch_size):
                 b = perm[a:a + self.batch_size]
+                if step < warmup:
+                    for g, lr0 in zip(opt.param_groups, base_lr):
+                        g["lr"] = lr0 * (step + 1) / warmup
+                step += 1
                 opt.zero_grad()
                 loss = loss_of(Xtr[b], Ctr[b], Ytr[b])
                 loss.backward()
+                # the hypernetwork maps one condition code to every skip weight: clip its steps
+                torch.nn.utils.clip_grad_norm_(params, 1.0)
                 opt.step()
                 tot += loss.item() * b.shape[0]
             net.eval()
             with torch.no_grad():
                 vl = float(loss_of(Xva, Cva, Yva))
-            sched.step(vl)
+            if step >= warmup:
+                sched.step(vl)
             hist["train_loss"].append(tot / n)
             hist["val_loss"].append(vl)
             if vl < best * (1.0 - 1e-4):
@@ -443,8 +535,7 @@ class NeuralGAF(GAFModel):
         if getattr(self, "_nets", None) is None:
             nets = []
             for sd in self.members_:
-                net = _build_net(self.n_modes_, self.n_lags, self.channels, self.kernel_size, self.hidden,
-                                 self.cond_hidden, self.linear_skip)
+                net = self._new_net(self.n_modes_)
                 net.load_state_dict(sd)
                 net.eval()
                 nets.append(net)

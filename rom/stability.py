@@ -86,13 +86,17 @@ class ROMStabilityPredictor:
         See :func:`rom.coupled.simulate_rom`.
     batch_size : int
         Conditions marched together.
+    n_jobs : int
+        Processes for the decay analysis (the dominant cost of a dense map:
+        one :func:`fsi_core.analysis.decay_rate` call per condition, member
+        and mode); 1 analyses in this process.
     """
 
     def __init__(self, roms, model: ModalModel, *, temperature=220.0, duration: float = 5.0,
                  dt: float = 0.005, scheme: str = "rk4", hold: str = "zero", q0=None, qdot0=None,
                  sigma: str = "ensemble", decay_options: dict | None = None,
                  transient_fraction: float = 0.25,
-                 amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, batch_size: int = 256):
+                 amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, batch_size: int = 256, n_jobs: int = 1):
         self.roms = list(roms) if isinstance(roms, (list, tuple)) else [roms]
         if not self.roms:
             raise ConfigError("ROMStabilityPredictor: no ROM given")
@@ -122,6 +126,9 @@ class ROMStabilityPredictor:
         self.decay_options = DecayOptions(**opts)
         self.amplitude_guard = amplitude_guard
         self.batch_size = int(batch_size)
+        if int(n_jobs) < 1:
+            raise ConfigError(f"n_jobs = {n_jobs!r}: must be >= 1")
+        self.n_jobs = int(n_jobs)
         self.last_wall_s = 0.0
 
     @property
@@ -159,11 +166,23 @@ class ROMStabilityPredictor:
                                record=("q",))
             nb = res.q.shape[2]
             qh = res.q.reshape(t.shape[0], K * nb, m)
-            dec = classify_histories(t, qh, n_valid=res.n_valid.reshape(-1), tripped=res.tripped.reshape(-1, m),
-                                     options=self.decay_options)
+            dec = self._classify(t, qh, res.n_valid.reshape(-1), res.tripped.reshape(-1, m))
             delta[:, sl] = np.array([d["delta"] for d in dec]).reshape(K, nb, m)
             cls[:, sl] = np.array([d["class"] for d in dec], dtype=object).reshape(K, nb, m)
         return delta, cls
+
+    def _classify(self, t, q, n_valid, tripped):
+        """Decay analysis of rows (nt, N, m), in ``n_jobs`` processes when asked."""
+        N = q.shape[1]
+        if self.n_jobs == 1 or N < 2 * self.n_jobs:
+            return classify_histories(t, q, n_valid=n_valid, tripped=tripped, options=self.decay_options)
+        from concurrent.futures import ProcessPoolExecutor
+
+        parts = np.array_split(np.arange(N), self.n_jobs)
+        with ProcessPoolExecutor(max_workers=self.n_jobs) as pool:
+            futs = [pool.submit(classify_histories, t, np.ascontiguousarray(q[:, p]), n_valid=n_valid[p],
+                                tripped=tripped[p], options=self.decay_options) for p in parts]
+            return [row for f in futs for row in f.result()]
 
     def predict(self, mach, alpha_deg, q_dyn, tau=1.0, *, show_progress: bool = False) -> dict:
         """Delta, sigma, class per mode and trust, all of the broadcast shape S (+ (n_modes,)).

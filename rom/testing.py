@@ -30,8 +30,8 @@ TRAIN_CONDITIONS = ((0.4, 0.0), (0.4, 90.0), (0.7, 0.0), (0.7, 90.0), (0.55, 45.
 TINY_PARAMS = {
     "volterra": dict(n_basis=6, pole=0.8),
     "quasi_steady": dict(),
-    "neural": dict(n_lags=16, window=5.0, channels=4, hidden=16, cond_hidden=8, max_epochs=30,
-                   batch_size=512, patience=10, learning_rate=1e-3),
+    "neural": dict(n_lags=24, window=8.0, skip_basis=6, channels=4, hidden=16, cond_hidden=8, max_epochs=30,
+                   batch_size=512, patience=10),
 }
 
 #: Run length of the tiny problems [s] (the fairing's 5 s halved).

@@ -159,13 +159,13 @@ def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True)
 FAMILY_PARAMS = {
     "default": {
         "volterra": dict(n_basis=6, n_bootstrap=8, random_state=0),
-        "neural": dict(n_lags=48, window=10.0, max_epochs=150, batch_size=512, patience=20,
-                       learning_rate=1e-3, n_members=3, seed=0, max_time_s=150.0),
+        "neural": dict(n_lags=48, window=10.0, max_epochs=60, batch_size=512, patience=10,
+                       n_members=3, seed=0, max_time_s=120.0),
     },
     "quick": {
         "volterra": dict(n_basis=6, n_bootstrap=4, random_state=0),
-        "neural": dict(n_lags=24, window=8.0, channels=6, hidden=24, max_epochs=40, batch_size=512,
-                       patience=10, learning_rate=1e-3, n_members=2, seed=0, max_time_s=60.0),
+        "neural": dict(n_lags=24, window=8.0, channels=6, hidden=24, max_epochs=20, batch_size=512,
+                       patience=5, n_members=2, seed=0, max_time_s=60.0),
     },
 }
 

@@ -86,11 +86,13 @@ def test_structure_snapshots_over_a_cycle(free):
     assert np.diff(snap["times"]) == pytest.approx([snap["period_s"] / 3] * 2)
 
 
-def test_forced_motion_drives_every_mode(env):
-    case = FairingCase({"flight": table2(1, alpha_deg=45.0), "mesh": {"preset": "tiny"},
+def test_forced_motion_drives_every_mode(free):
+    built, _ = free  # same mesh (alpha 90) and modal model, other flight condition and run kind
+    case = FairingCase({"flight": table2(1, alpha_deg=90.0), "mesh": {"preset": "tiny"},
                         "structure": STRUCTURE,
                         "run": {**PROCEDURE, "kind": "forced_motion",
-                                "excitation": {"band_hz": [20.0, 60.0], "displacement": 0.01}}})
+                                "excitation": {"band_hz": [20.0, 60.0], "displacement": 0.01}}},
+                       mesh=built.mesh, model=built.model)
     rec = case.run()
     assert rec.status == "completed", rec.reason
     assert rec.kind == "forced_motion" and "delta" not in rec.summary

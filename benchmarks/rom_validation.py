@@ -64,8 +64,12 @@ def _write_synthetic(name, payload) -> Path:
     import datetime as _dt
     import json
 
-    out = dict(payload, date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-               machine=_common.machine(), git_commit=_common.git_commit())
+    out = dict(
+        payload,
+        date=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        machine=_common.machine(),
+        git_commit=_common.git_commit(),
+    )
     SYNTHETIC_DIR.mkdir(parents=True, exist_ok=True)
     path = SYNTHETIC_DIR / f"{name}.json"
     path.write_text(json.dumps(_common._clean(out), indent=1) + "\n")
@@ -91,11 +95,13 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
         fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
         for i, ax in enumerate(axes):
             ax.plot(d0["t"], d0["true"][:, i], "k-", lw=1.6, label="full solver" + label)
-            for f, st in zip(fams, ("--", ":")):
+            for f, st in zip(fams, ("--", ":"), strict=True):
                 ax.plot(d0["t"], results[f]["forced"][0]["pred"][:, i], st, lw=1.2, label=f)
             ax.set_ylabel(f"GAF mode {i + 1}")
-        axes[0].set_title(f"held-out forced motion at Mach {d0['condition'][0]:.3g}, "
-                          f"alpha {d0['condition'][1]:.3g} deg{label}")
+        axes[0].set_title(
+            f"held-out forced motion at Mach {d0['condition'][0]:.3g}, "
+            f"alpha {d0['condition'][1]:.3g} deg{label}"
+        )
         axes[0].legend(fontsize=8)
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
@@ -107,16 +113,31 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
         growth = np.array([np.nanmax(d["delta_full"]) for d in free])
         picks = [int(np.nanargmin(growth)), int(np.nanargmax(growth))]
         fig, axes = plt.subplots(2, 1, figsize=(9, 5.5))
-        for ax, k, kind in zip(axes, picks, ("most convergent", "most divergent")):
+        for ax, k, kind in zip(axes, picks, ("most convergent", "most divergent"), strict=True):
             mode = int(np.nanargmax(free[k]["delta_full"]))
-            ax.plot(free[k]["t_full"], free[k]["q_full"][:, mode], "k-", lw=1.6, label="full solver" + label)
-            for f, st in zip(fams, ("--", ":")):
+            ax.plot(
+                free[k]["t_full"],
+                free[k]["q_full"][:, mode],
+                "k-",
+                lw=1.6,
+                label="full solver" + label,
+            )
+            for f, st in zip(fams, ("--", ":"), strict=True):
                 dd = results[f]["free"][k]
-                ax.plot(dd["t"], dd["q_rom"][:, mode], st, lw=1.2, label=f"{f} (delta {dd['delta_rom'][mode]:+.3f})")
+                ax.plot(
+                    dd["t"],
+                    dd["q_rom"][:, mode],
+                    st,
+                    lw=1.2,
+                    label=f"{f} (delta {dd['delta_rom'][mode]:+.3f})",
+                )
             c = free[k]["condition"]
-            ax.set_title(f"{kind}: Mach {c[0]:.3g}, alpha {c[1]:.3g}, q {free[k]['q_dyn']:.0f} Pa, "
-                         f"tau {free[k]['tau']:.2g}, mode {mode + 1} (full delta {free[k]['delta_full'][mode]:+.3f})",
-                         fontsize=9)
+            ax.set_title(
+                f"{kind}: Mach {c[0]:.3g}, alpha {c[1]:.3g}, q {free[k]['q_dyn']:.0f} Pa, "
+                f"tau {free[k]['tau']:.2g}, mode {mode + 1} "
+                f"(full delta {free[k]['delta_full'][mode]:+.3f})",
+                fontsize=9,
+            )
             ax.set_ylabel("q")
             ax.legend(fontsize=8)
         axes[-1].set_xlabel("t [s]")
@@ -129,7 +150,7 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
     mach = np.linspace(conds[:, 0].min(), conds[:, 0].max(), 9)
     alpha = np.linspace(conds[:, 1].min(), conds[:, 1].max(), 7)
     struct = next((r for r in records if r.kind == "free_response"), records[0])
-    model = (synthetic["model"] if synthetic else modal_model_from_record(struct))
+    model = synthetic["model"] if synthetic else modal_model_from_record(struct)
     temp = float(struct.config["flight"].get("temperature", 220.0))
     pred = ROMStabilityPredictor(vol, model, temperature=temp)
     M, A = np.meshgrid(mach, alpha, indexing="ij")
@@ -140,24 +161,55 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
     lim = max(0.05, float(np.nanmax(np.abs(dmap))))
     cs = axes[0].contourf(M, A, dmap, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
     axes[0].contour(M, A, dmap, levels=[0.0], colors="k")
-    axes[0].set_title(f"Volterra ROM{label}: max delta, q {q_map:.0f} Pa, tau {tau_map:g}\n"
-                      f"({M.size} conditions in {map_s:.1f} s; x: held-out conditions)", fontsize=8)
-    pts = [(r.config["flight"]["mach"], r.config["flight"]["alpha_deg"], np.nanmax(r.summary.get("delta", [np.nan])))
-           for r in records if r.kind == "free_response" and abs(float(r.config["flight"]["q_dyn"]) - q_map) < 1e-6
-           and abs(float((r.config.get("structure") or {}).get("tau", 1.0)) - tau_map) < 1e-9]
+    axes[0].set_title(
+        f"Volterra ROM{label}: max delta, q {q_map:.0f} Pa, tau {tau_map:g}\n"
+        f"({M.size} conditions in {map_s:.1f} s; x: held-out conditions)",
+        fontsize=8,
+    )
+    pts = [
+        (
+            r.config["flight"]["mach"],
+            r.config["flight"]["alpha_deg"],
+            np.nanmax(r.summary.get("delta", [np.nan])),
+        )
+        for r in records
+        if r.kind == "free_response"
+        and abs(float(r.config["flight"]["q_dyn"]) - q_map) < 1e-6
+        and abs(float((r.config.get("structure") or {}).get("tau", 1.0)) - tau_map) < 1e-9
+    ]
     if synthetic:
-        ex = np.array([[synthetic["aero"].exact_delta(synthetic["scaled"], mach=m, alpha_deg=a, q_dyn=q_map,
-                                                      velocity=synthetic["velocity"](m, q_map)).max()
-                        for a in alpha] for m in mach])
+        ex = np.array(
+            [
+                [
+                    synthetic["aero"]
+                    .exact_delta(
+                        synthetic["scaled"],
+                        mach=m,
+                        alpha_deg=a,
+                        q_dyn=q_map,
+                        velocity=synthetic["velocity"](m, q_map),
+                    )
+                    .max()
+                    for a in alpha
+                ]
+                for m in mach
+            ]
+        )
         axes[1].contourf(M, A, ex, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
         axes[1].contour(M, A, ex, levels=[0.0], colors="k")
-        axes[1].set_title("exact synthetic system (eigenvalues)\n+ its free-response runs (dots)" + label,
-                          fontsize=8)
+        axes[1].set_title(
+            "exact synthetic system (eigenvalues)\n+ its free-response runs (dots)" + label,
+            fontsize=8,
+        )
     else:
-        axes[1].set_title(f"full-solver free-response runs (max delta), q {q_map:.0f} Pa", fontsize=8)
+        axes[1].set_title(
+            f"full-solver free-response runs (max delta), q {q_map:.0f} Pa", fontsize=8
+        )
     if pts:
         p = np.array(pts, dtype=float)
-        axes[1].scatter(p[:, 0], p[:, 1], c=p[:, 2], cmap="RdBu_r", vmin=-lim, vmax=lim, edgecolors="k", s=60)
+        axes[1].scatter(
+            p[:, 0], p[:, 1], c=p[:, 2], cmap="RdBu_r", vmin=-lim, vmax=lim, edgecolors="k", s=60
+        )
     for h in held:
         axes[0].plot(h[0], h[1], "kx")
     for ax in axes:
@@ -170,10 +222,14 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--dataset", type=Path, help="dataset folder (data.Dataset)")
-    src.add_argument("--synthetic", action="store_true", help="use the synthetic system (labelled as such)")
+    src.add_argument(
+        "--synthetic", action="store_true", help="use the synthetic system (labelled as such)"
+    )
     ap.add_argument("--quick", action="store_true", help="smaller models (and synthetic grid)")
     ap.add_argument("--held-out-fraction", type=float, default=0.25)
     ap.add_argument("--seed", type=int, default=0)
@@ -182,29 +238,45 @@ def main(argv=None):
     label = " [SYNTHETIC]" if args.synthetic else ""
     synthetic = None
     if args.synthetic:
-        _say("SYNTHETIC validation: the 'full solver' is the known system of rom.synthetic, not CFD.")
+        _say(
+            "SYNTHETIC validation: the 'full solver' is the known system of rom.synthetic, not CFD."
+        )
         records = synthetic_records_for_validation(quick=args.quick, seed=args.seed)
         from fsi_core.structure.thickness import scale_thickness
         from rom.scaling import flight_reference
         from rom.synthetic import SyntheticAero, synthetic_shell
 
         sh = synthetic_shell()
-        synthetic = {"aero": SyntheticAero(sh), "model": sh.model, "scaled": scale_thickness(sh.model, 1.0),
-                     "velocity": lambda m, q: flight_reference(m, q, 220.0, length=sh.length,
-                                                               area=sh.ref_area)["velocity"]}
+        synthetic = {
+            "aero": SyntheticAero(sh),
+            "model": sh.model,
+            "scaled": scale_thickness(sh.model, 1.0),
+            "velocity": lambda m, q: flight_reference(
+                m, q, 220.0, length=sh.length, area=sh.ref_area
+            )["velocity"],
+        }
         name = NAME + "_synthetic"
-        dataset = {"synthetic": True, "source": "rom.synthetic (dimensional panel aerodynamics)",
-                   "n_runs": len(records)}
+        dataset = {
+            "synthetic": True,
+            "source": "rom.synthetic (dimensional panel aerodynamics)",
+            "n_runs": len(records),
+        }
     else:
         records = load_records(args.dataset)
         name = NAME
         dataset = {"synthetic": False, "path": str(args.dataset), "n_runs": len(records)}
-    train, test_forced, test_free, held = split_by_condition(records, held_out_fraction=args.held_out_fraction,
-                                                             seed=args.seed)
-    _say(f"{len(records)} runs; held-out conditions {held}; {len(train)} training forced-motion runs, "
-         f"{len(test_forced)} + {len(test_free)} test runs (forced + free response){label}")
+    train, test_forced, test_free, held = split_by_condition(
+        records, held_out_fraction=args.held_out_fraction, seed=args.seed
+    )
+    _say(
+        f"{len(records)} runs; held-out conditions {held}; "
+        f"{len(train)} training forced-motion runs, "
+        f"{len(test_forced)} + {len(test_free)} test runs (forced + free response){label}"
+    )
     size = "quick" if args.quick else "default"
-    fitted = train_families(train, size=size, families=("volterra", "neural", "quasi_steady"), progress=_say)
+    fitted = train_families(
+        train, size=size, families=("volterra", "neural", "quasi_steady"), progress=_say
+    )
     models = {k: v[0] for k, v in fitted.items()}
     results = {}
     for fam, model in models.items():
@@ -214,25 +286,37 @@ def main(argv=None):
     q_map = float(max(set(free_q), key=free_q.count)) if free_q else 800.0
     map_s = _plots(name, results, held, records, models, synthetic, label, q_map=q_map, tau_map=1.0)
     payload = {fam: results[fam]["metrics"] for fam in ("volterra", "neural", "quasi_steady")}
-    payload.update({
-        "dataset": dataset,
-        "held_out_conditions": [list(h) for h in held],
-        "targets": TARGETS,
-        "map_wall_s": map_s,
-        "wall_s": time.perf_counter() - t_start,
-        "notes": ("SYNTHETIC data: the 'full solver' is rom.synthetic; speedup compares with that "
-                  "system, not with CFD." if args.synthetic else "full-solver dataset"),
-    })
+    payload.update(
+        {
+            "dataset": dataset,
+            "held_out_conditions": [list(h) for h in held],
+            "targets": TARGETS,
+            "map_wall_s": map_s,
+            "wall_s": time.perf_counter() - t_start,
+            "notes": (
+                "SYNTHETIC data: the 'full solver' is rom.synthetic; speedup compares with that "
+                "system, not with CFD."
+                if args.synthetic
+                else "full-solver dataset"
+            ),
+        }
+    )
     path = _write_synthetic(name, payload) if args.synthetic else write_result(name, payload)
-    _say(f"\nvalidation{label} (targets: delta_mae <= {TARGETS['delta_mae']}, class agreement >= "
-         f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})")
-    _say(f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
-         f"{'train':>7}{'test':>6}{'fit s':>8}")
+    _say(
+        f"\nvalidation{label} (targets: delta_mae <= {TARGETS['delta_mae']}, class agreement >= "
+        f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})"
+    )
+    _say(
+        f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
+        f"{'train':>7}{'test':>6}{'fit s':>8}"
+    )
     for fam in ("volterra", "neural", "quasi_steady"):
         r = payload[fam]
-        _say(f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
-             f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
-             f"{r['fit_s']:>8.1f}")
+        _say(
+            f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
+            f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
+            f"{r['fit_s']:>8.1f}"
+        )
     _say(f"wrote {path}")
     return payload
 

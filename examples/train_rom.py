@@ -1,4 +1,4 @@
-"""Train both GAF reduced-order models on a dataset, save them, reload them, print the validation table.
+"""Train both GAF ROMs on a dataset, save them, reload them, print the validation table.
 
 Issue 7's "Done when": on the shipped reference dataset this trains the
 Volterra and the neural ROM (and the quasi-steady baseline) from a fresh clone
@@ -13,7 +13,7 @@ runs; speed-up over the full solver).
 Run::
 
     python examples/train_rom.py --dataset PATH/TO/DATASET --out rom_models
-    python examples/train_rom.py --synthetic --out rom_models     # no dataset yet: synthetic, labelled
+    python examples/train_rom.py --synthetic --out rom_models   # no dataset yet: labelled
 
 ``--synthetic`` builds a dataset from the known system of :mod:`rom.synthetic`
 (dimensional panel aerodynamics, not CFD): every line it prints says so.
@@ -45,14 +45,23 @@ FAMILIES = ("volterra", "neural", "quasi_steady")
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--dataset", type=Path, help="dataset folder (data.Dataset)")
-    src.add_argument("--synthetic", action="store_true", help="synthetic dataset from rom.synthetic (labelled)")
-    ap.add_argument("--out", type=Path, default=Path("rom_models"), help="folder for the model files")
+    src.add_argument(
+        "--synthetic", action="store_true", help="synthetic dataset from rom.synthetic (labelled)"
+    )
+    ap.add_argument(
+        "--out", type=Path, default=Path("rom_models"), help="folder for the model files"
+    )
     ap.add_argument("--quick", action="store_true", help="smaller models (smoke run)")
-    ap.add_argument("--all-conditions", action="store_true",
-                    help="after validating, refit on every condition and save those models")
+    ap.add_argument(
+        "--all-conditions",
+        action="store_true",
+        help="after validating, refit on every condition and save those models",
+    )
     ap.add_argument("--held-out-fraction", type=float, default=0.25)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
@@ -68,11 +77,14 @@ def main(argv=None) -> int:
         records = synthetic_records_for_validation(quick=args.quick, seed=args.seed)
     else:
         records = load_records(args.dataset)
-    train, test_forced, test_free, held = split_by_condition(records, held_out_fraction=args.held_out_fraction,
-                                                             seed=args.seed)
-    say(f"{len(records)} runs ({time.perf_counter() - t0:.0f} s); held-out conditions {held}: "
+    train, test_forced, test_free, held = split_by_condition(
+        records, held_out_fraction=args.held_out_fraction, seed=args.seed
+    )
+    say(
+        f"{len(records)} runs ({time.perf_counter() - t0:.0f} s); held-out conditions {held}: "
         f"{len(test_forced)} forced-motion + {len(test_free)} free-response test runs; "
-        f"{len(train)} training runs")
+        f"{len(train)} training runs"
+    )
     size = "quick" if args.quick else "default"
     fitted = train_families(train, size=size, families=FAMILIES, progress=say)
 
@@ -91,19 +103,29 @@ def main(argv=None) -> int:
         rows[fam]["fit_s"] = fit_s
         say(f"{fam}: saved to {path}, reloaded, identical predictions")
 
-    print(f"\nvalidation table{tag} (targets: delta_mae <= {TARGETS['delta_mae']}, class agreement >= "
-          f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})")
-    print(f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
-          f"{'train':>7}{'test':>6}{'fit s':>8}")
+    print(
+        f"\nvalidation table{tag} (targets: delta_mae <= {TARGETS['delta_mae']}, "
+        "class agreement >= "
+        f"{TARGETS['class_agreement']:.0%}, speedup >= {TARGETS['speedup']:.0e})"
+    )
+    print(
+        f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
+        f"{'train':>7}{'test':>6}{'fit s':>8}"
+    )
     for fam, r in rows.items():
-        print(f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
-              f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
-              f"{r['fit_s']:>8.1f}")
+        print(
+            f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
+            f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
+            f"{r['fit_s']:>8.1f}"
+        )
     if args.all_conditions:
         every = [r for r in records if r.kind == "forced_motion" and r.status == "completed"]
         final = train_families(every, size=size, families=FAMILIES, progress=say)
         for fam, (model, _) in final.items():
-            say(f"{fam}: refitted on all {model.n_train_runs_} forced-motion runs -> {model.save(args.out / fam)}")
+            say(
+                f"{fam}: refitted on all {model.n_train_runs_} forced-motion runs "
+                f"-> {model.save(args.out / fam)}"
+            )
     say(f"done in {time.perf_counter() - t0:.0f} s")
     return 0
 

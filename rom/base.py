@@ -113,20 +113,28 @@ class GAFModel(BaseEstimator):
     def _check_policy(self):
         pol = getattr(self, "extrapolation", "warn")
         if pol not in ("warn", "error", "ignore"):
-            raise ConfigError(f"{type(self).__name__}.extrapolation = {pol!r}: "
-                              "must be one of ['warn', 'error', 'ignore']")
+            raise ConfigError(
+                f"{type(self).__name__}.extrapolation = {pol!r}: "
+                "must be one of ['warn', 'error', 'ignore']"
+            )
 
     def _fit_common(self, seqs: list[AeroSequence]) -> None:
         if not seqs:
-            raise ConfigError(f"{type(self).__name__}.fit: no usable training runs "
-                              "(completed runs with t, q, qdot and gaf histories)")
+            raise ConfigError(
+                f"{type(self).__name__}.fit: no usable training runs "
+                "(completed runs with t, q, qdot and gaf histories)"
+            )
         m = {sq.n_modes for sq in seqs}
         if len(m) != 1:
-            raise ConfigError(f"{type(self).__name__}.fit: runs have different mode counts {sorted(m)}")
+            raise ConfigError(
+                f"{type(self).__name__}.fit: runs have different mode counts {sorted(m)}"
+            )
         betas = sorted({round(sq.beta_deg, 6) for sq in seqs})
         if len(betas) > 1:
-            raise ConfigError(f"{type(self).__name__}.fit: runs have sideslip angles {betas} deg; a ROM is "
-                              "parametric in (Mach, alpha) only, so train one per sideslip")
+            raise ConfigError(
+                f"{type(self).__name__}.fit: runs have sideslip angles {betas} deg; a ROM is "
+                "parametric in (Mach, alpha) only, so train one per sideslip"
+            )
         for sq in seqs:
             if sq.coeff is None:
                 raise ConfigError(f"run {sq.run_id!r}: no GAF history to train on")
@@ -152,8 +160,10 @@ class GAFModel(BaseEstimator):
         for name in ("length", "area"):
             vals = np.array([getattr(sq, name) for sq in seqs])
             if not np.allclose(vals, vals[0], rtol=1e-9, atol=0.0):
-                raise ConfigError(f"{type(self).__name__}.fit: runs use different reference {name}s "
-                                  f"{sorted(set(vals.tolist()))}; the coefficients would not be comparable")
+                raise ConfigError(
+                    f"{type(self).__name__}.fit: runs use different reference {name}s "
+                    f"{sorted(set(vals.tolist()))}; the coefficients would not be comparable"
+                )
         self.ref_length_ = float(seqs[0].length)
         self.ref_area_ = float(seqs[0].area)
 
@@ -189,16 +199,23 @@ class GAFModel(BaseEstimator):
         return self.hull_.contains(mach, alpha_deg)
 
     def _check_conditions(self, mach, alpha_deg) -> np.ndarray:
-        return check_trusted(self.hull_, mach, alpha_deg, self.extrapolation,
-                             what=f"{type(self).__name__}")
+        return check_trusted(
+            self.hull_, mach, alpha_deg, self.extrapolation, what=f"{type(self).__name__}"
+        )
 
     def _as_sequences(self, X) -> tuple[list[AeroSequence], bool]:
         check_is_fitted(self)
-        single = not isinstance(X, (list, tuple)) and not hasattr(X, "runs") and not isinstance(X, (str, Path))
+        single = (
+            not isinstance(X, (list, tuple))
+            and not hasattr(X, "runs")
+            and not isinstance(X, (str, Path))
+        )
         seqs = sequences_from(X, require_gaf=False)
         for sq in seqs:
             if sq.n_modes != self.n_modes_:
-                raise ConfigError(f"run {sq.run_id!r} has {sq.n_modes} modes; the model has {self.n_modes_}")
+                raise ConfigError(
+                    f"run {sq.run_id!r} has {sq.n_modes} modes; the model has {self.n_modes_}"
+                )
         return seqs, single
 
     def predict_coefficients(self, X, *, return_std: bool = False):
@@ -224,8 +241,8 @@ class GAFModel(BaseEstimator):
         """Dimensional GAF histories ``F = q_dyn S s C`` for the motion of each run."""
         seqs, single = self._as_sequences(X)
         c, s = self.predict_coefficients(seqs, return_std=True)
-        f = [sq.gaf(ci) for sq, ci in zip(seqs, c)]
-        fs = [sq.gaf(si) for sq, si in zip(seqs, s)]
+        f = [sq.gaf(ci) for sq, ci in zip(seqs, c, strict=True)]
+        fs = [sq.gaf(si) for sq, si in zip(seqs, s, strict=True)]
         if single:
             f, fs = f[0], fs[0]
         return (f, fs) if return_std else f
@@ -234,13 +251,15 @@ class GAFModel(BaseEstimator):
         """Mean GAF NRMSE over the runs in ``X`` (see :func:`rom.metrics.nrmse`)."""
         seqs, _ = self._as_sequences(X)
         pred = self.predict_coefficients(seqs)
-        return float(np.mean([nrmse(p, sq.coeff).mean() for p, sq in zip(pred, seqs)]))
+        return float(np.mean([nrmse(p, sq.coeff).mean() for p, sq in zip(pred, seqs, strict=True)]))
 
     # -- coupling ------------------------------------------------------------------
     def stepper(self, mach, alpha_deg, ds):
         """Step-by-step evaluator at B conditions (see the module docstring)."""
         check_is_fitted(self)
-        mach, alpha_deg, ds = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (mach, alpha_deg, ds))
+        mach, alpha_deg, ds = (
+            np.atleast_1d(np.asarray(v, dtype=float)) for v in (mach, alpha_deg, ds)
+        )
         mach, alpha_deg, ds = np.broadcast_arrays(mach, alpha_deg, ds)
         if np.any(~(ds > 0)):
             raise ConfigError(f"reduced time step ds = {ds[~(ds > 0)][0]!r}: must be > 0")
@@ -250,25 +269,47 @@ class GAFModel(BaseEstimator):
     def _stepper(self, mach, alpha_deg, ds):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def simulate(self, model, *, mach, alpha_deg, q_dyn, temperature, t, q0=None, qdot0=None,
-                 tau=1.0, **kw):
-        """ROM-coupled response of the modal equations (Eq. 8); see :func:`rom.coupled.simulate_rom`."""
+    def simulate(
+        self, model, *, mach, alpha_deg, q_dyn, temperature, t, q0=None, qdot0=None, tau=1.0, **kw
+    ):
+        """ROM-coupled response of Eq. 8 (see :func:`rom.coupled.simulate_rom`)."""
         check_is_fitted(self)
         from .coupled import simulate_rom
 
-        return simulate_rom(self, model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn,
-                            temperature=temperature, t=t, q0=q0, qdot0=qdot0, tau=tau, **kw)
+        return simulate_rom(
+            self,
+            model,
+            mach=mach,
+            alpha_deg=alpha_deg,
+            q_dyn=q_dyn,
+            temperature=temperature,
+            t=t,
+            q0=q0,
+            qdot0=qdot0,
+            tau=tau,
+            **kw,
+        )
 
     # -- files -----------------------------------------------------------------------
     def _common_state(self) -> tuple[dict, dict]:
-        meta = {"family": self.name, "hyper_parameters": self.get_params(deep=False),
-                "code_version": code_version(), "n_modes": self.n_modes_,
-                "ds_train": self.ds_train_, "n_train_runs": self.n_train_runs_,
-                "train_run_ids": list(self.train_run_ids_),
-                "ref_length": self.ref_length_, "ref_area": self.ref_area_}
-        arrays = {"conditions": self.conditions_, "eta_scale": self.eta_scale_,
-                  "eta_dot_scale": self.eta_dot_scale_, "eta_max": self.eta_max_,
-                  "coeff_scale": self.coeff_scale_}
+        meta = {
+            "family": self.name,
+            "hyper_parameters": self.get_params(deep=False),
+            "code_version": code_version(),
+            "n_modes": self.n_modes_,
+            "ds_train": self.ds_train_,
+            "n_train_runs": self.n_train_runs_,
+            "train_run_ids": list(self.train_run_ids_),
+            "ref_length": self.ref_length_,
+            "ref_area": self.ref_area_,
+        }
+        arrays = {
+            "conditions": self.conditions_,
+            "eta_scale": self.eta_scale_,
+            "eta_dot_scale": self.eta_dot_scale_,
+            "eta_max": self.eta_max_,
+            "coeff_scale": self.coeff_scale_,
+        }
         return meta, arrays
 
     def _set_common_state(self, meta: dict, arrays: dict) -> None:
@@ -309,7 +350,9 @@ class GAFModel(BaseEstimator):
 
         fam = load_families().get(meta.get("family", ""))
         if cls is not GAFModel and not issubclass(fam, cls):
-            raise ConfigError(f"ROM file {str(path)!r} holds family {meta['family']!r}, not {cls.name!r}")
+            raise ConfigError(
+                f"ROM file {str(path)!r} holds family {meta['family']!r}, not {cls.name!r}"
+            )
         return fam._read(path)
 
     @classmethod

@@ -34,7 +34,13 @@ from scipy.linalg import expm
 from fsi_core.config import ConfigError
 from fsi_core.registry import Registry
 
-__all__ = ["kernel_bases", "make_basis", "discretize_foh", "steady_state_gain", "basis_frequency_response"]
+__all__ = [
+    "kernel_bases",
+    "make_basis",
+    "discretize_foh",
+    "steady_state_gain",
+    "basis_frequency_response",
+]
 
 kernel_bases = Registry("Volterra kernel basis")
 
@@ -65,7 +71,9 @@ def make_basis(name: str, n: int, pole: float) -> tuple[np.ndarray, np.ndarray]:
     return kernel_bases.get(name)(n, pole)
 
 
-def discretize_foh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def discretize_foh(
+    A: np.ndarray, B: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact discretisation of ``x' = A x + B u`` for ``u`` linear over a step ``h``.
 
     ``x_1 = Phi x_0 + g0 u_0 + g1 u_1``, from the exponential of the augmented

@@ -93,9 +93,20 @@ def default_qdot0(model: ModalModel, length: float, eta_amplitude: float = 1e-3)
     return eta_amplitude * model.omega * length / mode_scale(model)
 
 
-def simulate_coupled(forces, stiffness, damping, t, *, q0, qdot0, scheme: str = "rk4",
-                     hold: str = "zero", mass=None, q_limit=None,
-                     record=("q", "qdot", "force")) -> CoupledResult:
+def simulate_coupled(
+    forces,
+    stiffness,
+    damping,
+    t,
+    *,
+    q0,
+    qdot0,
+    scheme: str = "rk4",
+    hold: str = "zero",
+    mass=None,
+    q_limit=None,
+    record=("q", "qdot", "force"),
+) -> CoupledResult:
     """March Eq. 8 with a force stepper in the weak coupling order.
 
     Parameters
@@ -179,8 +190,15 @@ def simulate_coupled(forces, stiffness, damping, t, *, q0, qdot0, scheme: str = 
             q, v = integ.step(q, v, dt, f, f1)
         q = np.where(active[..., None], q, 0.0)
         v = np.where(active[..., None], v, 0.0)
-    return CoupledResult(t=t, q=hist.get("q"), qdot=hist.get("qdot"), force=hist.get("force"),
-                         n_valid=n_valid, status=status, tripped=tripped)
+    return CoupledResult(
+        t=t,
+        q=hist.get("q"),
+        qdot=hist.get("qdot"),
+        force=hist.get("force"),
+        n_valid=n_valid,
+        status=status,
+        tripped=tripped,
+    )
 
 
 class ROMForces:
@@ -192,7 +210,7 @@ class ROMForces:
     def __init__(self, rom_stepper, mode_scale, q_dyn, velocity, length, area):
         self.rom = rom_stepper
         self.n_members = rom_stepper.n_members
-        self.s = np.asarray(mode_scale, dtype=float)[None]              # (1, B, m)
+        self.s = np.asarray(mode_scale, dtype=float)[None]  # (1, B, m)
         self.scale_f = (np.asarray(q_dyn, dtype=float)[:, None] * area * self.s[0])[None]
         self.inv_v = 1.0 / np.asarray(velocity, dtype=float)[None, :, None]
         self.length = float(length)
@@ -208,9 +226,11 @@ class ROMForces:
 
 
 def _broadcast_conditions(mach, alpha_deg, q_dyn, temperature, tau):
-    arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mach, alpha_deg, q_dyn, temperature, tau)))
+    arrs = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (mach, alpha_deg, q_dyn, temperature, tau))
+    )
     shape = arrs[0].shape
-    for name, a in zip(("mach", "alpha_deg", "q_dyn", "temperature", "tau"), arrs):
+    for name, a in zip(("mach", "alpha_deg", "q_dyn", "temperature", "tau"), arrs, strict=True):
         if not np.all(np.isfinite(a)):
             raise ConfigError(f"{name}: non-finite value")
         if name != "alpha_deg" and np.any(a <= 0):
@@ -233,10 +253,26 @@ def structures_for(model: ModalModel, tau: np.ndarray):
     return k, c, mu, s, om
 
 
-def simulate_rom(rom, model: ModalModel, *, mach, alpha_deg, q_dyn, temperature=None, velocity=None,
-                 t, q0=None, qdot0=None, tau=1.0, scheme: str = "rk4", hold: str = "zero",
-                 amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, record=("q", "qdot", "force"),
-                 gamma: float = GAMMA_AIR, gas_constant: float = R_AIR) -> CoupledResult:
+def simulate_rom(
+    rom,
+    model: ModalModel,
+    *,
+    mach,
+    alpha_deg,
+    q_dyn,
+    temperature=None,
+    velocity=None,
+    t,
+    q0=None,
+    qdot0=None,
+    tau=1.0,
+    scheme: str = "rk4",
+    hold: str = "zero",
+    amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD,
+    record=("q", "qdot", "force"),
+    gamma: float = GAMMA_AIR,
+    gas_constant: float = R_AIR,
+) -> CoupledResult:
     """ROM-coupled response at a batch of flight conditions.
 
     Parameters
@@ -285,15 +321,30 @@ def simulate_rom(rom, model: ModalModel, *, mach, alpha_deg, q_dyn, temperature=
     L, S = rom.ref_length_, rom.ref_area_
     st = rom.stepper(mach, alpha, dt * vel / L)
     forces = ROMForces(st, s, q, vel, L, S)
-    q0 = np.zeros((B, model.n_modes)) if q0 is None else np.broadcast_to(np.asarray(q0, float), (B, model.n_modes))
+    q0 = (
+        np.zeros((B, model.n_modes))
+        if q0 is None
+        else np.broadcast_to(np.asarray(q0, float), (B, model.n_modes))
+    )
     if qdot0 is None:
         qdot0 = 1e-3 * om * L / s
     qdot0 = np.broadcast_to(np.asarray(qdot0, dtype=float), (B, model.n_modes))
     qlim = None
     if amplitude_guard is not None and math.isfinite(amplitude_guard):
-        qlim = (amplitude_guard * np.maximum(rom.eta_max_, 1e-12))[None, :] * L / s    # (B, m)
-    return simulate_coupled(forces, k, c, t, q0=q0[None], qdot0=qdot0[None], scheme=scheme, hold=hold,
-                            mass=mu, q_limit=None if qlim is None else qlim[None], record=record)
+        qlim = (amplitude_guard * np.maximum(rom.eta_max_, 1e-12))[None, :] * L / s  # (B, m)
+    return simulate_coupled(
+        forces,
+        k,
+        c,
+        t,
+        q0=q0[None],
+        qdot0=qdot0[None],
+        scheme=scheme,
+        hold=hold,
+        mass=mu,
+        q_limit=None if qlim is None else qlim[None],
+        record=record,
+    )
 
 
 def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay_kw) -> list[dict]:
@@ -327,7 +378,11 @@ def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay
         q = q[:, None, :]
     nt, N, m = q.shape
     nv = np.full(N, nt) if n_valid is None else np.asarray(n_valid).ravel()
-    trip = np.zeros((N, m), dtype=bool) if tripped is None else np.asarray(tripped, dtype=bool).reshape(N, m)
+    trip = (
+        np.zeros((N, m), dtype=bool)
+        if tripped is None
+        else np.asarray(tripped, dtype=bool).reshape(N, m)
+    )
     out = []
     for r in range(N):
         n = int(nv[r])
@@ -369,7 +424,9 @@ def modal_model_from_record(rec) -> ModalModel:
     summ, st = rec.summary, rec.config.get("structure") or {}
     for key in ("mode_frequencies_hz", "mode_scale"):
         if key not in summ:
-            raise ConfigError(f"run {rid!r}: summary has no {key!r} (needed to rebuild the structure)")
+            raise ConfigError(
+                f"run {rid!r}: summary has no {key!r} (needed to rebuild the structure)"
+            )
     f = np.asarray(summ["mode_frequencies_hz"], dtype=float)
     s = np.asarray(summ["mode_scale"], dtype=float)
     if "damping_ratios" in st:
@@ -378,13 +435,26 @@ def modal_model_from_record(rec) -> ModalModel:
         zeta = np.full(f.shape, float((st.get("model") or {}).get("damping_ratio", 0.0)))
     shapes = np.zeros((f.size, 1, 3))
     shapes[:, 0, 0] = s
-    return ModalModel(node_coords=np.zeros((1, 3)), frequencies_hz=f, damping_ratios=zeta, mode_shapes=shapes,
-                      mode_names=tuple(summ.get("mode_names") or ()),
-                      metadata={"source": f"reduced from run {rid}", "tau": (st.get("tau") or 1.0)})
+    return ModalModel(
+        node_coords=np.zeros((1, 3)),
+        frequencies_hz=f,
+        damping_ratios=zeta,
+        mode_shapes=shapes,
+        mode_names=tuple(summ.get("mode_names") or ()),
+        metadata={"source": f"reduced from run {rid}", "tau": (st.get("tau") or 1.0)},
+    )
 
 
-def simulate_like(rom, rec, *, model: ModalModel | None = None, scheme: str = "rk4", hold: str = "zero",
-                  amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, **decay_kw) -> dict:
+def simulate_like(
+    rom,
+    rec,
+    *,
+    model: ModalModel | None = None,
+    scheme: str = "rk4",
+    hold: str = "zero",
+    amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD,
+    **decay_kw,
+) -> dict:
     """Replay a free-response run with the ROM in place of CFD and judge it the same way.
 
     Same flight condition and velocity (summary ``reference``), same structure
@@ -406,14 +476,33 @@ def simulate_like(rom, rec, *, model: ModalModel | None = None, scheme: str = "r
         i0 = int(np.searchsorted(t_all, float(rec.summary["t_release"]) - 1e-9))
     t = t_all[i0:] - t_all[i0]
     mm = modal_model_from_record(rec) if model is None else model
-    res = simulate_rom(rom, mm, mach=sq.mach, alpha_deg=sq.alpha_deg, q_dyn=sq.q_dyn, velocity=sq.velocity,
-                       t=t, q0=h["q"][i0], qdot0=h["qdot"][i0], tau=1.0, scheme=scheme, hold=hold,
-                       amplitude_guard=amplitude_guard, record=("q", "force"))
+    res = simulate_rom(
+        rom,
+        mm,
+        mach=sq.mach,
+        alpha_deg=sq.alpha_deg,
+        q_dyn=sq.q_dyn,
+        velocity=sq.velocity,
+        t=t,
+        q0=h["q"][i0],
+        qdot0=h["qdot"][i0],
+        tau=1.0,
+        scheme=scheme,
+        hold=hold,
+        amplitude_guard=amplitude_guard,
+        record=("q", "force"),
+    )
     win = rec.summary.get("window")
     t_start = (float(win[0]) - t_all[i0]) if win else 0.25 * float(t[-1])
     decay_kw.setdefault("t_start", max(t_start, 0.0))
     K = res.q.shape[1]
-    dec = classify_histories(t, res.q[:, :, 0, :], n_valid=res.n_valid[:, 0], tripped=res.tripped[:, 0],
-                             **decay_kw)
-    return {"t": t, "q": res.q[:, :, 0, :], "delta": np.array([d["delta"] for d in dec]).reshape(K, -1),
-            "class": np.array([d["class"] for d in dec], dtype=object).reshape(K, -1), "result": res}
+    dec = classify_histories(
+        t, res.q[:, :, 0, :], n_valid=res.n_valid[:, 0], tripped=res.tripped[:, 0], **decay_kw
+    )
+    return {
+        "t": t,
+        "q": res.q[:, :, 0, :],
+        "delta": np.array([d["delta"] for d in dec]).reshape(K, -1),
+        "class": np.array([d["class"] for d in dec], dtype=object).reshape(K, -1),
+        "result": res,
+    }

@@ -65,7 +65,9 @@ class ConditionHull:
     def __init__(self, points):
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         if p.shape[0] == 0 or not np.all(np.isfinite(p)):
-            raise ConfigError(f"training conditions {p.tolist()!r}: need at least one finite (mach, alpha)")
+            raise ConfigError(
+                f"training conditions {p.tolist()!r}: need at least one finite (mach, alpha)"
+            )
         self.points = p
         lo, hi = p.min(axis=0), p.max(axis=0)
         span = hi - lo
@@ -95,7 +97,9 @@ class ConditionHull:
 
     @staticmethod
     def _stack(mach, alpha_deg):
-        m, a = np.broadcast_arrays(np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float))
+        m, a = np.broadcast_arrays(
+            np.asarray(mach, dtype=float), np.asarray(alpha_deg, dtype=float)
+        )
         return m.shape, np.column_stack([m.ravel(), a.ravel()])
 
     # -- membership ------------------------------------------------------------
@@ -117,8 +121,10 @@ class ConditionHull:
     def describe(self) -> str:
         m, a = self.points[:, 0], self.points[:, 1]
         kind = {0: "a single condition", 1: "a segment", 2: "a polygon"}[self.dim]
-        return (f"{kind} spanned by {self.points.shape[0]} training conditions, Mach "
-                f"{m.min():.3g}-{m.max():.3g}, alpha {a.min():.3g}-{a.max():.3g} deg")
+        return (
+            f"{kind} spanned by {self.points.shape[0]} training conditions, Mach "
+            f"{m.min():.3g}-{m.max():.3g}, alpha {a.min():.3g}-{a.max():.3g} deg"
+        )
 
     # -- interpolation -----------------------------------------------------------
     def nearest(self, u) -> np.ndarray:
@@ -201,13 +207,17 @@ def _rbf_weights(hull: ConditionHull, p: np.ndarray) -> np.ndarray:
     return rbf(hull.to_unit(p))
 
 
-def interpolation_weights(hull: ConditionHull, mach, alpha_deg, method: str = "linear") -> np.ndarray:
+def interpolation_weights(
+    hull: ConditionHull, mach, alpha_deg, method: str = "linear"
+) -> np.ndarray:
     """Weights (n_query, n_cond) of registered ``method`` at the flattened query points."""
     _, p = ConditionHull._stack(mach, alpha_deg)
     return condition_interpolators.get(method)(hull, p)
 
 
-def check_trusted(hull: ConditionHull, mach, alpha_deg, policy: str, *, what: str = "ROM") -> np.ndarray:
+def check_trusted(
+    hull: ConditionHull, mach, alpha_deg, policy: str, *, what: str = "ROM"
+) -> np.ndarray:
     """Apply the extrapolation ``policy`` ("warn", "error" or "ignore"); return the trust mask."""
     if policy not in ("warn", "error", "ignore"):
         raise ConfigError(f"extrapolation = {policy!r}: must be one of ['warn', 'error', 'ignore']")
@@ -215,8 +225,10 @@ def check_trusted(hull: ConditionHull, mach, alpha_deg, policy: str, *, what: st
     if policy != "ignore" and not np.all(inside):
         _, p = ConditionHull._stack(mach, alpha_deg)
         bad = p[~inside.ravel()]
-        msg = (f"{what} evaluated outside its training hull ({hull.describe()}) at "
-               f"{bad.shape[0]} condition(s), e.g. Mach {bad[0, 0]:.4g}, alpha {bad[0, 1]:.4g} deg")
+        msg = (
+            f"{what} evaluated outside its training hull ({hull.describe()}) at "
+            f"{bad.shape[0]} condition(s), e.g. Mach {bad[0, 0]:.4g}, alpha {bad[0, 1]:.4g} deg"
+        )
         if policy == "error":
             raise ExtrapolationError(msg)
         warnings.warn(msg, ExtrapolationWarning, stacklevel=3)

@@ -54,10 +54,14 @@ def _header(meta: dict) -> str:
 
 def _check_header(meta: dict, path: Path) -> dict:
     if meta.get("format") != FORMAT:
-        raise ConfigError(f"ROM file {str(path)!r}: format {meta.get('format')!r} is not {FORMAT!r}")
+        raise ConfigError(
+            f"ROM file {str(path)!r}: format {meta.get('format')!r} is not {FORMAT!r}"
+        )
     if int(meta.get("format_version", 0)) > FORMAT_VERSION:
-        raise ConfigError(f"ROM file {str(path)!r}: format_version {meta['format_version']} "
-                          f"is newer than {FORMAT_VERSION}")
+        raise ConfigError(
+            f"ROM file {str(path)!r}: format_version {meta['format_version']} "
+            f"is newer than {FORMAT_VERSION}"
+        )
     return meta
 
 
@@ -82,8 +86,12 @@ def write_npz(path, meta: dict, arrays: dict) -> Path:
             raise ConfigError(f"ROM array {k!r} has dtype object; only numeric arrays are stored")
     if "__meta__" in arrays:
         raise ConfigError("ROM array name '__meta__' is reserved")
-    return _atomic(path, lambda fh: np.savez(fh, __meta__=np.array(_header(meta)),
-                                             **{k: np.asarray(v) for k, v in arrays.items()}))
+    return _atomic(
+        path,
+        lambda fh: np.savez(
+            fh, __meta__=np.array(_header(meta)), **{k: np.asarray(v) for k, v in arrays.items()}
+        ),
+    )
 
 
 def read_npz(path) -> tuple[dict, dict]:
@@ -106,9 +114,11 @@ def write_pt(path, meta: dict, tensors: dict, members: list) -> Path:
     import torch
 
     path = Path(path)
-    payload = {"meta": _header(meta),
-               "tensors": {k: torch.as_tensor(np.asarray(v)) for k, v in tensors.items()},
-               "members": [{k: v.detach().cpu().clone() for k, v in sd.items()} for sd in members]}
+    payload = {
+        "meta": _header(meta),
+        "tensors": {k: torch.as_tensor(np.asarray(v)) for k, v in tensors.items()},
+        "members": [{k: v.detach().cpu().clone() for k, v in sd.items()} for sd in members],
+    }
     return _atomic(path, lambda fh: torch.save(payload, fh))
 
 
@@ -123,7 +133,9 @@ def read_pt(path) -> tuple[dict, dict, list]:
     try:
         payload = torch.load(path, weights_only=True, map_location="cpu")
     except (pickle.UnpicklingError, RuntimeError, OSError, EOFError) as exc:
-        raise ConfigError(f"ROM file {str(path)!r} is not a readable weights-only torch file ({exc})") from None
+        raise ConfigError(
+            f"ROM file {str(path)!r} is not a readable weights-only torch file ({exc})"
+        ) from None
     if not isinstance(payload, dict) or "meta" not in payload:
         raise ConfigError(f"ROM file {str(path)!r}: not a fairing-fsi ROM file")
     meta = _check_header(json.loads(payload["meta"]), path)

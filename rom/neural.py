@@ -102,8 +102,16 @@ def lag_basis(n_lags: int, window: float, n_basis: int) -> np.ndarray:
     return q * np.sign(q[0:1, :] + (q[0:1, :] == 0))
 
 
-def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, cond_hidden: int,
-               linear_skip: bool, skip_basis: np.ndarray | None = None):
+def _build_net(
+    m: int,
+    n_lags: int,
+    channels: int,
+    kernel: int,
+    hidden: int,
+    cond_hidden: int,
+    linear_skip: bool,
+    skip_basis: np.ndarray | None = None,
+):
     torch = _torch()
     nn = torch.nn
 
@@ -115,22 +123,31 @@ def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, con
             self.fc1 = nn.Linear(channels * (n_lags // kernel), hidden)
             self.fc2 = nn.Linear(hidden, hidden)
             self.head = nn.Linear(hidden, m)
-            self.cond = nn.Sequential(nn.Linear(2, cond_hidden), nn.Tanh(),
-                                      nn.Linear(cond_hidden, cond_hidden), nn.Tanh())
+            self.cond = nn.Sequential(
+                nn.Linear(2, cond_hidden), nn.Tanh(), nn.Linear(cond_hidden, cond_hidden), nn.Tanh()
+            )
             self.film = nn.Linear(cond_hidden, 4 * hidden)
-            self.static = nn.Sequential(nn.Linear(2, cond_hidden), nn.Tanh(),
-                                        nn.Linear(cond_hidden, cond_hidden), nn.Tanh(),
-                                        nn.Linear(cond_hidden, m))
+            self.static = nn.Sequential(
+                nn.Linear(2, cond_hidden),
+                nn.Tanh(),
+                nn.Linear(cond_hidden, cond_hidden),
+                nn.Tanh(),
+                nn.Linear(cond_hidden, m),
+            )
             nb = n_lags if skip_basis is None else skip_basis.shape[1]
-            self.register_buffer("lag_basis", torch.as_tensor(
-                np.eye(n_lags) if skip_basis is None else skip_basis, dtype=torch.float32))
+            self.register_buffer(
+                "lag_basis",
+                torch.as_tensor(
+                    np.eye(n_lags) if skip_basis is None else skip_basis, dtype=torch.float32
+                ),
+            )
             self.skip = nn.Linear(cond_hidden, m * n_in * nb) if linear_skip else None
             for lin in (self.head, self.film) + ((self.skip,) if linear_skip else ()):
                 nn.init.zeros_(lin.weight)
                 nn.init.zeros_(lin.bias)
 
         def condition(self, cond):
-            """Condition-dependent parts (constant along a run): encoder, FiLM, skip weights, static."""
+            """Condition-dependent parts (constant along a run): FiLM, skip weights, static."""
             hc = self.cond(cond)
             film = self.film(hc).chunk(4, dim=1)
             w = self.skip(hc).view(cond.shape[0], m, -1) if self.skip is not None else None
@@ -151,8 +168,11 @@ def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, con
             # win (B, 2m, n_lags); ucond (n_cond, 2) distinct conditions, cid (B,) index into them
             # -> static (B, m), dynamic (B, m); condition parts are computed once per condition
             cc = self.condition(ucond)
-            cc = {"film": tuple(f[cid] for f in cc["film"]),
-                  "skip": None if cc["skip"] is None else cc["skip"][cid], "static": cc["static"][cid]}
+            cc = {
+                "film": tuple(f[cid] for f in cc["film"]),
+                "skip": None if cc["skip"] is None else cc["skip"][cid],
+                "static": cc["static"][cid],
+            }
             return cc["static"], self.dynamic(win, cc)
 
     return _Net()
@@ -160,7 +180,7 @@ def _build_net(m: int, n_lags: int, channels: int, kernel: int, hidden: int, con
 
 @contextmanager
 def _deterministic(n_threads: int):
-    """Fixed torch threads, deterministic algorithms, single-threaded numpy BLAS (restored after)."""
+    """Fixed torch threads, deterministic algorithms, one BLAS thread (all restored after)."""
     torch = _torch()
     old_threads = torch.get_num_threads()
     old_det = torch.are_deterministic_algorithms_enabled()
@@ -213,10 +233,28 @@ class NeuralGAF(GAFModel):
     file_suffix = ".pt"
     central = "mean"
 
-    def __init__(self, n_lags=48, window=10.0, channels=8, kernel_size=4, hidden=32, cond_hidden=48,
-                 linear_skip=True, skip_basis=8, max_epochs=300, batch_size=256, learning_rate=1e-4, weight_decay=0.0,
-                 patience=25, validation_fraction=0.2, n_members=1, seed=0, n_threads=1, max_time_s=None,
-                 extrapolation="warn"):
+    def __init__(
+        self,
+        n_lags=48,
+        window=10.0,
+        channels=8,
+        kernel_size=4,
+        hidden=32,
+        cond_hidden=48,
+        linear_skip=True,
+        skip_basis=8,
+        max_epochs=300,
+        batch_size=256,
+        learning_rate=1e-4,
+        weight_decay=0.0,
+        patience=25,
+        validation_fraction=0.2,
+        n_members=1,
+        seed=0,
+        n_threads=1,
+        max_time_s=None,
+        extrapolation="warn",
+    ):
         self.n_lags = n_lags
         self.window = window
         self.channels = channels
@@ -244,12 +282,24 @@ class NeuralGAF(GAFModel):
         def bad(name, why):
             raise ConfigError(f"{cls}.{name} = {getattr(self, name)!r}: {why}")
 
-        for name in ("n_lags", "channels", "kernel_size", "hidden", "cond_hidden", "max_epochs",
-                     "batch_size", "patience", "n_members", "n_threads"):
+        for name in (
+            "n_lags",
+            "channels",
+            "kernel_size",
+            "hidden",
+            "cond_hidden",
+            "max_epochs",
+            "batch_size",
+            "patience",
+            "n_members",
+            "n_threads",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 bad(name, "must be an integer >= 1")
-        if not (isinstance(self.skip_basis, (int, np.integer)) and 0 <= self.skip_basis <= self.n_lags):
+        if not (
+            isinstance(self.skip_basis, (int, np.integer)) and 0 <= self.skip_basis <= self.n_lags
+        ):
             bad("skip_basis", f"must be an integer in [0, n_lags = {self.n_lags}]")
         if self.n_lags % self.kernel_size:
             bad("n_lags", f"must be a multiple of kernel_size = {self.kernel_size}")
@@ -289,9 +339,9 @@ class NeuralGAF(GAFModel):
         i, f = self._offsets(sq.ds)
         pad = int(i[-1]) + 2
         rest = u[0].copy()
-        rest[self.n_modes_:] = 0.0
+        rest[self.n_modes_ :] = 0.0
         up = np.concatenate([np.broadcast_to(rest, (pad, u.shape[1])), u])
-        idx = np.arange(sq.n_samples)[:, None] + pad - i[None, :]            # (nt, W)
+        idx = np.arange(sq.n_samples)[:, None] + pad - i[None, :]  # (nt, W)
         w = up[idx] * (1.0 - f)[None, :, None] + up[idx - 1] * f[None, :, None]
         return np.ascontiguousarray(w.transpose(0, 2, 1))
 
@@ -305,8 +355,9 @@ class NeuralGAF(GAFModel):
         means = np.array([sq.coeff.mean(axis=0) for sq in seqs])
         self.coeff_mean_ = Y.mean(axis=0)
         sst = means.std(axis=0)
-        self.static_scale_ = np.where(sst > 1e-12 * np.maximum(np.abs(self.coeff_mean_), 1e-300),
-                                      sst, self.coeff_scale_)
+        self.static_scale_ = np.where(
+            sst > 1e-12 * np.maximum(np.abs(self.coeff_mean_), 1e-300), sst, self.coeff_scale_
+        )
         wins = [self._windows(sq) for sq in seqs]
         ucond = self._cond(self.conditions_[:, 0], self.conditions_[:, 1])
         _, groups = group_by_condition(seqs)
@@ -324,20 +375,35 @@ class NeuralGAF(GAFModel):
         else:
             # every condition has a single run: hold out the last part of each run in time
             pick = None
-            self.validation_run_ids_ = [f"{sq.run_id}[last {round(100 * self.validation_fraction)}%]"
-                                        for sq in seqs]
+            self.validation_run_ids_ = [
+                f"{sq.run_id}[last {round(100 * self.validation_fraction)}%]" for sq in seqs
+            ]
         if pick is not None:
-            Xtr, Ctr, Ytr = (np.concatenate([a[r] for r in pick[0][0]]) for a in (wins, conds, targets))
-            Xva, Cva, Yva = (np.concatenate([a[r] for r in pick[1][0]]) for a in (wins, conds, targets))
+            Xtr, Ctr, Ytr = (
+                np.concatenate([a[r] for r in pick[0][0]]) for a in (wins, conds, targets)
+            )
+            Xva, Cva, Yva = (
+                np.concatenate([a[r] for r in pick[1][0]]) for a in (wins, conds, targets)
+            )
         else:
             cuts = [int(round((1.0 - self.validation_fraction) * sq.n_samples)) for sq in seqs]
-            Xtr, Ctr, Ytr = (np.concatenate([a[r][:c] for r, c in enumerate(cuts)]) for a in (wins, conds, targets))
-            Xva, Cva, Yva = (np.concatenate([a[r][c:] for r, c in enumerate(cuts)]) for a in (wins, conds, targets))
+            Xtr, Ctr, Ytr = (
+                np.concatenate([a[r][:c] for r, c in enumerate(cuts)])
+                for a in (wins, conds, targets)
+            )
+            Xva, Cva, Yva = (
+                np.concatenate([a[r][c:] for r, c in enumerate(cuts)])
+                for a in (wins, conds, targets)
+            )
         ratio = (self.static_scale_ / self.coeff_scale_).astype(np.float32)
         members, hist = [], []
         with _deterministic(self.n_threads):
-            data = [torch.as_tensor(a) if a.dtype == np.int64 else torch.as_tensor(a, dtype=torch.float32)
-                    for a in (Xtr, Ctr, Ytr, Xva, Cva, Yva)] + [torch.as_tensor(ucond, dtype=torch.float32)]
+            data = [
+                torch.as_tensor(a)
+                if a.dtype == np.int64
+                else torch.as_tensor(a, dtype=torch.float32)
+                for a in (Xtr, Ctr, Ytr, Xva, Cva, Yva)
+            ] + [torch.as_tensor(ucond, dtype=torch.float32)]
             for k in range(self.n_members):
                 sd, h = self._train_member(self.seed + k, data, torch.as_tensor(ratio), m)
                 members.append(sd)
@@ -366,8 +432,16 @@ class NeuralGAF(GAFModel):
         return val
 
     def _new_net(self, m: int):
-        return _build_net(m, self.n_lags, self.channels, self.kernel_size, self.hidden, self.cond_hidden,
-                          self.linear_skip, lag_basis(self.n_lags, self.window, self.skip_basis))
+        return _build_net(
+            m,
+            self.n_lags,
+            self.channels,
+            self.kernel_size,
+            self.hidden,
+            self.cond_hidden,
+            self.linear_skip,
+            lag_basis(self.n_lags, self.window, self.skip_basis),
+        )
 
     @staticmethod
     def _condition_fits(z, Y, cid, n_cond):
@@ -402,8 +476,15 @@ class NeuralGAF(GAFModel):
         tg = torch.as_tensor(target, dtype=torch.float64)
         w = torch.as_tensor(weight, dtype=torch.float64)
         head = net.static.double()
-        opt = torch.optim.LBFGS(head.parameters(), lr=1.0, max_iter=500, tolerance_grad=1e-14,
-                                tolerance_change=1e-16, history_size=50, line_search_fn="strong_wolfe")
+        opt = torch.optim.LBFGS(
+            head.parameters(),
+            lr=1.0,
+            max_iter=500,
+            tolerance_grad=1e-14,
+            tolerance_change=1e-16,
+            history_size=50,
+            line_search_fn="strong_wolfe",
+        )
 
         def closure():
             opt.zero_grad()
@@ -412,7 +493,7 @@ class NeuralGAF(GAFModel):
             return loss
 
         prev = math.inf
-        for _ in range(10):                      # up to 5000 iterations
+        for _ in range(10):  # up to 5000 iterations
             loss = float(opt.step(closure).detach())
             if loss < 1e-14 or loss > 0.999 * prev:
                 break
@@ -436,7 +517,9 @@ class NeuralGAF(GAFModel):
         r = ratio.double().numpy()
         if self.linear_skip and linear_init:
             # 1. per-condition linear models on the projected windows: kernels W_c, static b_c
-            z = np.einsum("ncl,lk->nck", Xtr.numpy().astype(np.float64), net.lag_basis.double().numpy())
+            z = np.einsum(
+                "ncl,lk->nck", Xtr.numpy().astype(np.float64), net.lag_basis.double().numpy()
+            )
             W, b = self._condition_fits(z, Y, cid, n_cond)
             # 2. static head through b_c (the response at rest)
             static_loss = self._fit_static(net, ucond, b / r, counts / counts.sum())
@@ -453,20 +536,31 @@ class NeuralGAF(GAFModel):
             # no linear skip: the static head takes each condition's mean
             mean = np.zeros((n_cond, m))
             np.add.at(mean, cid, Y)
-            static_loss = self._fit_static(net, ucond, mean / counts[:, None] / r, counts / counts.sum())
+            static_loss = self._fit_static(
+                net, ucond, mean / counts[:, None] / r, counts / counts.sum()
+            )
         params = [p for p in net.parameters() if p.requires_grad]
-        skip = [p for p in (net.skip.parameters() if net.skip is not None else ()) if p.requires_grad]
+        skip = [
+            p for p in (net.skip.parameters() if net.skip is not None else ()) if p.requires_grad
+        ]
         skip += list(net.cond.parameters())
         ids = {id(p) for p in skip}
         # Adam moves every parameter by ~lr whatever its gradient; the hypernetwork (condition
         # encoder and output layer) drives m * 2m * skip_basis weights acting together on each
         # output, so its rate is divided by the number of weights it generates per output
         n_gen = max(1, (net.skip.out_features // m) if net.skip is not None else 1)
-        opt = torch.optim.Adam([{"params": [p for p in params if id(p) not in ids], "lr": self.learning_rate},
-                                {"params": skip, "lr": self.learning_rate / n_gen}],
-                               lr=self.learning_rate, weight_decay=self.weight_decay)
+        opt = torch.optim.Adam(
+            [
+                {"params": [p for p in params if id(p) not in ids], "lr": self.learning_rate},
+                {"params": skip, "lr": self.learning_rate / n_gen},
+            ],
+            lr=self.learning_rate,
+            weight_decay=self.weight_decay,
+        )
         base_lr = [g["lr"] for g in opt.param_groups]
-        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, self.patience // 4))
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            opt, factor=0.5, patience=max(2, self.patience // 4)
+        )
         gen = torch.Generator().manual_seed(int(seed))
         n = Xtr.shape[0]
 
@@ -480,19 +574,25 @@ class NeuralGAF(GAFModel):
             best = float(loss_of(Xva, Cva, Yva))
         best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         bad_epochs, t0 = 0, time.perf_counter()
-        hist = {"train_loss": [], "val_loss": [], "best_epoch": -1, "stopped": "max_epochs",
-                "static_loss": static_loss, "initial_val_loss": best}
+        hist = {
+            "train_loss": [],
+            "val_loss": [],
+            "best_epoch": -1,
+            "stopped": "max_epochs",
+            "static_loss": static_loss,
+            "initial_val_loss": best,
+        }
         n_batches = -(-n // self.batch_size)
-        warmup = 2 * n_batches          # linear learning-rate warm-up over two epochs
+        warmup = 2 * n_batches  # linear learning-rate warm-up over two epochs
         step = 0
         for epoch in range(self.max_epochs):
             net.train()
             perm = torch.randperm(n, generator=gen)
             tot = 0.0
             for a in range(0, n, self.batch_size):
-                b = perm[a:a + self.batch_size]
+                b = perm[a : a + self.batch_size]
                 if step < warmup:
-                    for g, lr0 in zip(opt.param_groups, base_lr):
+                    for g, lr0 in zip(opt.param_groups, base_lr, strict=True):
                         g["lr"] = lr0 * (step + 1) / warmup
                 step += 1
                 opt.zero_grad()
@@ -523,8 +623,13 @@ class NeuralGAF(GAFModel):
                 break
         hist["best_val_loss"] = best
         hist["epochs"] = len(hist["val_loss"])
-        log.info("neural member seed %d: %d epochs, best val loss %.3g (%s)", seed, hist["epochs"], best,
-                 hist["stopped"])
+        log.info(
+            "neural member seed %d: %d epochs, best val loss %.3g (%s)",
+            seed,
+            hist["epochs"],
+            best,
+            hist["stopped"],
+        )
         return best_state, hist
 
     # -- evaluation --------------------------------------------------------------------
@@ -546,8 +651,9 @@ class NeuralGAF(GAFModel):
         """Member k's condition-dependent parts for conditions (B,), computed once."""
         torch = _torch()
         with torch.no_grad():
-            return self._networks()[k].condition(torch.as_tensor(self._cond(mach, alpha_deg),
-                                                                 dtype=torch.float32))
+            return self._networks()[k].condition(
+                torch.as_tensor(self._cond(mach, alpha_deg), dtype=torch.float32)
+            )
 
     def _forward_member(self, k: int, win: np.ndarray, cc: dict) -> np.ndarray:
         """Coefficients (N, m) of member k for windows (N, 2m, W) and condition parts of N rows.
@@ -563,8 +669,11 @@ class NeuralGAF(GAFModel):
                 dyn = self._networks()[k].dynamic(torch.as_tensor(win, dtype=torch.float32), cc)
         finally:
             torch.set_num_threads(old)
-        return (self.coeff_mean_ + self.static_scale_ * cc["static"].double().numpy()
-                + self.coeff_scale_ * dyn.double().numpy())
+        return (
+            self.coeff_mean_
+            + self.static_scale_ * cc["static"].double().numpy()
+            + self.coeff_scale_ * dyn.double().numpy()
+        )
 
     def _predict(self, sq: AeroSequence) -> np.ndarray:
         torch = _torch()
@@ -573,8 +682,11 @@ class NeuralGAF(GAFModel):
         for k in range(self._n_members()):
             cc = self._condition_parts(k, [sq.mach], [sq.alpha_deg])
             idx = torch.zeros(sq.n_samples, dtype=torch.int64)
-            cc = {"film": tuple(f[idx] for f in cc["film"]),
-                  "skip": None if cc["skip"] is None else cc["skip"][idx], "static": cc["static"][idx]}
+            cc = {
+                "film": tuple(f[idx] for f in cc["film"]),
+                "skip": None if cc["skip"] is None else cc["skip"][idx],
+                "static": cc["static"][idx],
+            }
             out.append(self._forward_member(k, win, cc))
         return np.array(out)
 
@@ -583,8 +695,11 @@ class NeuralGAF(GAFModel):
 
     # -- files ------------------------------------------------------------------------------
     def _get_state(self):
-        meta = {"lag_step": self.lag_step_, "validation_run_ids": self.validation_run_ids_,
-                "training_history": self.training_history_}
+        meta = {
+            "lag_step": self.lag_step_,
+            "validation_run_ids": self.validation_run_ids_,
+            "training_history": self.training_history_,
+        }
         return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_}
 
     def _write(self, path, meta, arrays):
@@ -620,8 +735,8 @@ class _NeuralStepper:
         self.n_members = model.n_members_
         B = mach.shape[0]
         offs = [model._offsets(float(h)) for h in ds]
-        self.i = np.array([o[0] for o in offs])                     # (B, W)
-        self.f = np.array([o[1] for o in offs])                     # (B, W)
+        self.i = np.array([o[0] for o in offs])  # (B, W)
+        self.f = np.array([o[1] for o in offs])  # (B, W)
         self.nbuf = int(self.i.max()) + 2
         self.cc = [model._condition_parts(k, mach, alpha_deg) for k in range(self.n_members)]
         self.B = B
@@ -630,14 +745,16 @@ class _NeuralStepper:
         self.scale = np.concatenate([model.eta_scale_, model.eta_dot_scale_])
 
     def _push_and_eval(self, eta, etad):
-        u = np.concatenate([eta, etad], axis=-1) / self.scale       # (K, B, 2m)
+        u = np.concatenate([eta, etad], axis=-1) / self.scale  # (K, B, 2m)
         self.buf[:, :, self.n % self.nbuf, :] = u
         K, B = u.shape[:2]
-        j0 = (self.n - self.i) % self.nbuf                          # (B, W)
+        j0 = (self.n - self.i) % self.nbuf  # (B, W)
         j1 = (self.n - self.i - 1) % self.nbuf
         rows = np.arange(B)[:, None]
-        w = (self.buf[:, rows, j0, :] * (1.0 - self.f)[None, :, :, None]
-             + self.buf[:, rows, j1, :] * self.f[None, :, :, None])  # (K, B, W, 2m)
+        w = (
+            self.buf[:, rows, j0, :] * (1.0 - self.f)[None, :, :, None]
+            + self.buf[:, rows, j1, :] * self.f[None, :, :, None]
+        )  # (K, B, W, 2m)
         win = w.transpose(0, 1, 3, 2)
         out = np.empty((K, B, self.model.n_modes_))
         for k in range(K):
@@ -652,10 +769,11 @@ class _NeuralStepper:
         self.buf = np.repeat(rest[:, :, None, :], self.nbuf, axis=2)  # at rest before s = 0
         self.n = 0
         if K != self.n_members:
-            raise ConfigError(f"neural stepper: got {K} member trajectories for {self.n_members} members")
+            raise ConfigError(
+                f"neural stepper: got {K} member trajectories for {self.n_members} members"
+            )
         return self._push_and_eval(eta, np.asarray(etad, dtype=float))
 
     def step(self, eta, etad):
         self.n += 1
         return self._push_and_eval(np.asarray(eta, dtype=float), np.asarray(etad, dtype=float))
-

@@ -116,8 +116,16 @@ R_AIR = 287.05
 UNIFORM_DT_RTOL = 1e-6
 
 
-def flight_reference(mach, q_dyn, temperature, *, length: float, area: float,
-                     gamma: float = GAMMA_AIR, gas_constant: float = R_AIR) -> dict:
+def flight_reference(
+    mach,
+    q_dyn,
+    temperature,
+    *,
+    length: float,
+    area: float,
+    gamma: float = GAMMA_AIR,
+    gas_constant: float = R_AIR,
+) -> dict:
     """Reference quantities of an ideal-gas free stream.
 
     ``V = M sqrt(gamma R T)``, ``rho = 2 q / V^2``, ``p = rho R T``; inputs
@@ -135,8 +143,16 @@ def flight_reference(mach, q_dyn, temperature, *, length: float, area: float,
     a = np.sqrt(gamma * gas_constant * temperature)
     v = mach * a
     rho = 2.0 * q_dyn / v**2
-    out = dict(q_dyn=q_dyn, velocity=v, density=rho, pressure=rho * gas_constant * temperature,
-               temperature=temperature, mach=mach, length=float(length), area=float(area))
+    out = dict(
+        q_dyn=q_dyn,
+        velocity=v,
+        density=rho,
+        pressure=rho * gas_constant * temperature,
+        temperature=temperature,
+        mach=mach,
+        length=float(length),
+        area=float(area),
+    )
     return {k: (float(x) if np.ndim(x) == 0 else x) for k, x in out.items()}
 
 
@@ -217,19 +233,32 @@ class AeroSequence:
         eta = check_array(f"run {self.run_id!r}: eta", self.eta, shape=(nt, None))
         m = eta.shape[1]
         etad = check_array(f"run {self.run_id!r}: eta_dot", self.eta_dot, shape=(nt, m))
-        coeff = None if self.coeff is None else check_array(
-            f"run {self.run_id!r}: coeff", self.coeff, shape=(nt, m))
-        ms = check_array(f"run {self.run_id!r}: mode_scale", np.atleast_1d(self.mode_scale), shape=(m,))
+        coeff = (
+            None
+            if self.coeff is None
+            else check_array(f"run {self.run_id!r}: coeff", self.coeff, shape=(nt, m))
+        )
+        ms = check_array(
+            f"run {self.run_id!r}: mode_scale", np.atleast_1d(self.mode_scale), shape=(m,)
+        )
         ds = np.diff(s)
         if not (ds[0] > 0 and np.allclose(ds, ds[0], rtol=UNIFORM_DT_RTOL, atol=0.0)):
-            raise ConfigError(f"run {self.run_id!r}: time axis is not uniformly increasing "
-                              f"(reduced steps from {ds.min()!r} to {ds.max()!r})")
+            raise ConfigError(
+                f"run {self.run_id!r}: time axis is not uniformly increasing "
+                f"(reduced steps from {ds.min()!r} to {ds.max()!r})"
+            )
         for name in ("mach", "alpha_deg", "q_dyn", "velocity", "length", "area"):
             v = float(getattr(self, name))
             if not math.isfinite(v) or (name != "alpha_deg" and v <= 0):
                 raise ConfigError(f"run {self.run_id!r}: {name} = {v!r} is invalid")
         set_ = object.__setattr__
-        for k, v in (("s", s), ("eta", eta), ("eta_dot", etad), ("coeff", coeff), ("mode_scale", ms)):
+        for k, v in (
+            ("s", s),
+            ("eta", eta),
+            ("eta_dot", etad),
+            ("coeff", coeff),
+            ("mode_scale", ms),
+        ):
             set_(self, k, v)
 
     @property
@@ -252,12 +281,16 @@ class AeroSequence:
     def gaf(self, coeff=None) -> np.ndarray:
         """Dimensional GAF ``q_dyn S s C`` of ``coeff`` (default: this run's own)."""
         c = self.coeff if coeff is None else coeff
-        return gaf_from_coefficients(c, mode_scale=self.mode_scale, q_dyn=self.q_dyn, area=self.area)
+        return gaf_from_coefficients(
+            c, mode_scale=self.mode_scale, q_dyn=self.q_dyn, area=self.area
+        )
 
 
 def _get(d: dict, key: str, where: str, run_id: str):
     if not isinstance(d, dict) or key not in d:
-        raise ConfigError(f"run {run_id!r}: {where} has no {key!r} (needed by the ROM; see interfaces.md)")
+        raise ConfigError(
+            f"run {run_id!r}: {where} has no {key!r} (needed by the ROM; see interfaces.md)"
+        )
     return d[key]
 
 
@@ -289,16 +322,26 @@ def sequence_from_record(rec, *, require_gaf: bool = True) -> AeroSequence:
     vel = float(_get(ref, "velocity", "summary.reference", rid))
     length = float(_get(ref, "length", "summary.reference", rid))
     area = float(_get(ref, "area", "summary.reference", rid))
-    eta, etad, coeff = nondimensionalise(q, qdot, gaf, mode_scale=ms, q_dyn=q_dyn,
-                                         velocity=vel, length=length, area=area)
+    eta, etad, coeff = nondimensionalise(
+        q, qdot, gaf, mode_scale=ms, q_dyn=q_dyn, velocity=vel, length=length, area=area
+    )
     return AeroSequence(
-        s=(t - t[0]) * vel / length, eta=eta, eta_dot=etad, coeff=coeff,
+        s=(t - t[0]) * vel / length,
+        eta=eta,
+        eta_dot=etad,
+        coeff=coeff,
         mach=float(_get(flight, "mach", "config.flight", rid)),
         alpha_deg=float(_get(flight, "alpha_deg", "config.flight", rid)),
         beta_deg=float(flight.get("beta_deg", 0.0) or 0.0),
         temperature=float(flight.get("temperature", float("nan"))),
-        q_dyn=q_dyn, velocity=vel, length=length, area=area, mode_scale=ms, run_id=rid,
-        kind=str(rec.kind), meta={"tau": (rec.config.get("structure") or {}).get("tau")},
+        q_dyn=q_dyn,
+        velocity=vel,
+        length=length,
+        area=area,
+        mode_scale=ms,
+        run_id=rid,
+        kind=str(rec.kind),
+        meta={"tau": (rec.config.get("structure") or {}).get("tau")},
     )
 
 
@@ -306,9 +349,14 @@ def _is_dataset(obj) -> bool:
     return hasattr(obj, "runs") and hasattr(obj, "record") and not isinstance(obj, (list, tuple))
 
 
-def sequences_from(source, *, kinds: Iterable[str] | None = None,
-                   statuses: Iterable[str] = ("completed",), require_gaf: bool = True,
-                   run_ids: Iterable[str] | None = None) -> list[AeroSequence]:
+def sequences_from(
+    source,
+    *,
+    kinds: Iterable[str] | None = None,
+    statuses: Iterable[str] = ("completed",),
+    require_gaf: bool = True,
+    run_ids: Iterable[str] | None = None,
+) -> list[AeroSequence]:
     """Collect :class:`AeroSequence` objects from any supported source.
 
     Parameters
@@ -354,8 +402,10 @@ def sequences_from(source, *, kinds: Iterable[str] | None = None,
                 out.append(it)
             continue
         if not (hasattr(it, "histories") and hasattr(it, "config") and hasattr(it, "summary")):
-            raise ConfigError(f"cannot read ROM training data from {type(it).__name__!r}: expected "
-                              "RunRecord, AeroSequence, data.Dataset or a dataset path")
+            raise ConfigError(
+                f"cannot read ROM training data from {type(it).__name__!r}: expected "
+                "RunRecord, AeroSequence, data.Dataset or a dataset path"
+            )
         if kinds is not None and it.kind not in kinds:
             continue
         if ids is not None and str(it.run_id) not in ids:

@@ -92,18 +92,34 @@ class ROMStabilityPredictor:
         and mode); 1 analyses in this process.
     """
 
-    def __init__(self, roms, model: ModalModel, *, temperature=220.0, duration: float = 5.0,
-                 dt: float = 0.005, scheme: str = "rk4", hold: str = "zero", q0=None, qdot0=None,
-                 sigma: str = "ensemble", decay_options: dict | None = None,
-                 transient_fraction: float = 0.25,
-                 amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD, batch_size: int = 256, n_jobs: int = 1):
+    def __init__(
+        self,
+        roms,
+        model: ModalModel,
+        *,
+        temperature=220.0,
+        duration: float = 5.0,
+        dt: float = 0.005,
+        scheme: str = "rk4",
+        hold: str = "zero",
+        q0=None,
+        qdot0=None,
+        sigma: str = "ensemble",
+        decay_options: dict | None = None,
+        transient_fraction: float = 0.25,
+        amplitude_guard: float = DEFAULT_AMPLITUDE_GUARD,
+        batch_size: int = 256,
+        n_jobs: int = 1,
+    ):
         self.roms = list(roms) if isinstance(roms, (list, tuple)) else [roms]
         if not self.roms:
             raise ConfigError("ROMStabilityPredictor: no ROM given")
         m = {r.n_modes_ for r in self.roms}
         if len(m) != 1 or model.n_modes not in m:
-            raise ConfigError(f"ROMStabilityPredictor: ROM mode counts {sorted(m)} and model "
-                              f"mode count {model.n_modes} differ")
+            raise ConfigError(
+                f"ROMStabilityPredictor: ROM mode counts {sorted(m)} and model "
+                f"mode count {model.n_modes} differ"
+            )
         if sigma not in ("ensemble", "family", "both"):
             raise ConfigError(f"sigma = {sigma!r}: must be one of ['ensemble', 'family', 'both']")
         if sigma in ("family", "both") and len(self.roms) < 2:
@@ -158,12 +174,26 @@ class ROMStabilityPredictor:
         delta = np.empty((K, B, m))
         cls = np.empty((K, B, m), dtype=object)
         chunks = range(0, B, self.batch_size)
-        for a in progress(chunks, desc=f"ROM stability ({rom.name})", disable=None if show else True):
+        for a in progress(
+            chunks, desc=f"ROM stability ({rom.name})", disable=None if show else True
+        ):
             sl = slice(a, a + self.batch_size)
-            res = simulate_rom(rom, self.model, mach=mach[sl], alpha_deg=alpha[sl], q_dyn=q[sl],
-                               temperature=temp[sl], tau=tau[sl], t=t, q0=self.q0, qdot0=self.qdot0,
-                               scheme=self.scheme, hold=self.hold, amplitude_guard=self.amplitude_guard,
-                               record=("q",))
+            res = simulate_rom(
+                rom,
+                self.model,
+                mach=mach[sl],
+                alpha_deg=alpha[sl],
+                q_dyn=q[sl],
+                temperature=temp[sl],
+                tau=tau[sl],
+                t=t,
+                q0=self.q0,
+                qdot0=self.qdot0,
+                scheme=self.scheme,
+                hold=self.hold,
+                amplitude_guard=self.amplitude_guard,
+                record=("q",),
+            )
             nb = res.q.shape[2]
             qh = res.q.reshape(t.shape[0], K * nb, m)
             dec = self._classify(t, qh, res.n_valid.reshape(-1), res.tripped.reshape(-1, m))
@@ -175,13 +205,24 @@ class ROMStabilityPredictor:
         """Decay analysis of rows (nt, N, m), in ``n_jobs`` processes when asked."""
         N = q.shape[1]
         if self.n_jobs == 1 or N < 2 * self.n_jobs:
-            return classify_histories(t, q, n_valid=n_valid, tripped=tripped, options=self.decay_options)
+            return classify_histories(
+                t, q, n_valid=n_valid, tripped=tripped, options=self.decay_options
+            )
         from concurrent.futures import ProcessPoolExecutor
 
         parts = np.array_split(np.arange(N), self.n_jobs)
         with ProcessPoolExecutor(max_workers=self.n_jobs) as pool:
-            futs = [pool.submit(classify_histories, t, np.ascontiguousarray(q[:, p]), n_valid=n_valid[p],
-                                tripped=tripped[p], options=self.decay_options) for p in parts]
+            futs = [
+                pool.submit(
+                    classify_histories,
+                    t,
+                    np.ascontiguousarray(q[:, p]),
+                    n_valid=n_valid[p],
+                    tripped=tripped[p],
+                    options=self.decay_options,
+                )
+                for p in parts
+            ]
             return [row for f in futs for row in f.result()]
 
     def predict(self, mach, alpha_deg, q_dyn, tau=1.0, *, show_progress: bool = False) -> dict:
@@ -191,7 +232,9 @@ class ROMStabilityPredictor:
         ``family_delta`` has a leading axis over the ROMs.
         """
         t0 = time.perf_counter()
-        arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mach, alpha_deg, q_dyn, tau)))
+        arrs = np.broadcast_arrays(
+            *(np.asarray(v, dtype=float) for v in (mach, alpha_deg, q_dyn, tau))
+        )
         shape = arrs[0].shape
         mach_, alpha_, q_, tau_ = (a.ravel() for a in arrs)
         temp = self._temperature(mach_, q_).ravel()
@@ -204,13 +247,16 @@ class ROMStabilityPredictor:
             centre = d.mean(axis=0) if rom.central == "mean" else d[0]
             boot = d if rom.central == "mean" else d[1:]
             with np.errstate(invalid="ignore"):
-                sig = np.nanstd(boot, axis=0, ddof=1) if boot.shape[0] >= 2 else np.zeros_like(centre)
+                sig = (
+                    np.nanstd(boot, axis=0, ddof=1) if boot.shape[0] >= 2 else np.zeros_like(centre)
+                )
             fam_delta.append(centre)
             fam_sigma.append(sig)
             if rom.central == "mean":
                 # class of the ensemble mean delta; a member that blew up makes the point divergent
-                cl = np.where(np.isinf(d).any(axis=0), "divergent",
-                              classify(centre, self.decay_options.tol)).astype(object)
+                cl = np.where(
+                    np.isinf(d).any(axis=0), "divergent", classify(centre, self.decay_options.tol)
+                ).astype(object)
             else:
                 cl = c[0]
             fam_cls.append(cl)
@@ -224,9 +270,13 @@ class ROMStabilityPredictor:
                 fam = np.std(fam_delta, axis=0, ddof=1)
             sigma = fam if self.sigma == "family" else np.sqrt(ens**2 + fam**2)
         self.last_wall_s = time.perf_counter() - t0
-        return {"delta": delta.reshape(shape + (m,)), "sigma": sigma.reshape(shape + (m,)),
-                "class": fam_cls[0].reshape(shape + (m,)), "trusted": self.trusted(mach_, alpha_).reshape(shape),
-                "family_delta": fam_delta.reshape((len(self.roms),) + shape + (m,))}
+        return {
+            "delta": delta.reshape(shape + (m,)),
+            "sigma": sigma.reshape(shape + (m,)),
+            "class": fam_cls[0].reshape(shape + (m,)),
+            "trusted": self.trusted(mach_, alpha_).reshape(shape),
+            "family_delta": fam_delta.reshape((len(self.roms),) + shape + (m,)),
+        }
 
     def predict_delta(self, mach, alpha_deg, q_dyn, tau=1.0):
         """``(delta, sigma)``, each of shape S + (n_modes,) (interfaces.md)."""
@@ -234,8 +284,15 @@ class ROMStabilityPredictor:
         return out["delta"], out["sigma"]
 
 
-def stability_map(predictor: ROMStabilityPredictor, mach, alpha_deg, q_dyn, tau=(1.0,), *,
-                  show_progress: bool = False) -> dict:
+def stability_map(
+    predictor: ROMStabilityPredictor,
+    mach,
+    alpha_deg,
+    q_dyn,
+    tau=(1.0,),
+    *,
+    show_progress: bool = False,
+) -> dict:
     """Delta, sigma and class on the full grid mach x alpha x q x tau.
 
     Returns a dict with the axes (``mach``, ``alpha_deg``, ``q_dyn``, ``tau``),
@@ -246,6 +303,14 @@ def stability_map(predictor: ROMStabilityPredictor, mach, alpha_deg, q_dyn, tau=
     grid = np.meshgrid(*axes, indexing="ij")
     t0 = time.perf_counter()
     out = predictor.predict(*grid, show_progress=show_progress)
-    return {"mach": axes[0], "alpha_deg": axes[1], "q_dyn": axes[2], "tau": axes[3],
-            "delta": out["delta"], "sigma": out["sigma"], "class": out["class"], "trusted": out["trusted"],
-            "wall_s": time.perf_counter() - t0}
+    return {
+        "mach": axes[0],
+        "alpha_deg": axes[1],
+        "q_dyn": axes[2],
+        "tau": axes[3],
+        "delta": out["delta"],
+        "sigma": out["sigma"],
+        "class": out["class"],
+        "trusted": out["trusted"],
+        "wall_s": time.perf_counter() - t0,
+    }

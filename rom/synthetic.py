@@ -112,10 +112,18 @@ class SyntheticShell:
         return self.model.node_coords
 
 
-def synthetic_shell(n_modes: int = 4, *, n_x: int = 9, n_theta: int = 8, radius: float = 1.5,
-                    length: float = 9.0, mass: float = 900.0,
-                    frequencies_hz=(2.2, 5.8, 9.1, 11.5, 14.3, 17.6), damping_ratio: float = 0.01,
-                    ref_area: float | None = None) -> SyntheticShell:
+def synthetic_shell(
+    n_modes: int = 4,
+    *,
+    n_x: int = 9,
+    n_theta: int = 8,
+    radius: float = 1.5,
+    length: float = 9.0,
+    mass: float = 900.0,
+    frequencies_hz=(2.2, 5.8, 9.1, 11.5, 14.3, 17.6),
+    damping_ratio: float = 0.01,
+    ref_area: float | None = None,
+) -> SyntheticShell:
     """Half-cylinder shell with smooth, mass-orthonormal vector modes.
 
     Nodes: x in [0, length] (axis +x), angle theta in [0, pi] with
@@ -141,7 +149,7 @@ def synthetic_shell(n_modes: int = 4, *, n_x: int = 9, n_theta: int = 8, radius:
     wt[[0, -1]] *= 0.5
     area = (np.outer(wx, wt).ravel()) * length * radius
     patterns = [
-        ((X - 0.5) * np.cos(T) * 0.8, (X - 0.5)),             # torsion-like
+        ((X - 0.5) * np.cos(T) * 0.8, (X - 0.5)),  # torsion-like
         (np.cos(2 * T) * (1.0 - 0.3 * X), 0.2 * np.sin(2 * T)),  # breathing
         (np.sin(np.pi * X) * (1.0 + 0.5 * np.cos(T)), 0.1 * X),
         (np.cos(np.pi * X) * np.cos(2 * T), 0.15 * np.cos(T)),
@@ -156,13 +164,23 @@ def synthetic_shell(n_modes: int = 4, *, n_x: int = 9, n_theta: int = 8, radius:
             v = v - m_node * np.sum(v * s) * s
         v = v / math.sqrt(m_node * np.sum(v * v))
         shapes.append(v)
-    model = ModalModel(node_coords=nodes, frequencies_hz=np.asarray(frequencies_hz[:n_modes], float),
-                       damping_ratios=damping_ratio, mode_shapes=np.array(shapes),
-                       mode_names=tuple(["torsion", "breathing", "bending-1", "mixed-1", "bending-2",
-                                         "mixed-2"][:n_modes]),
-                       metadata={"source": "rom.synthetic.synthetic_shell", "tau": 1.0})
-    return SyntheticShell(model=model, normal_out=n_out, panel_area=area, length=float(length),
-                          ref_area=float(2 * radius * length if ref_area is None else ref_area))
+    model = ModalModel(
+        node_coords=nodes,
+        frequencies_hz=np.asarray(frequencies_hz[:n_modes], float),
+        damping_ratios=damping_ratio,
+        mode_shapes=np.array(shapes),
+        mode_names=tuple(
+            ["torsion", "breathing", "bending-1", "mixed-1", "bending-2", "mixed-2"][:n_modes]
+        ),
+        metadata={"source": "rom.synthetic.synthetic_shell", "tau": 1.0},
+    )
+    return SyntheticShell(
+        model=model,
+        normal_out=n_out,
+        panel_area=area,
+        length=float(length),
+        ref_area=float(2 * radius * length if ref_area is None else ref_area),
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -198,12 +216,23 @@ class SyntheticAero:
         Widths [m] of the panel-coupling kernels.
     """
 
-    def __init__(self, shell: SyntheticShell, *, lag_poles=(0.25, 1.2), damping_gain: float = 1.2,
-                 damping_loss: float = 8.0, stiffness_gain: float = 1.5, lag_gains=(-0.8, 0.5),
-                 quadratic_gain: float = 40.0, coupling_length: float = 2.0,
-                 lag_coupling_length: float = 1.5):
+    def __init__(
+        self,
+        shell: SyntheticShell,
+        *,
+        lag_poles=(0.25, 1.2),
+        damping_gain: float = 1.2,
+        damping_loss: float = 8.0,
+        stiffness_gain: float = 1.5,
+        lag_gains=(-0.8, 0.5),
+        quadratic_gain: float = 40.0,
+        coupling_length: float = 2.0,
+        lag_coupling_length: float = 1.5,
+    ):
         if len(lag_poles) != len(lag_gains):
-            raise ConfigError(f"lag_poles {lag_poles!r} and lag_gains {lag_gains!r} differ in length")
+            raise ConfigError(
+                f"lag_poles {lag_poles!r} and lag_gains {lag_gains!r} differ in length"
+            )
         self.shell = shell
         self.lag_poles = np.asarray(lag_poles, dtype=float)
         self.damping_gain = float(damping_gain)
@@ -218,16 +247,22 @@ class SyntheticAero:
     def gains(self, mach: float, alpha_deg: float) -> dict:
         """Panel-model gains at a condition (smooth in Mach and alpha)."""
         if not (0.0 < mach < 0.95):
-            raise ConfigError(f"mach = {mach!r}: the synthetic aerodynamics is defined for 0 < M < 0.95")
-        pg = 1.0 / math.sqrt(1.0 - mach**2)          # Prandtl-Glauert factor
+            raise ConfigError(
+                f"mach = {mach!r}: the synthetic aerodynamics is defined for 0 < M < 0.95"
+            )
+        pg = 1.0 / math.sqrt(1.0 - mach**2)  # Prandtl-Glauert factor
         sa = math.sin(math.radians(alpha_deg))
-        lo = math.exp(-((mach - 0.4) / 0.15) ** 2) / (1.0 + math.exp((alpha_deg - 50.0) / 20.0))
-        hi = math.exp(-((mach - 0.7) / 0.18) ** 2) / (1.0 + math.exp(-(alpha_deg - 40.0) / 20.0))
+        lo = math.exp(-(((mach - 0.4) / 0.15) ** 2)) / (1.0 + math.exp((alpha_deg - 50.0) / 20.0))
+        hi = math.exp(-(((mach - 0.7) / 0.18) ** 2)) / (1.0 + math.exp(-(alpha_deg - 40.0) / 20.0))
         return {
             "k0": self.stiffness_gain * pg * (0.6 + 0.4 * sa),
             "k1": self.damping_gain * pg * (1.0 + 0.5 * sa) - self.damping_loss * (lo + hi),
-            "k2": self.lag_gains * pg * np.array([1.0 + 0.3 * mach, sa + 0.2][: self.lag_gains.size]
-                                                 + [1.0] * max(0, self.lag_gains.size - 2)),
+            "k2": self.lag_gains
+            * pg
+            * np.array(
+                [1.0 + 0.3 * mach, sa + 0.2][: self.lag_gains.size]
+                + [1.0] * max(0, self.lag_gains.size - 2)
+            ),
             "kappa": self.quadratic_gain * pg,
             "cp0": -0.8 * pg * (self.shell.normal_out @ _flow_direction(alpha_deg)) - 0.2 * mach,
         }
@@ -241,16 +276,22 @@ class SyntheticAero:
 
     def kernels(self, alpha_deg) -> tuple[np.ndarray, np.ndarray]:
         """Panel-coupling kernels (G_s, G_l) for the flow direction at ``alpha_deg``."""
-        return self._kernel(alpha_deg, self.coupling_length), self._kernel(alpha_deg, self.lag_coupling_length)
+        return self._kernel(alpha_deg, self.coupling_length), self._kernel(
+            alpha_deg, self.lag_coupling_length
+        )
 
     # -- dimensional evaluation ----------------------------------------------------
     def _operators(self, model: ModalModel):
-        if model.n_nodes != self.shell.nodes.shape[0] or not np.allclose(model.node_coords, self.shell.nodes):
+        if model.n_nodes != self.shell.nodes.shape[0] or not np.allclose(
+            model.node_coords, self.shell.nodes
+        ):
             raise ConfigError("SyntheticAero: the modal model's nodes are not the shell's panels")
         if not model.is_mass_normalised:
             raise ConfigError("SyntheticAero: the modal model must have mass-normalised shapes")
-        pn = np.einsum("mfk,fk->mf", model.mode_shapes, self.shell.normal_out)   # (m, nf)
-        gfo = GeneralizedForceOperator(model.mode_shapes, self.shell.panel_area, normal=-self.shell.normal_out)
+        pn = np.einsum("mfk,fk->mf", model.mode_shapes, self.shell.normal_out)  # (m, nf)
+        gfo = GeneralizedForceOperator(
+            model.mode_shapes, self.shell.panel_area, normal=-self.shell.normal_out
+        )
         return pn, gfo.pressure_matrix
 
     def gaf(self, t, q, qdot, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
@@ -263,19 +304,22 @@ class SyntheticAero:
         t = np.asarray(t, dtype=float)
         L = self.shell.length
         pn, gp = self._operators(model)
-        w = np.asarray(q) @ pn / L                       # local normal displacement / L
-        wd = np.asarray(qdot) @ pn / velocity            # d w / d s
+        w = np.asarray(q) @ pn / L  # local normal displacement / L
+        wd = np.asarray(qdot) @ pn / velocity  # d w / d s
         g = self.gains(mach, alpha_deg)
         gs, gl = self.kernels(alpha_deg)
         ds = float(t[1] - t[0]) * velocity / L
         cp = g["cp0"][None, :] + g["k0"] * w @ gs.T + g["k1"] * wd + g["kappa"] * w**2
-        for b, k2 in zip(self.lag_poles, g["k2"]):
+        for b, k2 in zip(self.lag_poles, g["k2"], strict=True):
             phi = math.exp(-b * ds)
-            # exact FOH update of xi' = -b xi + w' over one step: xi_n = phi xi_{n-1} + g0 u_{n-1} + g1 u_n
+            # exact FOH update of xi' = -b xi + w' over one step:
+            # xi_n = phi xi_{n-1} + g0 u_{n-1} + g1 u_n
             g1 = (1.0 - (1.0 - phi) / (b * ds)) / b
             g0 = (1.0 - phi) / b - g1
             # lfilter starts from xi_{-1} = 0, u_{-1} = 0 (so xi_0 = g1 u_0); at rest xi_0 = 0
-            xi = lfilter([g1, g0], [1.0, -phi], wd, axis=0) - _impulse_start(phi, g1, wd[0], t.shape[0])
+            xi = lfilter([g1, g0], [1.0, -phi], wd, axis=0) - _impulse_start(
+                phi, g1, wd[0], t.shape[0]
+            )
             cp = cp + k2 * xi @ gl.T
         return q_dyn * cp @ gp.T
 
@@ -285,14 +329,14 @@ class SyntheticAero:
 
     # -- exact non-dimensional modal form -------------------------------------------
     def modal_system(self, mach: float, alpha_deg: float, model: ModalModel) -> dict:
-        """Non-dimensional modal system: C0 (m,), D, E (m, m), R (nlag, m, m), b (nlag,), N (m, m, m).
+        """Non-dimensional modal system: C0, D, E, R (per lag), b, N (quadratic).
 
         ``C = C0 + D eta + E eta' + sum_k R_k chi_k + sum_ab N_iab eta_a eta_b``,
         ``chi_k' = -b_k chi_k + eta'``, with ``eta = s q / L`` and ``C = F/(q_dyn S s)``.
         """
         pn, _ = self._operators(model)
         s = mode_scale(model)
-        P = pn / s[:, None]                                # unit-shape normal components
+        P = pn / s[:, None]  # unit-shape normal components
         a = self.shell.panel_area
         S = self.shell.ref_area
         g = self.gains(mach, alpha_deg)
@@ -312,11 +356,13 @@ class SyntheticAero:
         sysm = self.modal_system(mach, alpha_deg, model)
         k = np.atleast_1d(np.asarray(k, dtype=float))
         H = sysm["D"][None].astype(complex) + 1j * k[:, None, None] * sysm["E"][None]
-        for R, b in zip(sysm["R"], sysm["b"]):
+        for R, b in zip(sysm["R"], sysm["b"], strict=True):
             H = H + R[None] * (1j * k / (1j * k + b))[:, None, None]
         return H
 
-    def coupled_eigenvalues(self, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
+    def coupled_eigenvalues(
+        self, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity
+    ) -> np.ndarray:
         """Eigenvalues [1/s] of the linearised coupled system (Eq. 8 with this aerodynamics).
 
         State ``(q, qdot, chi_1..chi_K)``; ``eta = s q / L``, ``eta' = s qdot / V``,
@@ -327,18 +373,18 @@ class SyntheticAero:
         L, S = self.shell.length, self.shell.ref_area
         s = mode_scale(model)
         Sd = np.diag(s)
-        Fq = q_dyn * S * Sd                                 # F = Fq C
+        Fq = q_dyn * S * Sd  # F = Fq C
         nl = sysm["b"].shape[0]
         n = 2 * m + nl * m
         A = np.zeros((n, n))
-        A[:m, m:2 * m] = np.eye(m)
-        A[m:2 * m, :m] = -np.diag(model.stiffness) + Fq @ sysm["D"] @ Sd / L
-        A[m:2 * m, m:2 * m] = -np.diag(model.damping) + Fq @ sysm["E"] @ Sd / velocity
-        for k, (R, b) in enumerate(zip(sysm["R"], sysm["b"])):
+        A[:m, m : 2 * m] = np.eye(m)
+        A[m : 2 * m, :m] = -np.diag(model.stiffness) + Fq @ sysm["D"] @ Sd / L
+        A[m : 2 * m, m : 2 * m] = -np.diag(model.damping) + Fq @ sysm["E"] @ Sd / velocity
+        for k, (R, b) in enumerate(zip(sysm["R"], sysm["b"], strict=True)):
             sl = slice(2 * m + k * m, 2 * m + (k + 1) * m)
-            A[m:2 * m, sl] = Fq @ R
+            A[m : 2 * m, sl] = Fq @ R
             A[sl, sl] = -(velocity / L) * b * np.eye(m)
-            A[sl, m:2 * m] = (velocity / L) * Sd / velocity
+            A[sl, m : 2 * m] = (velocity / L) * Sd / velocity
         return np.linalg.eigvals(A)
 
     def exact_delta(self, model: ModalModel, *, mach, alpha_deg, q_dyn, velocity) -> np.ndarray:
@@ -348,7 +394,9 @@ class SyntheticAero:
         natural frequency, ``delta = 2 pi sigma / omega_d`` (Eq. 23 for one
         damped sinusoid).
         """
-        lam = self.coupled_eigenvalues(model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=velocity)
+        lam = self.coupled_eigenvalues(
+            model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=velocity
+        )
         osc = lam[lam.imag > 1e-9]
         out = np.empty(model.n_modes)
         for i, w in enumerate(model.omega):
@@ -373,8 +421,9 @@ class _SyntheticStepper:
     n_members = 1
 
     def __init__(self, aero: SyntheticAero, models, mach, alpha_deg, q_dyn, velocity, dt):
-        mach, alpha_deg, q_dyn, velocity = (np.atleast_1d(np.asarray(v, dtype=float))
-                                            for v in (mach, alpha_deg, q_dyn, velocity))
+        mach, alpha_deg, q_dyn, velocity = (
+            np.atleast_1d(np.asarray(v, dtype=float)) for v in (mach, alpha_deg, q_dyn, velocity)
+        )
         B = mach.shape[0]
         models = list(models) if isinstance(models, (list, tuple)) else [models] * B
         if len(models) != B:
@@ -382,22 +431,22 @@ class _SyntheticStepper:
         self.aero = aero
         L = aero.shell.length
         ops = [aero._operators(mm) for mm in models]
-        self.pn = np.array([o[0] for o in ops])           # (B, m, nf)
-        self.gp = np.array([o[1] for o in ops])           # (B, m, nf)
-        gains = [aero.gains(float(mm), float(aa)) for mm, aa in zip(mach, alpha_deg)]
+        self.pn = np.array([o[0] for o in ops])  # (B, m, nf)
+        self.gp = np.array([o[1] for o in ops])  # (B, m, nf)
+        gains = [aero.gains(float(mm), float(aa)) for mm, aa in zip(mach, alpha_deg, strict=True)]
         kern = [aero.kernels(float(aa)) for aa in alpha_deg]
-        self.cp0 = np.array([g["cp0"] for g in gains])    # (B, nf)
+        self.cp0 = np.array([g["cp0"] for g in gains])  # (B, nf)
         self.k0 = np.array([g["k0"] for g in gains])
         self.k1 = np.array([g["k1"] for g in gains])
-        self.k2 = np.array([g["k2"] for g in gains])      # (B, nl)
+        self.k2 = np.array([g["k2"] for g in gains])  # (B, nl)
         self.kappa = np.array([g["kappa"] for g in gains])
-        self.gs = np.array([k[0] for k in kern])          # (B, nf, nf)
+        self.gs = np.array([k[0] for k in kern])  # (B, nf, nf)
         self.gl = np.array([k[1] for k in kern])
         self.q_dyn = q_dyn
         self.L = L
         self.V = velocity
-        ds = dt * velocity / L                             # (B,)
-        b = aero.lag_poles[None, :]                         # (1, nl)
+        ds = dt * velocity / L  # (B,)
+        b = aero.lag_poles[None, :]  # (1, nl)
         self.phi = np.exp(-b * ds[:, None])
         self.g1 = (1.0 - (1.0 - self.phi) / (b * ds[:, None])) / b
         self.g0 = (1.0 - self.phi) / b - self.g1
@@ -411,15 +460,19 @@ class _SyntheticStepper:
         return w, wd
 
     def _force(self, w, wd):
-        cp = (self.cp0[None] + self.k0[None, :, None] * np.einsum("bfg,kbg->kbf", self.gs, w)
-              + self.k1[None, :, None] * wd + self.kappa[None, :, None] * w**2)
+        cp = (
+            self.cp0[None]
+            + self.k0[None, :, None] * np.einsum("bfg,kbg->kbf", self.gs, w)
+            + self.k1[None, :, None] * wd
+            + self.kappa[None, :, None] * w**2
+        )
         lag = np.einsum("bl,kblf->kbf", self.k2, np.einsum("bfg,kblg->kblf", self.gl, self.xi))
         cp = cp + lag
         return self.q_dyn[None, :, None] * np.einsum("kbf,bmf->kbm", cp, self.gp)
 
     def start(self, q, qdot):
         w, wd = self._loads(q, qdot)
-        self.xi = np.zeros(w.shape[:2] + (self.phi.shape[1],) + w.shape[2:])   # (1, B, nl, nf)
+        self.xi = np.zeros(w.shape[:2] + (self.phi.shape[1],) + w.shape[2:])  # (1, B, nl, nf)
         self.wd_prev = wd
         return self._force(w, wd)
 
@@ -447,11 +500,14 @@ def _ramp(t, t_ramp):
 def _smooth_step(t, width):
     """0 -> 1 over [-width/2, width/2] (half sine) and its derivative."""
     u = np.clip(t / width, -0.5, 0.5)
-    return 0.5 * (1.0 + np.sin(np.pi * u)), np.where(np.abs(t) < width / 2, 0.5 * np.pi / width
-                                                       * np.cos(np.pi * u), 0.0)
+    return 0.5 * (1.0 + np.sin(np.pi * u)), np.where(
+        np.abs(t) < width / 2, 0.5 * np.pi / width * np.cos(np.pi * u), 0.0
+    )
 
 
-def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fraction: float = 0.1):
+def excitation(
+    kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fraction: float = 0.1
+):
     """Forced-motion signals for all modes at once, unit peak, with exact derivatives.
 
     Parameters
@@ -490,8 +546,10 @@ def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fr
     if kind == "random":
         j = np.arange(max(1, math.ceil(lo * T / (2 * np.pi))), math.floor(hi * T / (2 * np.pi)) + 1)
         if j.size < n_modes:
-            raise ConfigError(f"omega_band = {omega_band!r} holds {j.size} frequency lines for a "
-                              f"{T:g} s run; need at least {n_modes}")
+            raise ConfigError(
+                f"omega_band = {omega_band!r} holds {j.size} frequency lines for a "
+                f"{T:g} s run; need at least {n_modes}"
+            )
         w = 2 * np.pi * j / T
         ph = rng.uniform(0, 2 * np.pi, size=w.size)
         for i in range(n_modes):
@@ -528,7 +586,9 @@ def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fr
         raise ConfigError(f"excitation kind = {kind!r}: must be one of {list(EXCITATIONS)}")
     peak = np.abs(x).max(axis=0)
     if np.any(peak == 0):
-        raise ConfigError(f"excitation {kind!r}: run of {T:g} s too short for the band {omega_band!r}")
+        raise ConfigError(
+            f"excitation {kind!r}: run of {T:g} s too short for the band {omega_band!r}"
+        )
     return x / peak, xd / peak
 
 
@@ -538,38 +598,86 @@ def excitation(kind: str, t, n_modes: int, omega_band, *, seed: int = 0, ramp_fr
 
 
 def _run_id(config: dict) -> str:
-    return "syn-" + hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return (
+        "syn-"
+        + hashlib.sha1(json.dumps(config, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    )
 
 
-def _config(kind, shell, model, *, mach, q_dyn, temperature, alpha_deg, tau, dt, n_steps, run_extra,
-            aero: SyntheticAero):
+def _config(
+    kind,
+    shell,
+    model,
+    *,
+    mach,
+    q_dyn,
+    temperature,
+    alpha_deg,
+    tau,
+    dt,
+    n_steps,
+    run_extra,
+    aero: SyntheticAero,
+):
     return {
-        "flight": {"mach": float(mach), "q_dyn": float(q_dyn), "temperature": float(temperature),
-                   "alpha_deg": float(alpha_deg), "beta_deg": 0.0},
-        "structure": {"tau": float(tau), "n_modes": int(model.n_modes), "source": "synthetic",
-                      "damping_ratios": model.damping_ratios.tolist()},
+        "flight": {
+            "mach": float(mach),
+            "q_dyn": float(q_dyn),
+            "temperature": float(temperature),
+            "alpha_deg": float(alpha_deg),
+            "beta_deg": 0.0,
+        },
+        "structure": {
+            "tau": float(tau),
+            "n_modes": int(model.n_modes),
+            "source": "synthetic",
+            "damping_ratios": model.damping_ratios.tolist(),
+        },
         "mesh": {"preset": "synthetic"},
-        "solver": {"kind": "synthetic", "model": "rom.synthetic.SyntheticAero",
-                   "lag_poles": aero.lag_poles.tolist(), "damping_gain": aero.damping_gain,
-                   "damping_loss": aero.damping_loss, "stiffness_gain": aero.stiffness_gain,
-                   "lag_gains": aero.lag_gains.tolist(), "quadratic_gain": aero.quadratic_gain},
+        "solver": {
+            "kind": "synthetic",
+            "model": "rom.synthetic.SyntheticAero",
+            "lag_poles": aero.lag_poles.tolist(),
+            "damping_gain": aero.damping_gain,
+            "damping_loss": aero.damping_loss,
+            "stiffness_gain": aero.stiffness_gain,
+            "lag_gains": aero.lag_gains.tolist(),
+            "quadratic_gain": aero.quadratic_gain,
+        },
         "run": {"kind": kind, "dt": float(dt), "n_steps": int(n_steps), **run_extra},
     }
 
 
 def _summary(shell, model, ref, wall_s, extra=None):
-    out = {"reference": ref, "mode_scale": mode_scale(model).tolist(),
-           "mode_frequencies_hz": model.frequencies_hz.tolist(), "mode_names": list(model.mode_names),
-           "wall_s": float(wall_s), "synthetic": True}
+    out = {
+        "reference": ref,
+        "mode_scale": mode_scale(model).tolist(),
+        "mode_frequencies_hz": model.frequencies_hz.tolist(),
+        "mode_names": list(model.mode_names),
+        "wall_s": float(wall_s),
+        "synthetic": True,
+    }
     out.update(extra or {})
     return out
 
 
-def forced_motion_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alpha_deg: float,
-                         temperature: float = 220.0, tau: float = 1.0, duration: float = 5.0,
-                         dt: float = 0.005, signal: str = "random", amplitude: float = 2e-3,
-                         band=(0.05, 8.0), seed: int = 0, noise: float = 0.0,
-                         n_modes: int | None = None) -> RunRecord:
+def forced_motion_record(
+    aero: SyntheticAero,
+    *,
+    mach: float,
+    q_dyn: float,
+    alpha_deg: float,
+    temperature: float = 220.0,
+    tau: float = 1.0,
+    duration: float = 5.0,
+    dt: float = 0.005,
+    signal: str = "random",
+    amplitude: float = 2e-3,
+    band=(0.05, 8.0),
+    seed: int = 0,
+    noise: float = 0.0,
+    n_modes: int | None = None,
+) -> RunRecord:
     """A forced-motion run of the synthetic system.
 
     ``amplitude`` is the peak of ``eta = s q / L`` per mode (so the physical
@@ -595,20 +703,58 @@ def forced_motion_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alph
     if noise > 0:
         rng = np.random.default_rng(seed + 7919)
         gaf = gaf + noise * gaf.std(axis=0) * rng.standard_normal(gaf.shape)
-    extra = {"excitation": {"signal": signal, "amplitude_eta": amplitude, "band_reduced": list(band),
-                            "seed": seed, "noise": noise}}
-    cfg = _config("forced_motion", shell, model, mach=mach, q_dyn=q_dyn, temperature=temperature,
-                  alpha_deg=alpha_deg, tau=tau, dt=dt, n_steps=n_steps, run_extra=extra, aero=aero)
-    return RunRecord(run_id=_run_id(cfg), kind="forced_motion", config=cfg, mesh_hash="synthetic",
-                     code_version="synthetic", histories={"t": t, "q": q, "qdot": qdot, "gaf": gaf},
-                     summary=_summary(shell, model, ref, time.perf_counter() - t0))
+    extra = {
+        "excitation": {
+            "signal": signal,
+            "amplitude_eta": amplitude,
+            "band_reduced": list(band),
+            "seed": seed,
+            "noise": noise,
+        }
+    }
+    cfg = _config(
+        "forced_motion",
+        shell,
+        model,
+        mach=mach,
+        q_dyn=q_dyn,
+        temperature=temperature,
+        alpha_deg=alpha_deg,
+        tau=tau,
+        dt=dt,
+        n_steps=n_steps,
+        run_extra=extra,
+        aero=aero,
+    )
+    return RunRecord(
+        run_id=_run_id(cfg),
+        kind="forced_motion",
+        config=cfg,
+        mesh_hash="synthetic",
+        code_version="synthetic",
+        histories={"t": t, "q": q, "qdot": qdot, "gaf": gaf},
+        summary=_summary(shell, model, ref, time.perf_counter() - t0),
+    )
 
 
-def free_response_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alpha_deg: float,
-                         temperature: float = 220.0, tau: float = 1.0, duration: float = 5.0,
-                         dt: float = 0.005, qdot0=None, scheme: str = "rk4", hold: str = "zero",
-                         n_modes: int | None = None, amplitude_limit: float = 0.05,
-                         transient_fraction: float = 0.25, **decay_kw) -> RunRecord:
+def free_response_record(
+    aero: SyntheticAero,
+    *,
+    mach: float,
+    q_dyn: float,
+    alpha_deg: float,
+    temperature: float = 220.0,
+    tau: float = 1.0,
+    duration: float = 5.0,
+    dt: float = 0.005,
+    qdot0=None,
+    scheme: str = "rk4",
+    hold: str = "zero",
+    n_modes: int | None = None,
+    amplitude_limit: float = 0.05,
+    transient_fraction: float = 0.25,
+    **decay_kw,
+) -> RunRecord:
     """A free-response run of the synthetic system coupled with the modal equations.
 
     The coupling loop is :func:`rom.coupled.simulate_coupled` (the same weak
@@ -625,37 +771,96 @@ def free_response_record(aero: SyntheticAero, *, mach: float, q_dyn: float, alph
     ref = flight_reference(mach, q_dyn, temperature, length=shell.length, area=shell.ref_area)
     n_steps = int(round(duration / dt))
     t = np.arange(n_steps + 1) * dt
-    qd0 = default_qdot0(model, shell.length) if qdot0 is None else np.broadcast_to(
-        np.asarray(qdot0, dtype=float), (model.n_modes,))
-    st = aero.stepper(model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=ref["velocity"], dt=dt)
+    qd0 = (
+        default_qdot0(model, shell.length)
+        if qdot0 is None
+        else np.broadcast_to(np.asarray(qdot0, dtype=float), (model.n_modes,))
+    )
+    st = aero.stepper(
+        model, mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, velocity=ref["velocity"], dt=dt
+    )
     # stop at |eta| = amplitude_limit (a physical displacement of that fraction of L): the
     # analogue of the full solver's mesh inversion, ending a divergent run as a result
     q_limit = amplitude_limit * shell.length / mode_scale(model)
-    res = simulate_coupled(st, model.stiffness[None], model.damping[None], t,
-                           q0=np.zeros((1, model.n_modes)), qdot0=qd0[None], scheme=scheme, hold=hold,
-                           mass=model.generalized_masses[None], q_limit=q_limit)
+    res = simulate_coupled(
+        st,
+        model.stiffness[None],
+        model.damping[None],
+        t,
+        q0=np.zeros((1, model.n_modes)),
+        qdot0=qd0[None],
+        scheme=scheme,
+        hold=hold,
+        mass=model.generalized_masses[None],
+        q_limit=q_limit,
+    )
     wall = time.perf_counter() - t0
     n_ok = int(res.n_valid[0, 0])
     decay_kw.setdefault("t_start", transient_fraction * float(t[-1]))
-    dec = classify_histories(t, res.q[:, 0, 0], n_valid=[n_ok], tripped=res.tripped[0], **decay_kw)[0]
+    dec = classify_histories(t, res.q[:, 0, 0], n_valid=[n_ok], tripped=res.tripped[0], **decay_kw)[
+        0
+    ]
     status = "completed" if res.status[0, 0] == "completed" else "mesh_inverted"
-    extra = {"delta": dec["delta"], "delta_stderr": dec["delta_stderr"], "class": dec["class"],
-             "window": [float(decay_kw["t_start"]), float(t[n_ok - 1])], "delta_window": dec["window"]}
+    extra = {
+        "delta": dec["delta"],
+        "delta_stderr": dec["delta_stderr"],
+        "class": dec["class"],
+        "window": [float(decay_kw["t_start"]), float(t[n_ok - 1])],
+        "delta_window": dec["window"],
+    }
     run_extra = {"excitation": {"qdot0": qd0.tolist()}, "scheme": scheme, "hold": hold}
-    cfg = _config("free_response", shell, model, mach=mach, q_dyn=q_dyn, temperature=temperature,
-                  alpha_deg=alpha_deg, tau=tau, dt=dt, n_steps=n_steps, run_extra=run_extra, aero=aero)
-    hist = {"t": t[:n_ok], "q": res.q[:n_ok, 0, 0], "qdot": res.qdot[:n_ok, 0, 0],
-            "gaf": res.force[:n_ok, 0, 0]}
-    return RunRecord(run_id=_run_id(cfg), kind="free_response", config=cfg, mesh_hash="synthetic",
-                     code_version="synthetic", status=status,
-                     reason="" if status == "completed" else "synthetic: |eta| exceeded amplitude_limit (the analogue of a mesh inversion)",
-                     histories=hist, summary=_summary(shell, model, ref, wall, extra))
+    cfg = _config(
+        "free_response",
+        shell,
+        model,
+        mach=mach,
+        q_dyn=q_dyn,
+        temperature=temperature,
+        alpha_deg=alpha_deg,
+        tau=tau,
+        dt=dt,
+        n_steps=n_steps,
+        run_extra=run_extra,
+        aero=aero,
+    )
+    hist = {
+        "t": t[:n_ok],
+        "q": res.q[:n_ok, 0, 0],
+        "qdot": res.qdot[:n_ok, 0, 0],
+        "gaf": res.force[:n_ok, 0, 0],
+    }
+    return RunRecord(
+        run_id=_run_id(cfg),
+        kind="free_response",
+        config=cfg,
+        mesh_hash="synthetic",
+        code_version="synthetic",
+        status=status,
+        reason=""
+        if status == "completed"
+        else "synthetic: |eta| exceeded amplitude_limit (the analogue of a mesh inversion)",
+        histories=hist,
+        summary=_summary(shell, model, ref, wall, extra),
+    )
 
 
-def synthetic_records(aero: SyntheticAero, conditions, *, q_dyn=(800.0,), taus=(1.0,),
-                      signals=("random",), temperature: float = 220.0, duration: float = 5.0,
-                      dt: float = 0.005, free_response: bool = False, seed: int = 0, noise: float = 0.0,
-                      amplitude: float = 2e-3, band=(0.05, 8.0), n_modes: int | None = None) -> list[RunRecord]:
+def synthetic_records(
+    aero: SyntheticAero,
+    conditions,
+    *,
+    q_dyn=(800.0,),
+    taus=(1.0,),
+    signals=("random",),
+    temperature: float = 220.0,
+    duration: float = 5.0,
+    dt: float = 0.005,
+    free_response: bool = False,
+    seed: int = 0,
+    noise: float = 0.0,
+    amplitude: float = 2e-3,
+    band=(0.05, 8.0),
+    n_modes: int | None = None,
+) -> list[RunRecord]:
     """Forced-motion (and optionally free-response) records over a grid.
 
     One forced-motion run per (condition, q_dyn, tau, signal) with seeds that
@@ -668,13 +873,37 @@ def synthetic_records(aero: SyntheticAero, conditions, *, q_dyn=(800.0,), taus=(
         for q in q_dyn:
             for tau in taus:
                 for sig in signals:
-                    recs.append(forced_motion_record(aero, mach=mach, q_dyn=q, alpha_deg=alpha,
-                                                     temperature=temperature, tau=tau, duration=duration,
-                                                     dt=dt, signal=sig, seed=seed + k, noise=noise,
-                                                     amplitude=amplitude, band=band, n_modes=n_modes))
+                    recs.append(
+                        forced_motion_record(
+                            aero,
+                            mach=mach,
+                            q_dyn=q,
+                            alpha_deg=alpha,
+                            temperature=temperature,
+                            tau=tau,
+                            duration=duration,
+                            dt=dt,
+                            signal=sig,
+                            seed=seed + k,
+                            noise=noise,
+                            amplitude=amplitude,
+                            band=band,
+                            n_modes=n_modes,
+                        )
+                    )
                     k += 1
                 if free_response:
-                    recs.append(free_response_record(aero, mach=mach, q_dyn=q, alpha_deg=alpha,
-                                                     temperature=temperature, tau=tau, duration=duration,
-                                                     dt=dt, n_modes=n_modes))
+                    recs.append(
+                        free_response_record(
+                            aero,
+                            mach=mach,
+                            q_dyn=q,
+                            alpha_deg=alpha,
+                            temperature=temperature,
+                            tau=tau,
+                            duration=duration,
+                            dt=dt,
+                            n_modes=n_modes,
+                        )
+                    )
     return recs

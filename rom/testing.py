@@ -30,8 +30,17 @@ TRAIN_CONDITIONS = ((0.4, 0.0), (0.4, 90.0), (0.7, 0.0), (0.7, 90.0), (0.55, 45.
 TINY_PARAMS = {
     "volterra": dict(n_basis=6, pole=0.8),
     "quasi_steady": dict(),
-    "neural": dict(n_lags=24, window=8.0, skip_basis=6, channels=4, hidden=16, cond_hidden=8, max_epochs=30,
-                   batch_size=512, patience=10),
+    "neural": dict(
+        n_lags=24,
+        window=8.0,
+        skip_basis=6,
+        channels=4,
+        hidden=16,
+        cond_hidden=8,
+        max_epochs=30,
+        batch_size=512,
+        patience=10,
+    ),
 }
 
 #: Run length of the tiny problems [s] (the fairing's 5 s halved).
@@ -49,15 +58,31 @@ def aero(quadratic_gain: float = 40.0, n_modes: int = 4):
 
 
 @lru_cache(maxsize=None)
-def training_records(conditions=TRAIN_CONDITIONS, signals=("random", "chirp"), q_dyn: float = 800.0,
-                     duration: float = DURATION, quadratic_gain: float = 40.0, noise: float = 0.0,
-                     seed: int = 0) -> tuple:
+def training_records(
+    conditions=TRAIN_CONDITIONS,
+    signals=("random", "chirp"),
+    q_dyn: float = 800.0,
+    duration: float = DURATION,
+    quadratic_gain: float = 40.0,
+    noise: float = 0.0,
+    seed: int = 0,
+) -> tuple:
     """Forced-motion records: one per (condition, signal), seeds ``seed, seed + 1, ...``."""
     out, k = [], seed
     for mach, alpha in conditions:
         for sig in signals:
-            out.append(forced_motion_record(aero(quadratic_gain), mach=mach, q_dyn=q_dyn, alpha_deg=alpha,
-                                            signal=sig, seed=k, duration=duration, noise=noise))
+            out.append(
+                forced_motion_record(
+                    aero(quadratic_gain),
+                    mach=mach,
+                    q_dyn=q_dyn,
+                    alpha_deg=alpha,
+                    signal=sig,
+                    seed=k,
+                    duration=duration,
+                    noise=noise,
+                )
+            )
             k += 1
     return tuple(out)
 
@@ -67,14 +92,32 @@ def held_out_records(quadratic_gain: float = 40.0) -> tuple:
     """Held-out forced-motion runs: other signals/seeds, other q and tau, an interior condition."""
     a = aero(quadratic_gain)
     return (
-        forced_motion_record(a, mach=0.55, q_dyn=800.0, alpha_deg=45.0, signal="3211", seed=101,
-                             duration=DURATION),
-        forced_motion_record(a, mach=0.4, q_dyn=600.0, alpha_deg=90.0, signal="random", seed=102,
-                             duration=DURATION, tau=1.4),
-        forced_motion_record(a, mach=0.5, q_dyn=1000.0, alpha_deg=30.0, signal="random", seed=103,
-                             duration=DURATION, temperature=250.0),
-        forced_motion_record(a, mach=0.65, q_dyn=700.0, alpha_deg=70.0, signal="chirp", seed=104,
-                             duration=DURATION),
+        forced_motion_record(
+            a, mach=0.55, q_dyn=800.0, alpha_deg=45.0, signal="3211", seed=101, duration=DURATION
+        ),
+        forced_motion_record(
+            a,
+            mach=0.4,
+            q_dyn=600.0,
+            alpha_deg=90.0,
+            signal="random",
+            seed=102,
+            duration=DURATION,
+            tau=1.4,
+        ),
+        forced_motion_record(
+            a,
+            mach=0.5,
+            q_dyn=1000.0,
+            alpha_deg=30.0,
+            signal="random",
+            seed=103,
+            duration=DURATION,
+            temperature=250.0,
+        ),
+        forced_motion_record(
+            a, mach=0.65, q_dyn=700.0, alpha_deg=70.0, signal="chirp", seed=104, duration=DURATION
+        ),
     )
 
 
@@ -90,7 +133,10 @@ def tiny_model(family: str, **overrides):
 
 
 @lru_cache(maxsize=None)
-def free_response(mach: float, alpha_deg: float, q_dyn: float, tau: float = 1.0, duration: float = 5.0):
+def free_response(
+    mach: float, alpha_deg: float, q_dyn: float, tau: float = 1.0, duration: float = 5.0
+):
     """Synthetic 'full-solver' free response (the exact system, coupled)."""
-    return free_response_record(aero(), mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, tau=tau,
-                                duration=duration)
+    return free_response_record(
+        aero(), mach=mach, alpha_deg=alpha_deg, q_dyn=q_dyn, tau=tau, duration=duration
+    )

@@ -1,4 +1,4 @@
-"""Validation of ROM families against full-solver runs (issue 7), shared by the example and benchmark.
+"""Validation of ROM families against full-solver runs (issue 7): example and benchmark.
 
 Protocol (the held-out runs are never used in training):
 
@@ -34,8 +34,15 @@ from .hull import ConditionHull
 from .metrics import class_agreement, delta_mae, nrmse
 from .scaling import sequence_from_record
 
-__all__ = ["split_by_condition", "evaluate_family", "load_records", "train_families", "synthetic_records_for_validation",
-           "TARGETS", "FAMILY_PARAMS"]
+__all__ = [
+    "split_by_condition",
+    "evaluate_family",
+    "load_records",
+    "train_families",
+    "synthetic_records_for_validation",
+    "TARGETS",
+    "FAMILY_PARAMS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -88,10 +95,16 @@ def split_by_condition(records, *, held_out_fraction: float = 0.25, seed: int = 
         if np.all(hull.contains(np.array(trial)[:, 0], np.array(trial)[:, 1], tol=1e-6)):
             held = trial
     if not held:
-        raise ConfigError("no condition can be held out inside the hull of the others "
-                          f"({len(conds)} conditions); add conditions or validate on other runs")
+        raise ConfigError(
+            "no condition can be held out inside the hull of the others "
+            f"({len(conds)} conditions); add conditions or validate on other runs"
+        )
     hs = set(held)
-    train = [r for r in records if r.kind == "forced_motion" and _condition(r) not in hs and r.status == "completed"]
+    train = [
+        r
+        for r in records
+        if r.kind == "forced_motion" and _condition(r) not in hs and r.status == "completed"
+    ]
     test_forced = [r for r in records if r.kind == "forced_motion" and _condition(r) in hs]
     test_free = [r for r in records if r.kind == "free_response" and _condition(r) in hs]
     return train, test_forced, test_free, sorted(held)
@@ -107,8 +120,15 @@ def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True)
         gaf.append(float(nrmse(pred, true).mean()))
         gaf_fl.append(float(nrmse(pred - pred.mean(axis=0), true - true.mean(axis=0)).mean()))
         if keep_histories:
-            details_forced.append({"run_id": rec.run_id, "condition": sq.condition, "t": rec.histories["t"],
-                                   "true": true, "pred": pred})
+            details_forced.append(
+                {
+                    "run_id": rec.run_id,
+                    "condition": sq.condition,
+                    "t": rec.histories["t"],
+                    "true": true,
+                    "pred": pred,
+                }
+            )
     from .coupled import simulate_like
 
     d_rom, d_full, c_rom, c_full, walls, rom_s, details_free = [], [], [], [], [], [], []
@@ -130,18 +150,29 @@ def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True)
         c_full.append(list(rec.summary.get("class", ["undetermined"] * rom.n_modes_)))
         walls.append(float(rec.summary.get("wall_s", np.nan)))
         if keep_histories:
-            details_free.append({"run_id": rec.run_id, "condition": _condition(rec),
-                                 "q_dyn": float(rec.config["flight"]["q_dyn"]),
-                                 "tau": float((rec.config.get("structure") or {}).get("tau", 1.0)),
-                                 "t": out["t"], "q_rom": out["q"].mean(axis=1) if rom.central == "mean"
-                                 else out["q"][:, 0], "t_full": rec.histories["t"], "q_full": rec.histories["q"],
-                                 "delta_rom": d, "delta_full": d_full[-1]})
+            details_free.append(
+                {
+                    "run_id": rec.run_id,
+                    "condition": _condition(rec),
+                    "q_dyn": float(rec.config["flight"]["q_dyn"]),
+                    "tau": float((rec.config.get("structure") or {}).get("tau", 1.0)),
+                    "t": out["t"],
+                    "q_rom": out["q"].mean(axis=1) if rom.central == "mean" else out["q"][:, 0],
+                    "t_full": rec.histories["t"],
+                    "q_full": rec.histories["q"],
+                    "delta_rom": d,
+                    "delta_full": d_full[-1],
+                }
+            )
     res = {
         "gaf_nrmse": float(np.mean(gaf)) if gaf else float("nan"),
         "gaf_nrmse_fluctuating": float(np.mean(gaf_fl)) if gaf_fl else float("nan"),
         "delta_mae": delta_mae(np.array(d_rom), np.array(d_full)) if d_rom else float("nan"),
-        "class_agreement": class_agreement(np.array(c_rom, dtype=object), np.array(c_full, dtype=object))
-        if c_rom else float("nan"),
+        "class_agreement": class_agreement(
+            np.array(c_rom, dtype=object), np.array(c_full, dtype=object)
+        )
+        if c_rom
+        else float("nan"),
         "speedup": float(np.nanmedian(walls) / np.median(rom_s)) if rom_s else float("nan"),
         "rom_eval_s": float(np.median(rom_s)) if rom_s else float("nan"),
         "full_wall_s": float(np.nanmedian(walls)) if walls else float("nan"),
@@ -159,19 +190,39 @@ def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True)
 FAMILY_PARAMS = {
     "default": {
         "volterra": dict(n_basis=6, n_bootstrap=8, random_state=0),
-        "neural": dict(n_lags=48, window=10.0, max_epochs=60, batch_size=512, patience=10,
-                       n_members=3, seed=0, max_time_s=120.0),
+        "neural": dict(
+            n_lags=48,
+            window=10.0,
+            max_epochs=60,
+            batch_size=512,
+            patience=10,
+            n_members=3,
+            seed=0,
+            max_time_s=120.0,
+        ),
     },
     "quick": {
         "volterra": dict(n_basis=6, n_bootstrap=4, random_state=0),
-        "neural": dict(n_lags=24, window=8.0, channels=6, hidden=24, max_epochs=20, batch_size=512,
-                       patience=5, n_members=2, seed=0, max_time_s=60.0),
+        "neural": dict(
+            n_lags=24,
+            window=8.0,
+            channels=6,
+            hidden=24,
+            max_epochs=20,
+            batch_size=512,
+            patience=5,
+            n_members=2,
+            seed=0,
+            max_time_s=60.0,
+        ),
     },
 }
 
 
-def train_families(train, *, size: str = "default", families=("volterra", "neural"), progress=None) -> dict:
-    """Fit each family on the training runs with :data:`FAMILY_PARAMS`; returns name -> (model, fit seconds)."""
+def train_families(
+    train, *, size: str = "default", families=("volterra", "neural"), progress=None
+) -> dict:
+    """Fit each family with :data:`FAMILY_PARAMS`; returns name -> (model, fit seconds)."""
     from . import load_families
 
     if size not in FAMILY_PARAMS:
@@ -196,7 +247,12 @@ def synthetic_records_for_validation(*, quick: bool = False, seed: int = 0, prog
     pressures and two thickness factors. Records are marked
     ``solver.kind = "synthetic"``.
     """
-    from .synthetic import SyntheticAero, forced_motion_record, free_response_record, synthetic_shell
+    from .synthetic import (
+        SyntheticAero,
+        forced_motion_record,
+        free_response_record,
+        synthetic_shell,
+    )
 
     aero = SyntheticAero(synthetic_shell())
     machs = (0.3, 0.45, 0.6, 0.75) if quick else (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
@@ -207,17 +263,33 @@ def synthetic_records_for_validation(*, quick: bool = False, seed: int = 0, prog
     for m in machs:
         for a in alphas:
             for sig in ("random", "chirp"):
-                recs.append(forced_motion_record(aero, mach=m, alpha_deg=a, q_dyn=800.0, signal=sig, seed=k,
-                                                 duration=duration))
+                recs.append(
+                    forced_motion_record(
+                        aero,
+                        mach=m,
+                        alpha_deg=a,
+                        q_dyn=800.0,
+                        signal=sig,
+                        seed=k,
+                        duration=duration,
+                    )
+                )
                 k += 1
     interior = [(m, a) for m in machs[1:-1] for a in alphas[1:-1]]
     for m, a in interior:
-        recs.append(forced_motion_record(aero, mach=m, alpha_deg=a, q_dyn=800.0, signal="3211", seed=k,
-                                         duration=duration))
+        recs.append(
+            forced_motion_record(
+                aero, mach=m, alpha_deg=a, q_dyn=800.0, signal="3211", seed=k, duration=duration
+            )
+        )
         k += 1
         for q in (600.0, 1000.0):
-            for tau in ((1.0,) if quick else (1.0, 1.4)):
-                recs.append(free_response_record(aero, mach=m, alpha_deg=a, q_dyn=q, tau=tau, duration=duration))
+            for tau in (1.0,) if quick else (1.0, 1.4):
+                recs.append(
+                    free_response_record(
+                        aero, mach=m, alpha_deg=a, q_dyn=q, tau=tau, duration=duration
+                    )
+                )
         if progress:
             progress(f"synthetic runs at Mach {m}, alpha {a}")
     return recs

@@ -9,7 +9,8 @@ Model (per flight condition, reduced time :math:`s`, MIMO: every output sees eve
 
 * :math:`C_0` is the static (mean) part at :math:`\eta = 0`;
 * the first-order kernel of input ``j`` is
-  :math:`h_{1,ij}(\sigma) = D_{ij}\delta(\sigma) + E_{ij}\delta'(\sigma) + \sum_k c_{ijk} l_k(\sigma)`
+  :math:`h_{1,ij}(\sigma) = D_{ij}\delta(\sigma) + E_{ij}\delta'(\sigma)
+  + \sum_k c_{ijk} l_k(\sigma)`
   with basis functions :math:`l_k` (Laguerre by default, :mod:`rom.basis`), whose
   convolutions with :math:`\eta_j` are the filter states
   :math:`x_{jk} = (l_k * \eta_j)(s)`: quasi-steady stiffness, damping and
@@ -53,8 +54,13 @@ from threadpoolctl import threadpool_limits
 from fsi_core.config import ConfigError
 
 from .base import GAFModel, families
-from .basis import (basis_frequency_response, discretize_foh, kernel_bases, make_basis,
-                    steady_state_gain)
+from .basis import (
+    basis_frequency_response,
+    discretize_foh,
+    kernel_bases,
+    make_basis,
+    steady_state_gain,
+)
 from .hull import condition_interpolators, interpolation_weights
 from .kernels import filter_sequence
 from .scaling import AeroSequence, group_by_condition
@@ -102,7 +108,7 @@ def ridge_gcv(X, Y, rel_grid, *, n_first=None, block_scales=(1.0,)):
     XtY0 = Xs.T @ Yc
     yy = np.sum(Yc**2, axis=0)
     rel = np.asarray(rel_grid, dtype=float)
-    lam = rel[:, None] * n                                       # (nl, 1)
+    lam = rel[:, None] * n  # (nl, 1)
     best = None
     for g in block_scales:
         d = np.ones(p)
@@ -110,14 +116,14 @@ def ridge_gcv(X, Y, rel_grid, *, n_first=None, block_scales=(1.0,)):
         ev, V = np.linalg.eigh(G0 * d[:, None] * d[None, :])
         S2 = np.clip(ev, 0.0, None)
         keep = S2 > 1e-13 * max(S2.max(), 1e-300)
-        VtXty = V.T @ (XtY0 * d[:, None])                        # = S U^T y
+        VtXty = V.T @ (XtY0 * d[:, None])  # = S U^T y
         Uty = np.where(keep[:, None], VtXty / np.sqrt(np.where(keep, S2, 1.0))[:, None], 0.0)
-        F = S2[None, :] / (S2[None, :] + lam)                    # (nl, p) shrinkage factors
+        F = S2[None, :] / (S2[None, :] + lam)  # (nl, p) shrinkage factors
         proj = np.sum(Uty**2, axis=0)
         # ||(I - H) y||^2 = ||y||^2 - ||U^T y||^2 + ||(1 - F) U^T y||^2
         resid = yy[None, :] - proj[None, :] + np.einsum("lr,rm->lm", (1.0 - F) ** 2, Uty**2)
         df = F.sum(axis=1)[:, None]
-        gcv = n * np.maximum(resid, 0.0) / np.maximum(n - df, 1e-12) ** 2   # (nl, m)
+        gcv = n * np.maximum(resid, 0.0) / np.maximum(n - df, 1e-12) ** 2  # (nl, m)
         ib = np.argmin(gcv, axis=0)
         score = gcv[ib, np.arange(Y.shape[1])]
         if best is None:
@@ -193,9 +199,22 @@ class VolterraGAF(GAFModel):
     file_suffix = ".npz"
     central = "first"
 
-    def __init__(self, n_basis=6, basis="laguerre", pole=None, pole_grid=None, quadratic=True,
-                 n_basis2=1, velocity=True, ridge_grid=None, n_bootstrap=0, bootstrap_blocks=4,
-                 interpolation="rbf", random_state=0, extrapolation="warn"):
+    def __init__(
+        self,
+        n_basis=6,
+        basis="laguerre",
+        pole=None,
+        pole_grid=None,
+        quadratic=True,
+        n_basis2=1,
+        velocity=True,
+        ridge_grid=None,
+        n_bootstrap=0,
+        bootstrap_blocks=4,
+        interpolation="rbf",
+        random_state=0,
+        extrapolation="warn",
+    ):
         self.n_basis = n_basis
         self.basis = basis
         self.pole = pole
@@ -226,7 +245,9 @@ class VolterraGAF(GAFModel):
         grid = DEFAULT_POLE_GRID if self.pole_grid is None else tuple(self.pole_grid)
         if not grid or not all(np.isfinite(g) and g > 0 for g in grid):
             bad("pole_grid", "must be a non-empty sequence of positive numbers")
-        if not (isinstance(self.n_basis2, (int, np.integer)) and 0 <= self.n_basis2 <= self.n_basis):
+        if not (
+            isinstance(self.n_basis2, (int, np.integer)) and 0 <= self.n_basis2 <= self.n_basis
+        ):
             bad("n_basis2", f"must be an integer in [0, n_basis = {self.n_basis}]")
         rg = DEFAULT_RIDGE_GRID if self.ridge_grid is None else tuple(self.ridge_grid)
         if not rg or not all(np.isfinite(r) and r >= 0 for r in rg):
@@ -235,7 +256,9 @@ class VolterraGAF(GAFModel):
             bad("n_bootstrap", "must be an integer >= 0")
         if self.n_bootstrap == 1:
             bad("n_bootstrap", "must be 0 or >= 2 (a spread needs two members)")
-        if not (isinstance(self.bootstrap_blocks, (int, np.integer)) and self.bootstrap_blocks >= 2):
+        if not (
+            isinstance(self.bootstrap_blocks, (int, np.integer)) and self.bootstrap_blocks >= 2
+        ):
             bad("bootstrap_blocks", "must be an integer >= 2")
         if self.interpolation not in condition_interpolators:
             bad("interpolation", f"must be one of {condition_interpolators.names()}")
@@ -257,9 +280,11 @@ class VolterraGAF(GAFModel):
             names += [f"eta'[{j}]" for j in range(m)]
         names += [f"x[{j},{k}]" for j in range(m) for k in range(n)]
         if self.quadratic:
-            z = [f"eta[{j}]" for j in range(m)] + [f"x[{j},{k}]" for j in range(m) for k in range(n2)]
+            z = [f"eta[{j}]" for j in range(m)] + [
+                f"x[{j},{k}]" for j in range(m) for k in range(n2)
+            ]
             iu = np.triu_indices(len(z))
-            names += [f"{z[a]}*{z[b]}" for a, b in zip(*iu)]
+            names += [f"{z[a]}*{z[b]}" for a, b in zip(*iu, strict=True)]
         return names
 
     def _features(self, eta, etad, x):
@@ -311,8 +336,13 @@ class VolterraGAF(GAFModel):
             for g in groups:
                 X = np.concatenate([feats[i] for i in g])
                 Y = np.concatenate([seqs[i].coeff for i in g])
-                fit = ridge_gcv(X, Y, rgrid, n_first=n_first,
-                                block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic else (1.0,))
+                fit = ridge_gcv(
+                    X,
+                    Y,
+                    rgrid,
+                    n_first=n_first,
+                    block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic else (1.0,),
+                )
                 fits.append(fit)
                 score += float(np.sum(fit[3])) * X.shape[0]
             if best is None or score < best[0]:
@@ -323,7 +353,7 @@ class VolterraGAF(GAFModel):
         coef = np.empty((K, len(groups), m, P))
         icpt = np.empty((K, len(groups), m))
         rel = np.empty((len(groups), m, 2))
-        for c, (g, fit) in enumerate(zip(groups, fits)):
+        for c, fit in enumerate(fits):
             coef[0, c], icpt[0, c], rel[c] = fit[0], fit[1], fit[2]
         rng = np.random.default_rng(self.random_state)
         for c, g in enumerate(groups):
@@ -345,11 +375,12 @@ class VolterraGAF(GAFModel):
         """Row-index units for resampling: whole runs (>= 3 runs) or contiguous blocks."""
         starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
         if len(lengths) >= 3:
-            return [np.arange(s, s + n) for s, n in zip(starts, lengths)]
+            return [np.arange(s, s + n) for s, n in zip(starts, lengths, strict=True)]
         units = []
-        for s, n in zip(starts, lengths):
+        for s, n in zip(starts, lengths, strict=True):
             edges = np.linspace(0, n, self.bootstrap_blocks + 1).astype(int)
-            units += [np.arange(s + a, s + b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+            pairs = zip(edges[:-1], edges[1:], strict=True)
+            units += [np.arange(s + a, s + b) for a, b in pairs if b > a]
         return units
 
     # -- evaluation ----------------------------------------------------------------------
@@ -362,12 +393,14 @@ class VolterraGAF(GAFModel):
     def coefficients_at(self, mach, alpha_deg):
         """Interpolated coefficients at B conditions: (K, B, m, P) and intercepts (K, B, m)."""
         w = interpolation_weights(self.hull_, mach, alpha_deg, self.interpolation)  # (B, n_cond)
-        return (np.einsum("bc,kcmp->kbmp", w, self.coef_),
-                np.einsum("bc,kcm->kbm", w, self.intercept_))
+        return (
+            np.einsum("bc,kcmp->kbmp", w, self.coef_),
+            np.einsum("bc,kcm->kbm", w, self.intercept_),
+        )
 
     def _predict(self, sq: AeroSequence) -> np.ndarray:
         A, B = self._basis()
-        f = self._seq_features(sq, A, B)                       # (nt, P)
+        f = self._seq_features(sq, A, B)  # (nt, P)
         coef, icpt = self.coefficients_at(sq.mach, sq.alpha_deg)
         return icpt[:, 0, None, :] + np.einsum("tp,kmp->ktm", f, coef[:, 0])
 
@@ -384,9 +417,13 @@ class VolterraGAF(GAFModel):
             f = self._seq_features(sq, A, B)
             coef, icpt = self.coefficients_at(sq.mach, sq.alpha_deg)
             c = coef[0, 0]
-            out.append({"static": np.broadcast_to(icpt[0, 0], (sq.n_samples, m)).copy(),
-                        "linear": f[:, :n_lin] @ c[:, :n_lin].T,
-                        "quadratic": f[:, n_lin:] @ c[:, n_lin:].T})
+            out.append(
+                {
+                    "static": np.broadcast_to(icpt[0, 0], (sq.n_samples, m)).copy(),
+                    "linear": f[:, :n_lin] @ c[:, :n_lin].T,
+                    "quadratic": f[:, n_lin:] @ c[:, n_lin:].T,
+                }
+            )
         return out[0] if single else out
 
     def frequency_response(self, mach, alpha_deg, k, *, member: int = 0) -> np.ndarray:
@@ -406,13 +443,13 @@ class VolterraGAF(GAFModel):
         off = m
         E = np.zeros((m, m))
         if self.velocity:
-            E = c[:, off:off + m]
+            E = c[:, off : off + m]
             off += m
         H = D[None].astype(complex) + 1j * k[:, None, None] * E[None]
         if n:
             A, B = self._basis()
-            L = basis_frequency_response(A, B, k)               # (nk, n)
-            Cx = c[:, off:off + m * n].reshape(m, m, n)
+            L = basis_frequency_response(A, B, k)  # (nk, n)
+            Cx = c[:, off : off + m * n].reshape(m, m, n)
             H = H + np.einsum("ijn,kn->kij", Cx, L)
         return H
 
@@ -422,8 +459,11 @@ class VolterraGAF(GAFModel):
     # -- files ------------------------------------------------------------------------------
     def _get_state(self):
         meta = {"pole": self.pole_, "gcv_score": self.gcv_score_, "n_features": self.n_features_}
-        return meta, {"coef": self.coef_, "intercept": self.intercept_,
-                      "ridge_penalty": self.ridge_penalty_}
+        return meta, {
+            "coef": self.coef_,
+            "intercept": self.intercept_,
+            "ridge_penalty": self.ridge_penalty_,
+        }
 
     def _set_state(self, meta, arrays):
         self._validate_params()
@@ -435,7 +475,9 @@ class VolterraGAF(GAFModel):
         self.ridge_penalty_ = arrays["ridge_penalty"]
         want = (self.conditions_.shape[0], self.n_modes_, self._n_features(self.n_modes_))
         if self.coef_.ndim != 4 or self.coef_.shape[1:] != want:
-            raise ConfigError(f"Volterra ROM file: coef has shape {self.coef_.shape}, expected (K,) + {want}")
+            raise ConfigError(
+                f"Volterra ROM file: coef has shape {self.coef_.shape}, expected (K,) + {want}"
+            )
 
 
 class _VolterraStepper:
@@ -443,7 +485,7 @@ class _VolterraStepper:
 
     def __init__(self, model: VolterraGAF, mach, alpha_deg, ds):
         self.model = model
-        self.coef, self.icpt = model.coefficients_at(mach, alpha_deg)   # (K,B,m,P), (K,B,m)
+        self.coef, self.icpt = model.coefficients_at(mach, alpha_deg)  # (K,B,m,P), (K,B,m)
         self.n_members = self.coef.shape[0]
         A, B = model._basis()
         n = A.shape[0]
@@ -462,12 +504,12 @@ class _VolterraStepper:
         self.eta_prev = None
 
     def _output(self, eta, etad):
-        f = self.model._features(eta, etad, self.x)               # (K, B, P)
+        f = self.model._features(eta, etad, self.x)  # (K, B, P)
         return self.icpt + np.einsum("kbmp,kbp->kbm", self.coef, f)
 
     def start(self, eta, etad):
         eta = np.asarray(eta, dtype=float)
-        self.x = eta[..., None] * self.gain                       # at rest at eta0
+        self.x = eta[..., None] * self.gain  # at rest at eta0
         self.eta_prev = eta.copy()
         return self._output(eta, np.asarray(etad, dtype=float))
 
@@ -475,9 +517,11 @@ class _VolterraStepper:
         eta = np.asarray(eta, dtype=float)
         if self.phi.shape[1]:
             # x_n = Phi x_{n-1} + g0 eta_{n-1} + g1 eta_n (exact first-order hold)
-            self.x = (np.einsum("bij,kbmj->kbmi", self.phi, self.x)
-                      + self.g0[None, :, None, :] * self.eta_prev[..., None]
-                      + self.g1[None, :, None, :] * eta[..., None])
+            self.x = (
+                np.einsum("bij,kbmj->kbmi", self.phi, self.x)
+                + self.g0[None, :, None, :] * self.eta_prev[..., None]
+                + self.g1[None, :, None, :] * eta[..., None]
+            )
         self.eta_prev = eta.copy()
         return self._output(eta, np.asarray(etad, dtype=float))
 

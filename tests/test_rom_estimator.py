@@ -39,11 +39,21 @@ def test_init_only_stores_hyper_parameters(name):
 def test_unfitted_model_is_refused(name, tmp_path):
     est = _unfitted(name)
     rec = T.training_records()[0]
-    for call in (lambda: est.predict(rec), lambda: est.predict_coefficients(rec),
-                 lambda: est.stepper(0.5, 45.0, 0.1), lambda: est.trusted(0.5, 45.0),
-                 lambda: est.save(tmp_path / "m"),
-                 lambda: est.simulate(T.shell().model, mach=0.5, alpha_deg=45.0, q_dyn=800.0,
-                                      temperature=220.0, t=np.arange(10) * 0.005)):
+    for call in (
+        lambda: est.predict(rec),
+        lambda: est.predict_coefficients(rec),
+        lambda: est.stepper(0.5, 45.0, 0.1),
+        lambda: est.trusted(0.5, 45.0),
+        lambda: est.save(tmp_path / "m"),
+        lambda: est.simulate(
+            T.shell().model,
+            mach=0.5,
+            alpha_deg=45.0,
+            q_dyn=800.0,
+            temperature=220.0,
+            t=np.arange(10) * 0.005,
+        ),
+    ):
         with pytest.raises(NotFittedError):
             call()
 
@@ -52,7 +62,9 @@ def test_unfitted_model_is_refused(name, tmp_path):
 def test_fit_returns_self_with_learned_attributes(name):
     est = T.tiny_model(name)
     assert est.n_modes_ == 4 and est.n_train_runs_ == len(T.training_records())
-    np.testing.assert_array_equal(np.sort(est.conditions_, axis=0), np.sort(np.array(T.TRAIN_CONDITIONS), axis=0))
+    np.testing.assert_array_equal(
+        np.sort(est.conditions_, axis=0), np.sort(np.array(T.TRAIN_CONDITIONS), axis=0)
+    )
     assert est.ref_length_ == T.shell().length and est.ref_area_ == T.shell().ref_area
     fresh = _unfitted(name)
     assert fresh.fit(list(T.training_records()[:2])) is fresh
@@ -119,8 +131,13 @@ def test_extrapolation_warns_by_default_and_errors_on_request(name):
     cfg = dict(outside.config, flight=dict(outside.config["flight"], mach=0.9))
     from fsi_core.coupling import RunRecord
 
-    rec = RunRecord(run_id="outside", kind="forced_motion", config=cfg, histories=outside.histories,
-                    summary=outside.summary)
+    rec = RunRecord(
+        run_id="outside",
+        kind="forced_motion",
+        config=cfg,
+        histories=outside.histories,
+        summary=outside.summary,
+    )
     with pytest.warns(ExtrapolationWarning, match="outside its training hull"):
         est.predict(rec)
     strict = clone(est).set_params(extrapolation="error")
@@ -138,12 +155,18 @@ def test_stepping_reproduces_the_sequence_prediction(name):
     est = T.tiny_model(name)
     rec = T.held_out_records()[1]
     sq = sequence_from_record(rec)
-    full = est._predict(sq)                                  # (K, nt, m)
+    full = est._predict(sq)  # (K, nt, m)
     st = est.stepper(sq.mach, sq.alpha_deg, sq.ds)
     K = st.n_members
-    out = [st.start(np.broadcast_to(sq.eta[0], (K, 1, 4)), np.broadcast_to(sq.eta_dot[0], (K, 1, 4)))]
+    out = [
+        st.start(np.broadcast_to(sq.eta[0], (K, 1, 4)), np.broadcast_to(sq.eta_dot[0], (K, 1, 4)))
+    ]
     for n in range(1, sq.n_samples):
-        out.append(st.step(np.broadcast_to(sq.eta[n], (K, 1, 4)), np.broadcast_to(sq.eta_dot[n], (K, 1, 4))))
+        out.append(
+            st.step(
+                np.broadcast_to(sq.eta[n], (K, 1, 4)), np.broadcast_to(sq.eta_dot[n], (K, 1, 4))
+            )
+        )
     stepped = np.array(out)[:, :, 0, :].transpose(1, 0, 2)
     scale = np.abs(full).max()
     # float64 paths: round-off; the neural net runs in float32 (both paths)

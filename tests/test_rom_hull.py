@@ -56,7 +56,10 @@ def test_weights_are_exact_for_affine_fields_inside(method):
 def test_linear_outside_is_nearest_and_rbf_extrapolates_affinely():
     h = ConditionHull(GRID)
     w_lin = interpolation_weights(h, [0.9], [100.0], "linear")
-    assert w_lin[0].tolist() == np.eye(9)[np.argmin(np.hypot(GRID[:, 0] - 0.9, GRID[:, 1] - 100))].tolist()
+    assert (
+        w_lin[0].tolist()
+        == np.eye(9)[np.argmin(np.hypot(GRID[:, 0] - 0.9, GRID[:, 1] - 100))].tolist()
+    )
     w_rbf = interpolation_weights(h, [0.9], [100.0], "rbf")
     assert w_rbf @ _affine(GRID) == pytest.approx(_affine(np.array([[0.9, 100.0]])), abs=EXACT)
 

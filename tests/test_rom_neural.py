@@ -1,14 +1,13 @@
 """Neural GAF model: accuracy against the quasi-steady baseline, determinism, ensembles."""
 
 import numpy as np
-import pytest
 
 from rom import NeuralGAF
 from rom import testing as T
 
 
 def test_beats_quasi_steady_on_held_out_runs():
-    """Issue 7's CI check for the neural family (held-out motions, q, tau at training conditions)."""
+    """Issue 7's CI check, neural family (held-out motions, q, tau at training conditions)."""
     nn = T.tiny_model("neural")
     qs = T.tiny_model("quasi_steady")
     held = T.held_out_records()[:2]
@@ -16,8 +15,8 @@ def test_beats_quasi_steady_on_held_out_runs():
     e_qs = np.array([qs.nrmse(r) for r in held])
     assert np.all(e_nn < e_qs), (e_nn, e_qs)
     hist = nn.training_history_[0]
-    assert hist["static_loss"] < 1e-8                      # stage 1 fits the static part exactly
-    assert min(hist["val_loss"]) < hist["val_loss"][0]      # stage 2 improved on the start
+    assert hist["static_loss"] < 1e-8  # stage 1 fits the static part exactly
+    assert min(hist["val_loss"]) < hist["val_loss"][0]  # stage 2 improved on the start
 
 
 def test_fit_is_deterministic_for_a_seed():
@@ -38,9 +37,9 @@ def test_validation_runs_leave_every_condition_in_training():
     nn = T.tiny_model("neural")
     ids = {r.run_id: r for r in T.training_records()}
     held = [ids[i] for i in nn.validation_run_ids_]
-    assert len(held) == 2                                   # 20 % of 10 runs
+    assert len(held) == 2  # 20 % of 10 runs
     conds = {(r.config["flight"]["mach"], r.config["flight"]["alpha_deg"]) for r in held}
-    assert len(conds) == len(held)                          # never both runs of one condition
+    assert len(conds) == len(held)  # never both runs of one condition
 
 
 def test_ensemble_members_give_a_spread():
@@ -67,11 +66,24 @@ def test_window_is_resampled_at_any_step():
 
     nn = T.tiny_model("neural")
     v = flight_reference(0.4, 800.0, 220.0, length=9.0, area=27.0)["velocity"]
-    step = nn.lag_step_ * 9.0 / v                           # one lag per coarse sample
-    fine = forced_motion_record(T.aero(), mach=0.4, alpha_deg=90.0, q_dyn=800.0, dt=step / 2,
-                                duration=200 * step, signal="random", seed=5)
-    coarse = RunRecord(run_id="coarse", kind=fine.kind, config=fine.config, summary=fine.summary,
-                       histories={k: v[::2] for k, v in fine.histories.items()})
+    step = nn.lag_step_ * 9.0 / v  # one lag per coarse sample
+    fine = forced_motion_record(
+        T.aero(),
+        mach=0.4,
+        alpha_deg=90.0,
+        q_dyn=800.0,
+        dt=step / 2,
+        duration=200 * step,
+        signal="random",
+        seed=5,
+    )
+    coarse = RunRecord(
+        run_id="coarse",
+        kind=fine.kind,
+        config=fine.config,
+        summary=fine.summary,
+        histories={k: v[::2] for k, v in fine.histories.items()},
+    )
     pf, pc = nn.predict_coefficients(fine), nn.predict_coefficients(coarse)
     # float32 network: 1e-5 of the signal
     np.testing.assert_allclose(pf[::2], pc, rtol=0, atol=1e-5 * np.abs(pc).max())

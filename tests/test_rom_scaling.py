@@ -47,9 +47,18 @@ def _same_reduced_motion(q_dyn, tau, temperature, *, seed=3, reduced_duration=25
     """A forced motion with the same eta(s) at any (q, tau, T): same reduced grid and seed."""
     L = T.shell().length
     v = flight_reference(0.6, q_dyn, temperature, length=L, area=T.shell().ref_area)["velocity"]
-    return forced_motion_record(T.aero(), mach=0.6, alpha_deg=45.0, q_dyn=q_dyn, tau=tau,
-                                temperature=temperature, dt=ds * L / v, duration=reduced_duration * L / v,
-                                signal="random", seed=seed)
+    return forced_motion_record(
+        T.aero(),
+        mach=0.6,
+        alpha_deg=45.0,
+        q_dyn=q_dyn,
+        tau=tau,
+        temperature=temperature,
+        dt=ds * L / v,
+        duration=reduced_duration * L / v,
+        signal="random",
+        seed=seed,
+    )
 
 
 def test_runs_collapse_across_dynamic_pressure_thickness_and_temperature():
@@ -72,8 +81,9 @@ def test_thickness_drops_out_only_through_the_shape_scale():
     a = _same_reduced_motion(800.0, 1.0, 220.0)
     b = _same_reduced_motion(800.0, 1.5, 220.0)
     wrong = dict(b.summary, mode_scale=mode_scale(T.shell().model).tolist())
-    b_wrong = RunRecord(run_id="wrong-scale", kind=b.kind, config=b.config, histories=b.histories,
-                        summary=wrong)
+    b_wrong = RunRecord(
+        run_id="wrong-scale", kind=b.kind, config=b.config, histories=b.histories, summary=wrong
+    )
     good = scaling_collapse(sequence_from_record(a), sequence_from_record(b))
     bad = scaling_collapse(sequence_from_record(a), sequence_from_record(b_wrong))
     assert good["coeff_nrmse"] < ROUND_OFF
@@ -96,18 +106,33 @@ def test_rom_prediction_is_invariant_under_the_scaling():
 
 def test_record_errors_name_the_missing_entry():
     rec = T.training_records()[0]
-    no_ref = RunRecord(run_id="r1", kind="forced_motion", config=rec.config, histories=rec.histories,
-                       summary={k: v for k, v in rec.summary.items() if k != "reference"})
+    no_ref = RunRecord(
+        run_id="r1",
+        kind="forced_motion",
+        config=rec.config,
+        histories=rec.histories,
+        summary={k: v for k, v in rec.summary.items() if k != "reference"},
+    )
     with pytest.raises(ConfigError, match="r1.*reference"):
         sequence_from_record(no_ref)
-    no_gaf = RunRecord(run_id="r2", kind="forced_motion", config=rec.config, summary=rec.summary,
-                       histories={k: v for k, v in rec.histories.items() if k != "gaf"})
+    no_gaf = RunRecord(
+        run_id="r2",
+        kind="forced_motion",
+        config=rec.config,
+        summary=rec.summary,
+        histories={k: v for k, v in rec.histories.items() if k != "gaf"},
+    )
     with pytest.raises(ConfigError, match="r2.*'gaf'"):
         sequence_from_record(no_gaf)
     t = rec.histories["t"].copy()
     t[5] += 1e-4
-    uneven = RunRecord(run_id="r3", kind="forced_motion", config=rec.config, summary=rec.summary,
-                       histories=dict(rec.histories, t=t))
+    uneven = RunRecord(
+        run_id="r3",
+        kind="forced_motion",
+        config=rec.config,
+        summary=rec.summary,
+        histories=dict(rec.histories, t=t),
+    )
     with pytest.raises(ConfigError, match="r3.*uniformly"):
         sequence_from_record(uneven)
     with pytest.raises(ConfigError, match="RunRecord, AeroSequence"):
@@ -116,8 +141,15 @@ def test_record_errors_name_the_missing_entry():
 
 def test_sequences_from_filters_kind_and_status():
     recs = list(T.training_records()[:2])
-    failed = RunRecord(run_id="f", kind="forced_motion", config=recs[0].config, histories=recs[0].histories,
-                       summary=recs[0].summary, status="failed", reason="test")
+    failed = RunRecord(
+        run_id="f",
+        kind="forced_motion",
+        config=recs[0].config,
+        histories=recs[0].histories,
+        summary=recs[0].summary,
+        status="failed",
+        reason="test",
+    )
     assert len(sequences_from(recs + [failed])) == 2
     assert sequences_from(recs, kinds=("free_response",)) == []
 

@@ -18,7 +18,9 @@ def test_foh_discretisation_is_exact_for_linear_input(name):
     A, B = make_basis(name, 4, 0.7)
     h, x0, u0, u1 = 0.13, np.linspace(0.1, 0.4, 4), 0.3, -0.5
     phi, g0, g1 = discretize_foh(A, B, h)
-    ref = solve_ivp(lambda t, x: A @ x + B * (u0 + (u1 - u0) * t / h), (0, h), x0, rtol=1e-12, atol=1e-14)
+    ref = solve_ivp(
+        lambda t, x: A @ x + B * (u0 + (u1 - u0) * t / h), (0, h), x0, rtol=1e-12, atol=1e-14
+    )
     # tolerance: the ODE solver's own accuracy (rtol 1e-12)
     np.testing.assert_allclose(phi @ x0 + g0 * u0 + g1 * u1, ref.y[:, -1], atol=1e-11)
 
@@ -47,7 +49,7 @@ def test_ridge_gcv_recovers_exact_coefficients_and_shrinks_noise():
     # noise-free: GCV picks ~no penalty (relative 1e-10: bias ~ 1e-10 of each coefficient)
     np.testing.assert_allclose(coef, beta, rtol=1e-6, atol=1e-9)
     assert icpt[0] == pytest.approx(0.7, rel=1e-8)
-    noise = rng.standard_normal((400, 1))                  # unrelated target: heavy shrinkage
+    noise = rng.standard_normal((400, 1))  # unrelated target: heavy shrinkage
     coef_n, _, pen_n, _ = ridge_gcv(X, noise, np.logspace(-10, 1, 23))
     assert pen_n[0, 0] > 1e-2 > pen[0, 0]
     assert np.linalg.norm(coef_n * X.std(axis=0)) < 0.1
@@ -61,10 +63,14 @@ def test_recovers_the_linear_system():
     part for n = 6 functions: hence the 3 % tolerance on the whole response.
     """
     aero = SyntheticAero(T.shell(), quadratic_gain=0.0)
-    runs = [forced_motion_record(aero, mach=0.6, q_dyn=800.0, alpha_deg=45.0, signal=s, seed=i,
-                                 duration=2.5) for i, s in enumerate(("random", "chirp"))]
+    runs = [
+        forced_motion_record(
+            aero, mach=0.6, q_dyn=800.0, alpha_deg=45.0, signal=s, seed=i, duration=2.5
+        )
+        for i, s in enumerate(("random", "chirp"))
+    ]
     rom = VolterraGAF(n_basis=6, pole=0.8, quadratic=False).fit(runs)
-    k = np.linspace(0.1, 3.0, 30)                         # structural reduced frequencies 0.7-3.6
+    k = np.linspace(0.1, 3.0, 30)  # structural reduced frequencies 0.7-3.6
     H = rom.frequency_response(0.6, 45.0, k)
     Ht = aero.frequency_response(0.6, 45.0, T.shell().model, k)
     assert np.linalg.norm(H - Ht) / np.linalg.norm(Ht) < 0.03
@@ -75,11 +81,19 @@ def test_recovers_the_linear_system():
 
 
 def test_recovers_the_quadratic_and_static_parts():
-    """Second-order kernel and the static part on a held-out run (training condition, other q, tau)."""
+    """Second-order kernel and static part, held-out run (training condition, other q, tau)."""
     aero = T.aero()
     rom = T.tiny_model("volterra")
-    held = forced_motion_record(aero, mach=0.55, alpha_deg=45.0, q_dyn=700.0, tau=1.2, signal="random",
-                                seed=77, duration=T.DURATION)
+    held = forced_motion_record(
+        aero,
+        mach=0.55,
+        alpha_deg=45.0,
+        q_dyn=700.0,
+        tau=1.2,
+        signal="random",
+        seed=77,
+        duration=T.DURATION,
+    )
     sq = sequence_from_record(held)
     sysm = aero.modal_system(sq.mach, sq.alpha_deg, T.shell().model)
     terms = rom.predict_terms(held)
@@ -90,12 +104,19 @@ def test_recovers_the_quadratic_and_static_parts():
     # the linear kernels' truncation error (NRMSE ~ 1e-3) leaks into the quadratic block
     assert np.linalg.norm(terms["quadratic"] - quad_true) / np.linalg.norm(quad_true) < 0.1
     # static part C0 (eta = 0): to 1e-4 of itself (it is 100x the fluctuations)
-    np.testing.assert_allclose(terms["static"][0], sysm["C0"], rtol=0, atol=1e-4 * np.abs(sysm["C0"]).max())
-    assert nrmse(terms["static"] + terms["linear"] + terms["quadratic"], rom.predict_coefficients(held)).max() < 1e-12
+    np.testing.assert_allclose(
+        terms["static"][0], sysm["C0"], rtol=0, atol=1e-4 * np.abs(sysm["C0"]).max()
+    )
+    assert (
+        nrmse(
+            terms["static"] + terms["linear"] + terms["quadratic"], rom.predict_coefficients(held)
+        ).max()
+        < 1e-12
+    )
 
 
 def test_beats_quasi_steady_on_held_out_runs():
-    """Issue 7's CI check: held-out forced motions at training conditions (other signals, q, tau)."""
+    """Issue 7's CI check: held-out forced motions at training conditions (other q, tau)."""
     vol = T.tiny_model("volterra")
     qs = T.tiny_model("quasi_steady")
     held = T.held_out_records()[:2]
@@ -132,15 +153,23 @@ def test_bootstrap_sigma_grows_with_the_noise():
     rec = T.held_out_records()[1]
     sig = []
     for noise in (0.02, 0.04):
-        runs = list(T.training_records(conditions=((0.4, 90.0),), signals=("random", "chirp", "random"),
-                                       noise=noise, seed=40))
+        runs = list(
+            T.training_records(
+                conditions=((0.4, 90.0),),
+                signals=("random", "chirp", "random"),
+                noise=noise,
+                seed=40,
+            )
+        )
         rom = VolterraGAF(n_basis=4, pole=0.8, n_bootstrap=6, random_state=3).fit(runs)
         _, s = rom.predict_coefficients(rec, return_std=True)
         sig.append(float(np.sqrt(np.mean(s**2))))
     assert sig[0] > 0
     # doubling the noise doubles the spread; the bootstrap of 6 refits scatters by ~30 %
     assert 1.4 < sig[1] / sig[0] < 2.8, sig
-    clean = VolterraGAF(n_basis=4, pole=0.8).fit(list(T.training_records(conditions=((0.4, 90.0),))))
+    clean = VolterraGAF(n_basis=4, pole=0.8).fit(
+        list(T.training_records(conditions=((0.4, 90.0),)))
+    )
     assert np.all(clean.predict_coefficients(rec, return_std=True)[1] == 0.0)
 
 

@@ -65,18 +65,24 @@ ORDER = ("reference", "map", "fig17", "fig20", "fig19", "thickness", "grid")
 
 
 def study_dataset() -> Path:
-    """The working dataset of the studies (``$FAIRING_STUDY_DATASET`` or ``runs/fairing_studies``)."""
+    """The studies' working dataset (``$FAIRING_STUDY_DATASET`` or ``runs/fairing_studies``)."""
     return Path(os.environ.get("FAIRING_STUDY_DATASET") or ROOT / "runs" / "fairing_studies")
 
 
 def _base(kind: str = "free_response") -> dict:
-    return {"mesh": {"preset": "coarse"}, "flight": {"temperature": TEMPERATURE, "beta_deg": 0.0},
-            "run": {"kind": kind}}
+    return {
+        "mesh": {"preset": "coarse"},
+        "flight": {"temperature": TEMPERATURE, "beta_deg": 0.0},
+        "run": {"kind": kind},
+    }
 
 
 def _spec(name: str, description: str, points: list[dict], base: dict | None = None) -> dict:
-    return {"sweep": {"name": name, "runner": "fairing", "description": description},
-            "base": base or _base(), "points": points}
+    return {
+        "sweep": {"name": name, "runner": "fairing", "description": description},
+        "base": base or _base(),
+        "points": points,
+    }
 
 
 def _p(mach, alpha, q, **extra) -> dict:
@@ -100,11 +106,16 @@ def _reference_points() -> dict:
     pts.append(_p(*SCALING_POINT[:2], SCALING_POINT[2], kind="forced_motion"))
     pts += [_p(m, a, MAP_Q, kind="free_response") for m, a in HELD_OUT]
     pts += [_p(m, a, MAP_Q, kind="free_response") for m in TRAIN_MACHS for a in TRAIN_ALPHAS]
-    return _spec("fairing_reference",
-                 "reference dataset: forced motion (all modes) on a Mach x alpha grid, a second q for the "
-                 "scaling check, free responses at held-out and training conditions; coarse mesh",
-                 pts, base={"mesh": {"preset": "coarse"}, "flight": {"temperature": TEMPERATURE,
-                                                                      "beta_deg": 0.0}})
+    return _spec(
+        "fairing_reference",
+        "reference dataset: forced motion (all modes) on a Mach x alpha grid, a second q for the "
+        "scaling check, free responses at held-out and training conditions; coarse mesh",
+        pts,
+        base={
+            "mesh": {"preset": "coarse"},
+            "flight": {"temperature": TEMPERATURE, "beta_deg": 0.0},
+        },
+    )
 
 
 def study_specs() -> dict:
@@ -114,17 +125,34 @@ def study_specs() -> dict:
     grid_pts += [_p(g_m, g_a, g_q), _p(g_m, g_a, g_q, **{"solver.time.inner_iterations": 20})]
     return {
         "reference": reference_spec(),
-        "map": _spec("fairing_map", "Fig. 21 safe/critical/dangerous map, q = 800 Pa",
-                     [_p(m, a, MAP_Q) for m in MACHS for a in ALPHAS]),
-        "fig17": _spec("fairing_fig17", "Fig. 17 delta vs Mach, q = 600 Pa, alpha = 90 deg",
-                       [_p(m, 90.0, 600.0) for m in MACHS]),
-        "fig20": _spec("fairing_fig20", "Fig. 20 delta vs q, Ma 0.6, alpha = 90 deg",
-                       [_p(0.6, 90.0, q) for q in Q_SWEEP]),
-        "fig19": _spec("fairing_fig19", "Fig. 19 delta vs q, Ma 0.4, alpha = 45 deg",
-                       [_p(0.4, 45.0, q) for q in Q_SWEEP]),
-        "thickness": _spec("fairing_thickness", "Figs. 22-23 thickness factor, Ma 0.6, 600 Pa, 90 deg",
-                           [_p(0.6, 90.0, 600.0, tau=t) for t in TAUS]),
-        "grid": _spec("fairing_grid", "Table 3 / Fig. 7 grid study, Ma 0.6, 800 Pa, 90 deg", grid_pts),
+        "map": _spec(
+            "fairing_map",
+            "Fig. 21 safe/critical/dangerous map, q = 800 Pa",
+            [_p(m, a, MAP_Q) for m in MACHS for a in ALPHAS],
+        ),
+        "fig17": _spec(
+            "fairing_fig17",
+            "Fig. 17 delta vs Mach, q = 600 Pa, alpha = 90 deg",
+            [_p(m, 90.0, 600.0) for m in MACHS],
+        ),
+        "fig20": _spec(
+            "fairing_fig20",
+            "Fig. 20 delta vs q, Ma 0.6, alpha = 90 deg",
+            [_p(0.6, 90.0, q) for q in Q_SWEEP],
+        ),
+        "fig19": _spec(
+            "fairing_fig19",
+            "Fig. 19 delta vs q, Ma 0.4, alpha = 45 deg",
+            [_p(0.4, 45.0, q) for q in Q_SWEEP],
+        ),
+        "thickness": _spec(
+            "fairing_thickness",
+            "Figs. 22-23 thickness factor, Ma 0.6, 600 Pa, 90 deg",
+            [_p(0.6, 90.0, 600.0, tau=t) for t in TAUS],
+        ),
+        "grid": _spec(
+            "fairing_grid", "Table 3 / Fig. 7 grid study, Ma 0.6, 800 Pa, 90 deg", grid_pts
+        ),
     }
 
 
@@ -133,7 +161,7 @@ def _copy(spec):
 
 
 def _cost_weight(cfg: dict) -> float:
-    """Cost of a run relative to a coarse run: near-field cells ~ size_factor^-3, inner iterations."""
+    """Cost relative to a coarse run: near-field cells ~ size_factor^-3, inner iterations."""
     from fsi_core.mesh.fairing import PRESETS
 
     m = cfg["mesh"]
@@ -158,14 +186,25 @@ def plan(names=ORDER, *, dataset=None, per_run_cpu_min: float | None = None) -> 
             if rid in seen:
                 seen[rid]["studies"].append(name)
                 continue
-            row = {"run_id": rid, "studies": [name], "kind": cfg["run"]["kind"], **cfg["flight"],
-                   "tau": cfg["structure"]["tau"], "weight": _cost_weight(cfg),
-                   "status": statuses.get(rid, "to run")}
+            row = {
+                "run_id": rid,
+                "studies": [name],
+                "kind": cfg["run"]["kind"],
+                **cfg["flight"],
+                "tau": cfg["structure"]["tau"],
+                "weight": _cost_weight(cfg),
+                "status": statuses.get(rid, "to run"),
+            }
             seen[rid] = row
             rows.append(row)
     todo = [r for r in rows if r["status"] not in ("completed", "mesh_inverted", "diverged")]
-    out = {"dataset": str(ds_path), "n_runs": len(rows), "n_done": len(rows) - len(todo),
-           "coarse_equivalents_to_run": sum(r["weight"] for r in todo), "runs": rows}
+    out = {
+        "dataset": str(ds_path),
+        "n_runs": len(rows),
+        "n_done": len(rows) - len(todo),
+        "coarse_equivalents_to_run": sum(r["weight"] for r in todo),
+        "runs": rows,
+    }
     if per_run_cpu_min:
         out["cpu_hours_to_run"] = out["coarse_equivalents_to_run"] * per_run_cpu_min / 60.0
     return out
@@ -179,11 +218,125 @@ def run_studies(names=ORDER, *, dataset=None, backend="local", n_workers=2, **op
     results = {}
     for name in names:
         t0 = time.perf_counter()
-        res = run_sweep(_copy(specs[name]), dataset or study_dataset(), backend=backend,
-                        n_workers=n_workers, **opts)
+        res = run_sweep(
+            _copy(specs[name]),
+            dataset or study_dataset(),
+            backend=backend,
+            n_workers=n_workers,
+            **opts,
+        )
         results[name] = res
-        print(f"[{time.strftime('%H:%M:%S')}] {name}: {res} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        print(
+            f"[{time.strftime('%H:%M:%S')}] {name}: {res} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
     return results
+
+
+# ---------------------------------------------------------------------------
+# Helpers of the benchmark scripts
+# ---------------------------------------------------------------------------
+
+
+def study_runs(
+    name: str, *, run: bool = True, dataset=None, backend: str = "local", n_workers: int = 2
+):
+    """Run (if asked and the dataset is free) and collect one study's runs.
+
+    Returns ``(dataset, rows, missing, info)``: the :class:`data.Dataset`, the
+    study's rows of its index (DataFrame), the run ids not in the dataset yet,
+    and what happened (``ran``, ``locked``, ``sweep``).
+    """
+    from data import Dataset
+    from data.spec import load_spec
+    from data.store import DatasetLocked
+    from data.sweep import run_sweep
+
+    spec = study_specs()[name]
+    ids = load_spec(_copy(spec)).run_ids()
+    path = Path(dataset or study_dataset())
+    info = {"ran": False}
+    if run:
+        try:
+            res = run_sweep(_copy(spec), path, backend=backend, n_workers=n_workers)
+            info.update(ran=True, sweep=str(res), sweep_wall_s=res.wall_s)
+        except DatasetLocked as exc:
+            info["locked"] = f"{exc}; reporting the runs already there"
+            print(info["locked"], flush=True)
+    if not (path / "dataset.json").exists():
+        return None, None, ids, info
+    ds = Dataset(path)
+    runs = ds.runs
+    rows = runs[runs["run_id"].isin(ids)].reset_index(drop=True)
+    have = set(rows["run_id"])
+    return ds, rows, [i for i in ids if i not in have], info
+
+
+def run_results(ds, rows) -> list[dict]:
+    """Per-run results for benchmark JSON: condition, status, delta/class per mode, wall time."""
+    import math
+
+    out = []
+    for _, r in rows.iterrows():
+        rec = ds.record(r["run_id"], histories=False)
+        s = rec.summary
+        cfg = rec.config
+
+        def fl(v):
+            return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+        out.append(
+            {
+                "run_id": r["run_id"],
+                "kind": rec.kind,
+                "status": rec.status,
+                "reason": rec.reason[:300],
+                "mach": cfg["flight"]["mach"],
+                "q": cfg["flight"]["q_dyn"],
+                "alpha": cfg["flight"]["alpha_deg"],
+                "tau": cfg["structure"]["tau"],
+                "mesh_preset": cfg["mesh"]["preset"],
+                "size_factor": cfg["mesh"].get("size_factor"),
+                "inner_iterations": cfg["solver"]["time"]["inner_iterations"],
+                "delta": [fl(d) for d in s.get("delta", [])],
+                "delta_stderr": [fl(d) for d in s.get("delta_stderr", [])],
+                "class": s.get("class", []),
+                "delta_error": s.get("delta_error"),
+                "frequency_hz": s.get("frequency_hz"),
+                "amplitude": s.get("amplitude"),
+                "mode_frequencies_hz": s.get("mode_frequencies_hz"),
+                "mode_names": s.get("mode_names"),
+                "cd": fl(s.get("cd")),
+                "cl": fl(s.get("cl")),
+                "cm": fl(s.get("cm")),
+                "n_cells": (s.get("mesh") or {}).get("n_cells"),
+                "wall_s": fl(s.get("wall_s")),
+                "n_steps_done": s.get("n_steps_done"),
+                "stop": s.get("stop"),
+            }
+        )
+    return out
+
+
+def governing(result: dict) -> tuple:
+    """(delta, 1-based mode, class) of a run's least stable mode; mesh inverted = divergent."""
+    ds = [(d, i + 1) for i, d in enumerate(result["delta"]) if d is not None]
+    cls = result["class"]
+    if result["status"] == "mesh_inverted":
+        d, m = max(ds) if ds else (None, None)
+        return d, m, "divergent"
+    if not ds:
+        return None, None, None
+    d, m = max(ds)
+    if "divergent" in cls:
+        c = "divergent"
+    elif "critical" in cls:
+        c = "critical"
+    elif cls and all(x == "convergent" for x in cls):
+        c = "convergent"
+    else:
+        c = None
+    return d, m, c
 
 
 def main(argv=None) -> int:
@@ -193,8 +346,12 @@ def main(argv=None) -> int:
     p.add_argument("--dataset", default=None)
     p.add_argument("--backend", default="local")
     p.add_argument("--n-workers", type=int, default=2)
-    p.add_argument("--cpu-min-per-run", type=float, default=None,
-                   help="measured CPU minutes of one coarse run (for the estimate)")
+    p.add_argument(
+        "--cpu-min-per-run",
+        type=float,
+        default=None,
+        help="measured CPU minutes of one coarse run (for the estimate)",
+    )
     args = p.parse_args(argv)
     bad = [s for s in args.studies if s not in ORDER]
     if bad:
@@ -202,8 +359,11 @@ def main(argv=None) -> int:
     if args.action == "plan":
         pl = plan(args.studies, dataset=args.dataset, per_run_cpu_min=args.cpu_min_per_run)
         for r in pl["runs"]:
-            print(f"{r['run_id']}  {r['kind']:<14} M={r['mach']:<5} q={r['q_dyn']:<6g} a={r['alpha_deg']:<4g} "
-                  f"tau={r['tau']:<4g} x{r['weight']:.2f}  {r['status']:<10} {','.join(r['studies'])}")
+            print(
+                f"{r['run_id']}  {r['kind']:<14} M={r['mach']:<5} q={r['q_dyn']:<6g} "
+                f"a={r['alpha_deg']:<4g} "
+                f"tau={r['tau']:<4g} x{r['weight']:.2f}  {r['status']:<10} {','.join(r['studies'])}"
+            )
         print(json.dumps({k: v for k, v in pl.items() if k != "runs"}, indent=1))
         return 0
     run_studies(args.studies, dataset=args.dataset, backend=args.backend, n_workers=args.n_workers)

@@ -1,4 +1,4 @@
-"""A small fairing sweep on the local process pool and on a Dask cluster: dataset, delta table, plots.
+"""A small fairing sweep on the local pool and on a Dask cluster: dataset, delta table, plots.
 
 The same sweep spec runs on either backend; the dataset is the only shared
 state, every run is written atomically and a re-run skips finished runs, so
@@ -10,8 +10,8 @@ by run (same run ids, same deltas: the runs are deterministic).
 Usage::
 
     python examples/small_sweep.py --quick                 # tiny mesh, 0.5 s responses (minutes)
-    python examples/small_sweep.py                         # coarse mesh, 3 Mach x 2 alpha (hours on 2 cores)
-    python examples/small_sweep.py --backend dask --scheduler tcp://HOST:8786   # an existing cluster
+    python examples/small_sweep.py                 # coarse mesh, 3 Mach x 2 alpha (hours)
+    python examples/small_sweep.py --backend dask --scheduler tcp://HOST:8786  # a running cluster
 
 Edit ``GRID`` / ``BASE`` below to sweep something else (any config path works,
 e.g. ``"structure.tau"`` or ``"solver.time.inner_iterations"``).
@@ -33,18 +33,30 @@ from data import Dataset, class_table, delta_table, plot_delta_curves, plot_stab
 from data.sweep import run_sweep  # noqa: E402
 
 GRID = {"mach": [0.4, 0.5, 0.6], "alpha_deg": [45.0, 90.0]}
-BASE = {"flight": {"q_dyn": 800.0, "temperature": 220.0}, "mesh": {"preset": "coarse"},
-        "run": {"kind": "free_response"}}
-QUICK = {"flight": {"q_dyn": 800.0, "temperature": 220.0}, "mesh": {"preset": "tiny"},
-         "structure": {"model": {"mesh_size": 0.3}},
-         "run": {"kind": "free_response", "n_steps": 100, "steady_iterations": 30, "frozen_steps": 10}}
+BASE = {
+    "flight": {"q_dyn": 800.0, "temperature": 220.0},
+    "mesh": {"preset": "coarse"},
+    "run": {"kind": "free_response"},
+}
+QUICK = {
+    "flight": {"q_dyn": 800.0, "temperature": 220.0},
+    "mesh": {"preset": "tiny"},
+    "structure": {"model": {"mesh_size": 0.3}},
+    "run": {"kind": "free_response", "n_steps": 100, "steady_iterations": 30, "frozen_steps": 10},
+}
 
 
 def spec(quick: bool) -> dict:
     grid = {"mach": [0.4, 0.6], "alpha_deg": [90.0]} if quick else GRID
-    return {"sweep": {"name": "small_sweep_quick" if quick else "small_sweep", "runner": "fairing",
-                      "description": "small fairing sweep over Mach and angle of attack"},
-            "base": QUICK if quick else BASE, "grid": grid}
+    return {
+        "sweep": {
+            "name": "small_sweep_quick" if quick else "small_sweep",
+            "runner": "fairing",
+            "description": "small fairing sweep over Mach and angle of attack",
+        },
+        "base": QUICK if quick else BASE,
+        "grid": grid,
+    }
 
 
 def report(ds: Dataset, out: Path, tag: str) -> None:
@@ -79,7 +91,9 @@ def main(argv=None) -> int:
     ap.add_argument("--backend", default="both", choices=["local", "dask", "both"])
     ap.add_argument("--n-workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None, help="dask: address of a running scheduler")
-    ap.add_argument("--dataset", default=None, help="dataset folder prefix (default runs/small_sweep[_quick])")
+    ap.add_argument(
+        "--dataset", default=None, help="dataset folder prefix (default runs/small_sweep[_quick])"
+    )
     args = ap.parse_args(argv)
     sp = spec(args.quick)
     prefix = Path(args.dataset or ROOT / "runs" / sp["sweep"]["name"])
@@ -88,14 +102,19 @@ def main(argv=None) -> int:
     done = {}
     if args.backend in ("local", "both"):
         t0 = time.perf_counter()
-        res = run_sweep(sp, prefix.with_name(prefix.name + "_local"), backend="local", n_workers=args.n_workers)
+        res = run_sweep(
+            sp, prefix.with_name(prefix.name + "_local"), backend="local", n_workers=args.n_workers
+        )
         print(f"local pool: {res} ({time.perf_counter() - t0:.0f} s)")
         report(res.dataset, out, "local")
         done["local"] = res
     if args.backend in ("dask", "both"):
         t0 = time.perf_counter()
-        opts = {"scheduler": args.scheduler} if args.scheduler else {"local_cluster": True,
-                                                                     "n_workers": args.n_workers}
+        opts = (
+            {"scheduler": args.scheduler}
+            if args.scheduler
+            else {"local_cluster": True, "n_workers": args.n_workers}
+        )
         res = run_sweep(sp, prefix.with_name(prefix.name + "_dask"), backend="dask", **opts)
         print(f"dask: {res} ({time.perf_counter() - t0:.0f} s)")
         report(res.dataset, out, "dask")
@@ -104,7 +123,11 @@ def main(argv=None) -> int:
         a, b = (done[k].runs.set_index("run_id").sort_index() for k in ("local", "dask"))
         same = list(a.index) == list(b.index)
         cols = [c for c in a.columns if c.startswith("delta_")]
-        diff = float(np.nanmax(np.abs(a[cols].to_numpy(float) - b[cols].to_numpy(float)))) if cols and same else 0.0
+        diff = (
+            float(np.nanmax(np.abs(a[cols].to_numpy(float) - b[cols].to_numpy(float))))
+            if cols and same
+            else 0.0
+        )
         print(f"\nlocal vs dask: same run ids {same}, largest delta difference {diff:.3g}")
     print(f"plots in {out}")
     return 0 if all(r.complete for r in done.values()) else 3

@@ -13,7 +13,7 @@ at angles of attack 0, 70 and 90 deg on the coarse mesh (a free response of
 
 Usage::
 
-    python examples/table2.py                       # coarse mesh, 6 runs (about 1 h of CFD on 2 cores)
+    python examples/table2.py                  # coarse mesh, 6 runs (about 1 h of CFD on 2 cores)
     python examples/table2.py --quick               # tiny mesh, 1 s of response (minutes)
     python examples/table2.py --alphas 90 --conditions 2 --snapshots
 
@@ -38,8 +38,11 @@ from fsi_core.coupling.fairing import TABLE2  # noqa: E402
 
 ALPHAS = [0.0, 70.0, 90.0]
 BASE = {"mesh": {"preset": "coarse"}, "run": {"kind": "free_response"}}
-QUICK = {"mesh": {"preset": "tiny"}, "structure": {"model": {"mesh_size": 0.3}},
-         "run": {"kind": "free_response", "n_steps": 200, "steady_iterations": 50, "frozen_steps": 20}}
+QUICK = {
+    "mesh": {"preset": "tiny"},
+    "structure": {"model": {"mesh_size": 0.3}},
+    "run": {"kind": "free_response", "n_steps": 200, "steady_iterations": 50, "frozen_steps": 20},
+}
 
 
 def spec(conditions, alphas, base, snapshots_dir=None) -> dict:
@@ -47,13 +50,24 @@ def spec(conditions, alphas, base, snapshots_dir=None) -> dict:
     for c in conditions:
         fc = TABLE2[c]
         for a in alphas:
-            p = {"mach": fc.mach, "q_dyn": fc.q_dyn, "temperature": fc.temperature, "alpha_deg": float(a)}
+            p = {
+                "mach": fc.mach,
+                "q_dyn": fc.q_dyn,
+                "temperature": fc.temperature,
+                "alpha_deg": float(a),
+            }
             if snapshots_dir is not None and c == 2 and a == 90.0:
                 p["output"] = {"structure_snapshots": 9, "directory": str(snapshots_dir)}
             points.append(p)
-    return {"sweep": {"name": "table2", "runner": "fairing",
-                      "description": "Table 2 working conditions at several angles of attack"},
-            "base": base, "points": points}
+    return {
+        "sweep": {
+            "name": "table2",
+            "runner": "fairing",
+            "description": "Table 2 working conditions at several angles of attack",
+        },
+        "base": base,
+        "points": points,
+    }
 
 
 def plot_histories(ds: Dataset, runs, out: Path) -> list[Path]:
@@ -64,13 +78,18 @@ def plot_histories(ds: Dataset, runs, out: Path) -> list[Path]:
 
     paths = []
     for (mach, q), group in runs.groupby(["mach", "q_dyn"]):
-        for what, label in (("q", "generalized displacement q"), ("gaf", "generalized force F [N sqrt(kg)]")):
+        for what, label in (
+            ("q", "generalized displacement q"),
+            ("gaf", "generalized force F [N sqrt(kg)]"),
+        ):
             fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
             for _, row in group.sort_values("alpha_deg").iterrows():
                 h = ds.histories(row["run_id"])
                 for i, ax in enumerate(axes.flat):
                     if i < h[what].shape[1]:
-                        ax.plot(h["t"], h[what][:, i], lw=0.8, label=f"alpha = {row['alpha_deg']:g} deg")
+                        ax.plot(
+                            h["t"], h[what][:, i], lw=0.8, label=f"alpha = {row['alpha_deg']:g} deg"
+                        )
                         ax.set_title(f"mode {i + 1}")
             for ax in axes.flat:
                 ax.grid(alpha=0.3)
@@ -108,8 +127,10 @@ def plot_monitor(ds: Dataset, run_id: str, out: Path) -> Path:
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
     f = rec.config["flight"]
-    fig.suptitle(f"monitoring point (end of the fairing), Ma {f['mach']:g}, {f['q_dyn']:g} Pa, "
-                 f"alpha {f['alpha_deg']:g} deg (Fig. 14)")
+    fig.suptitle(
+        f"monitoring point (end of the fairing), Ma {f['mach']:g}, {f['q_dyn']:g} Pa, "
+        f"alpha {f['alpha_deg']:g} deg (Fig. 14)"
+    )
     fig.tight_layout()
     p = out / "table2_monitor_psd.png"
     fig.savefig(p, dpi=110)
@@ -123,8 +144,12 @@ def main(argv=None) -> int:
     ap.add_argument("--conditions", type=int, nargs="+", default=[1, 2], choices=[1, 2])
     ap.add_argument("--alphas", type=float, nargs="+", default=ALPHAS)
     ap.add_argument("--dataset", default=None, help="dataset folder (default runs/table2[_quick])")
-    ap.add_argument("--out", default=None, help="folder of the plots (default: the dataset's plots/)")
-    ap.add_argument("--snapshots", action="store_true", help="VTK snapshots for condition 2 at 90 deg")
+    ap.add_argument(
+        "--out", default=None, help="folder of the plots (default: the dataset's plots/)"
+    )
+    ap.add_argument(
+        "--snapshots", action="store_true", help="VTK snapshots for condition 2 at 90 deg"
+    )
     ap.add_argument("--backend", default="local", choices=["local", "serial", "dask"])
     ap.add_argument("--n-workers", type=int, default=2)
     args = ap.parse_args(argv)
@@ -133,8 +158,12 @@ def main(argv=None) -> int:
     out = Path(args.out or dataset / "plots")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    sp = spec(args.conditions, args.alphas, QUICK if args.quick else BASE,
-              dataset / "snapshots" if args.snapshots else None)
+    sp = spec(
+        args.conditions,
+        args.alphas,
+        QUICK if args.quick else BASE,
+        dataset / "snapshots" if args.snapshots else None,
+    )
     opts = {"n_workers": args.n_workers} if args.backend != "serial" else {}
     if args.backend == "dask":
         opts["local_cluster"] = True
@@ -147,8 +176,24 @@ def main(argv=None) -> int:
         if f"delta_{m}" in runs:
             print(f"-- mode {m}")
             print(delta_table(runs, index="alpha_deg", columns="mach", mode=m).round(4).to_string())
-    cols = [c for c in ("mach", "q_dyn", "alpha_deg", "status", "class_1", "class_2", "class_3", "class_4",
-                        "cd", "cl", "cm", "wall_s") if c in runs]
+    cols = [
+        c
+        for c in (
+            "mach",
+            "q_dyn",
+            "alpha_deg",
+            "status",
+            "class_1",
+            "class_2",
+            "class_3",
+            "class_4",
+            "cd",
+            "cl",
+            "cm",
+            "wall_s",
+        )
+        if c in runs
+    ]
     print("\n" + runs[cols].sort_values(["mach", "alpha_deg"]).to_string(index=False))
     paths = plot_histories(ds, runs, out)
     wc2 = runs[(runs["mach"] == TABLE2[2].mach) & (runs["alpha_deg"] == max(args.alphas))]
@@ -156,9 +201,14 @@ def main(argv=None) -> int:
         paths.append(plot_monitor(ds, wc2["run_id"].iloc[0], out))
         snap = ds.record(wc2["run_id"].iloc[0], histories=False).summary.get("snapshots")
         if snap:
-            print(f"\nVTK snapshots of one cycle (Fig. 15): {snap.get('directory')}/{snap.get('pvd')}")
+            print(
+                f"\nVTK snapshots of one cycle (Fig. 15): {snap.get('directory')}/{snap.get('pvd')}"
+            )
     print("\nplots:\n  " + "\n  ".join(str(p) for p in paths))
-    print(f"\ndone in {time.perf_counter() - t0:.0f} s (runs: {np.nansum(runs['wall_s']):.0f} s of run wall time)")
+    print(
+        f"\ndone in {time.perf_counter() - t0:.0f} s "
+        f"(runs: {np.nansum(runs['wall_s']):.0f} s of run wall time)"
+    )
     return 0 if res.complete else 3
 
 

@@ -1,4 +1,4 @@
-"""Fairing case: flight condition (ideal-gas derivation, range errors), Table 2, config resolution."""
+"""Fairing case: flight condition (ideal gas, range errors), Table 2, config resolution."""
 
 from __future__ import annotations
 
@@ -7,8 +7,15 @@ import math
 import pytest
 
 from fsi_core.config import ConfigError
-from fsi_core.coupling.fairing import (RANGES, TABLE2, FlightCondition, default_config, monitor_point,
-                                       resolve_config, table2)
+from fsi_core.coupling.fairing import (
+    RANGES,
+    TABLE2,
+    FlightCondition,
+    default_config,
+    monitor_point,
+    resolve_config,
+    table2,
+)
 
 # Round-off tolerance for identities evaluated in float64 through a few operations.
 RTOL = 1e-12
@@ -34,22 +41,31 @@ def test_table2_working_conditions():
     assert wc1.pressure == pytest.approx(4000.0, rel=RTOL)
     assert wc1.density == pytest.approx(4000.0 / (287.058 * 218.6), rel=RTOL)
     wc2 = table2(2, alpha_deg=90.0)
-    assert wc2 == {"mach": 0.6, "q_dyn": 1000.0, "temperature": 220.0, "alpha_deg": 90.0, "beta_deg": 0.0}
+    assert wc2 == {
+        "mach": 0.6,
+        "q_dyn": 1000.0,
+        "temperature": 220.0,
+        "alpha_deg": 90.0,
+        "beta_deg": 0.0,
+    }
     with pytest.raises(ConfigError, match="condition = 3"):
         table2(3)
 
 
-@pytest.mark.parametrize("field, value, words", [
-    ("mach", 0.0, "flight.mach = 0.0"),
-    ("mach", -0.5, "flight.mach = -0.5"),
-    ("mach", 4.0, "must lie in"),
-    ("mach", float("nan"), "finite"),
-    ("q_dyn", 0.0, "flight.q_dyn = 0.0"),
-    ("q_dyn", -10.0, "flight.q_dyn = -10.0"),
-    ("temperature", 20.0, "flight.temperature = 20.0"),
-    ("alpha_deg", 200.0, "flight.alpha_deg = 200.0"),
-    ("beta_deg", -95.0, "flight.beta_deg = -95.0"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("mach", 0.0, "flight.mach = 0.0"),
+        ("mach", -0.5, "flight.mach = -0.5"),
+        ("mach", 4.0, "must lie in"),
+        ("mach", float("nan"), "finite"),
+        ("q_dyn", 0.0, "flight.q_dyn = 0.0"),
+        ("q_dyn", -10.0, "flight.q_dyn = -10.0"),
+        ("temperature", 20.0, "flight.temperature = 20.0"),
+        ("alpha_deg", 200.0, "flight.alpha_deg = 200.0"),
+        ("beta_deg", -95.0, "flight.beta_deg = -95.0"),
+    ],
+)
 def test_flight_range_errors_name_field_and_value(field, value, words):
     flight = {"mach": 0.5, "q_dyn": 700.0, "temperature": 218.6, "alpha_deg": 0.0, field: value}
     with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(".", r"\.")):
@@ -63,24 +79,35 @@ def test_ranges_are_the_validated_ones():
     with pytest.raises(ConfigError):
         FlightCondition(mach=0.999 * lo)
     with pytest.raises(ConfigError, match="unknown key 'speed'"):
-        resolve_config({"flight": {"mach": 0.5, "q_dyn": 700.0, "temperature": 218.6, "speed": 3.0}})
+        resolve_config(
+            {"flight": {"mach": 0.5, "q_dyn": 700.0, "temperature": 218.6, "speed": 3.0}}
+        )
     with pytest.raises(ConfigError, match="config.flight: missing"):
         resolve_config({"mesh": {"preset": "tiny"}})
 
 
 def test_resolve_fills_defaults_and_is_idempotent():
-    cfg = resolve_config({"runner": "fairing", "flight": table2(1, alpha_deg=70.0),
-                          "structure": {"tau": 1.5}})
+    cfg = resolve_config(
+        {"runner": "fairing", "flight": table2(1, alpha_deg=70.0), "structure": {"tau": 1.5}}
+    )
     assert cfg["runner"] == "fairing"
     assert cfg["mesh"]["preset"] == "coarse"
-    assert cfg["mesh"]["wake_alpha_deg"] == [70.0]          # the wake follows the flight direction
+    assert cfg["mesh"]["wake_alpha_deg"] == [70.0]  # the wake follows the flight direction
     assert cfg["run"]["dt"] == 0.005 and cfg["run"]["n_steps"] == 1000
-    assert cfg["structure"] == {**cfg["structure"], "tau": 1.5, "n_modes": 4, "thickness": "shortcut"}
+    assert cfg["structure"] == {
+        **cfg["structure"],
+        "tau": 1.5,
+        "n_modes": 4,
+        "thickness": "shortcut",
+    }
     assert cfg["solver"]["gas"]["viscosity"] == "inviscid"
     assert cfg["solver"]["boundaries"] == {"farfield": "farfield", "fairing": "slip_wall"}
     geometry_L = cfg["structure"]["model"]["geometry"]["total_length"]
-    assert cfg["interface"]["monitor_point"] == [geometry_L, 0.0,
-                                                  cfg["structure"]["model"]["geometry"]["shell_radius"]]
+    assert cfg["interface"]["monitor_point"] == [
+        geometry_L,
+        0.0,
+        cfg["structure"]["model"]["geometry"]["shell_radius"],
+    ]
     assert resolve_config(cfg) == cfg
     # forced motion gets an excitation and no release velocity
     fm = resolve_config({"flight": table2(1), "run": {"kind": "forced_motion"}})

@@ -1,4 +1,4 @@
-"""Fairing CFD mesh (tiny preset): baffle on both sides, far-field sphere, positive volumes, cache."""
+"""Fairing CFD mesh (tiny preset): two-sided baffle, far-field sphere, volumes, cache."""
 
 from __future__ import annotations
 
@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from fsi_core.config import ConfigError
-from fsi_core.mesh.fairing import (BAFFLE, FARFIELD, FairingMeshSettings, build_fairing_mesh,
-                                   cache_key, fairing_mesh, mesh_report)
+from fsi_core.mesh.fairing import (
+    BAFFLE,
+    FARFIELD,
+    FairingMeshSettings,
+    build_fairing_mesh,
+    cache_key,
+    fairing_mesh,
+    mesh_report,
+)
 
 
 @pytest.fixture(scope="module")
@@ -33,14 +40,15 @@ def test_baffle_has_two_sides(mesh, settings):
     f = np.arange(p.start, p.stop)
     twin = mesh.baffle_twin[f]
     assert np.all((twin >= p.start) & (twin < p.stop))
-    assert np.array_equal(mesh.baffle_twin[twin], f)                 # twins pair up
+    assert np.array_equal(mesh.baffle_twin[twin], f)  # twins pair up
     # the two sides: same face, opposite area vectors, different cells
     np.testing.assert_allclose(mesh.face_centre[f], mesh.face_centre[twin], atol=1e-12)
     np.testing.assert_allclose(mesh.face_area_vec[f], -mesh.face_area_vec[twin], atol=1e-12)
     assert np.all(mesh.face_left[f] != mesh.face_left[twin])
     # each side's area vector points out of its own cell (into the shell)
-    out = np.einsum("ij,ij->i", mesh.face_centre[f] - mesh.cell_centroid[mesh.face_left[f]],
-                    mesh.face_normal[f])
+    out = np.einsum(
+        "ij,ij->i", mesh.face_centre[f] - mesh.cell_centroid[mesh.face_left[f]], mesh.face_normal[f]
+    )
     assert np.all(out > 0)
     # wetted area per side = faceted area of the half shell: below the exact area by the
     # chord error of flat triangles on a curved surface, O((h / R)^2) ~ a few per cent here
@@ -76,7 +84,7 @@ def test_sizes_follow_the_preset(mesh, settings):
     # the shell faces have about the surface size h: mean edge of a triangle of area A
     # is ~ sqrt(4 A / sqrt(3)); within a factor 2 of the target (gmsh's sizing is approximate)
     p = mesh.patch(BAFFLE)
-    h = np.sqrt(4.0 * mesh.face_area[p.start:p.stop] / math.sqrt(3.0))
+    h = np.sqrt(4.0 * mesh.face_area[p.start : p.stop] / math.sqrt(3.0))
     assert 0.5 * settings.h_surface < np.median(h) < 2.0 * settings.h_surface
     coarse = FairingMeshSettings(preset="coarse")
     assert coarse.h_surface == pytest.approx(settings.h_surface / settings.factor)
@@ -85,9 +93,9 @@ def test_sizes_follow_the_preset(mesh, settings):
 def test_cache_round_trip_is_deterministic(mesh, settings, cache):
     files = list(cache.glob("fairing-tiny-*.msh"))
     assert len(files) == 1 and cache_key(settings) in files[0].name
-    again = fairing_mesh(settings, cache_dir=cache)          # read from the cache
+    again = fairing_mesh(settings, cache_dir=cache)  # read from the cache
     assert again.hash() == mesh.hash()
-    fresh = build_fairing_mesh(settings)                     # built again: same mesh
+    fresh = build_fairing_mesh(settings)  # built again: same mesh
     assert fresh.hash() == mesh.hash()
     other = FairingMeshSettings(preset="tiny", wake_alpha_deg=(0.0,))
     assert cache_key(other) != cache_key(settings)

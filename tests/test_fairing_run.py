@@ -26,9 +26,15 @@ def env(tmp_path_factory):
 @pytest.fixture(scope="module")
 def free(env, tmp_path_factory):
     out = tmp_path_factory.mktemp("snapshots")
-    case = FairingCase({"flight": table2(2, alpha_deg=90.0), "mesh": {"preset": "tiny"},
-                        "structure": STRUCTURE, "run": PROCEDURE,
-                        "output": {"structure_snapshots": 3, "snapshot_mode": 4, "directory": str(out)}})
+    case = FairingCase(
+        {
+            "flight": table2(2, alpha_deg=90.0),
+            "mesh": {"preset": "tiny"},
+            "structure": STRUCTURE,
+            "run": PROCEDURE,
+            "output": {"structure_snapshots": 3, "snapshot_mode": 4, "directory": str(out)},
+        }
+    )
     return case, case.run()
 
 
@@ -43,8 +49,21 @@ def test_free_response_record_is_complete(free, tmp_path):
     assert h["t"].shape == (nt,) and h["q"].shape == (nt, 4) and h["gaf"].shape == (nt, 4)
     np.testing.assert_allclose(np.diff(h["t"]), 0.005, rtol=1e-12)
     s = rec.summary
-    for key in ("delta", "delta_stderr", "class", "window", "cd", "cl", "cm", "wall_s", "reference",
-                "mode_frequencies_hz", "mode_scale", "mode_names", "monitor_psd"):
+    for key in (
+        "delta",
+        "delta_stderr",
+        "class",
+        "window",
+        "cd",
+        "cl",
+        "cm",
+        "wall_s",
+        "reference",
+        "mode_frequencies_hz",
+        "mode_scale",
+        "mode_names",
+        "monitor_psd",
+    ):
         assert key in s, key
     assert len(s["delta"]) == 4 and len(s["class"]) == 4
     ref = s["reference"]
@@ -72,8 +91,9 @@ def test_loads_and_monitor_point_are_consistent(free):
     assert np.linalg.norm(case.model.node_coords[node] - x) < 1e-9
     # TPS reproduces the data at its own centres to the round-off of the dense solve
     expect = h["q"] @ case.model.mode_shapes[:, node, :]
-    np.testing.assert_allclose(h["monitor_displacement"], expect, rtol=1e-6,
-                               atol=1e-8 * np.abs(expect).max())
+    np.testing.assert_allclose(
+        h["monitor_displacement"], expect, rtol=1e-6, atol=1e-8 * np.abs(expect).max()
+    )
 
 
 def test_structure_snapshots_over_a_cycle(free):
@@ -88,11 +108,20 @@ def test_structure_snapshots_over_a_cycle(free):
 
 def test_forced_motion_drives_every_mode(free):
     built, _ = free  # same mesh (alpha 90) and modal model, other flight condition and run kind
-    case = FairingCase({"flight": table2(1, alpha_deg=90.0), "mesh": {"preset": "tiny"},
-                        "structure": STRUCTURE,
-                        "run": {**PROCEDURE, "kind": "forced_motion",
-                                "excitation": {"band_hz": [20.0, 60.0], "displacement": 0.01}}},
-                       mesh=built.mesh, model=built.model)
+    case = FairingCase(
+        {
+            "flight": table2(1, alpha_deg=90.0),
+            "mesh": {"preset": "tiny"},
+            "structure": STRUCTURE,
+            "run": {
+                **PROCEDURE,
+                "kind": "forced_motion",
+                "excitation": {"band_hz": [20.0, 60.0], "displacement": 0.01},
+            },
+        },
+        mesh=built.mesh,
+        model=built.model,
+    )
     rec = case.run()
     assert rec.status == "completed", rec.reason
     assert rec.kind == "forced_motion" and "delta" not in rec.summary

@@ -1,4 +1,4 @@
-"""The "fairing" runner through the data layer: a sweep on a distributed.LocalCluster (tiny mesh)."""
+"""The "fairing" runner through the data layer: a distributed.LocalCluster sweep (tiny mesh)."""
 
 from __future__ import annotations
 
@@ -30,10 +30,11 @@ SPEC = {
 
 
 def test_runner_registered_and_defaults_enter_the_run_id():
-    cfg = resolve_config({"runner": "fairing", "flight": {"mach": 0.5, "q_dyn": 700.0,
-                                                          "temperature": 218.6}})
+    cfg = resolve_config(
+        {"runner": "fairing", "flight": {"mach": 0.5, "q_dyn": 700.0, "temperature": 218.6}}
+    )
     assert cfg["runner"] == "fairing"
-    assert cfg["solver"]["numerics"]["riemann"] == "roe"     # filled by the runner's hook
+    assert cfg["solver"]["numerics"]["riemann"] == "roe"  # filled by the runner's hook
     assert cfg["mesh"]["wake_alpha_deg"] == [0.0]
     assert resolve_config(cfg) == cfg
 
@@ -43,19 +44,20 @@ def test_sweep_on_a_dask_local_cluster(tmp_path, monkeypatch):
     # workers inherit the environment: one cache for mesh and modes, built by the first run
     monkeypatch.setenv("FSI_CACHE_DIR", str(tmp_path / "cache"))
     FairingCase({**SPEC["base"], "flight": {**SPEC["base"]["flight"], "q_dyn": 600.0}})
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         res = run_sweep(SPEC, tmp_path / "ds", backend="dask", cluster=cluster)
     assert res.complete and res.counts == {"completed": 2}
     ds = Dataset(tmp_path / "ds")
     runs = ds.runs
     assert sorted(runs["q_dyn"]) == [500.0, 700.0]
     assert set(runs["kind"]) == {"free_response"} and set(runs["mesh_preset"]) == {"tiny"}
-    assert runs["settings_hash"].nunique() == 1                # same numerics, two conditions
+    assert runs["settings_hash"].nunique() == 1  # same numerics, two conditions
     rec = ds.record(runs["run_id"][0])
     assert rec.histories["q"].shape == (7, 4) and "gaf" in rec.histories
     assert rec.config["run"]["n_steps"] == 6 and rec.config["runner"] == "fairing"
-    assert run_id_for(rec.config) == rec.run_id                  # the config alone names the run
+    assert run_id_for(rec.config) == rec.run_id  # the config alone names the run
     assert all(np.isfinite(runs["cd"]))
     # a second sweep finds everything done
     again = run_sweep(SPEC, tmp_path / "ds", backend="serial")
@@ -73,12 +75,14 @@ def test_reference_spec_matches_the_study_plan():
     ref = fs.reference_spec()
     cfgs = ref.expand()
     ids = [run_id_for(c) for c in cfgs]
-    assert ids == load_spec(fs._reference_points()).run_ids()   # the TOML is the plan's list
+    assert ids == load_spec(fs._reference_points()).run_ids()  # the TOML is the plan's list
     kinds = [c["run"]["kind"] for c in cfgs]
     assert kinds.count("forced_motion") == 13 and kinds.count("free_response") == 18
     # a reference free response is the same run (same id) as the map's point at its condition
     mp = fs.study_specs()["map"]
-    for c, rid in [(c, i) for c, i in zip(cfgs, ids) if c["run"]["kind"] == "free_response"][:2]:
+    for c, rid in [
+        (c, i) for c, i in zip(cfgs, ids, strict=True) if c["run"]["kind"] == "free_response"
+    ][:2]:
         point = {k: c["flight"][k] for k in ("mach", "alpha_deg", "q_dyn")}
         assert point in mp["points"]
         one = load_spec({**mp, "points": [point]}).run_ids()

@@ -148,17 +148,41 @@ log = logging.getLogger(__name__)
 #: defaults is questionable. Dynamic pressure (0, 2e5] Pa: 2e5 Pa is far above
 #: any max-q of a launcher (~3-5e4 Pa). Temperature [150, 400] K: the
 #: atmosphere below 100 km spans 180-290 K.
-RANGES = {"mach": (0.05, 3.0), "q_dyn": (0.0, 2.0e5), "temperature": (150.0, 400.0),
-          "alpha_deg": (-180.0, 180.0), "beta_deg": (-90.0, 90.0)}
+RANGES = {
+    "mach": (0.05, 3.0),
+    "q_dyn": (0.0, 2.0e5),
+    "temperature": (150.0, 400.0),
+    "alpha_deg": (-180.0, 180.0),
+    "beta_deg": (-90.0, 90.0),
+}
 
 #: Histories a fairing record keeps with ``output.histories = "essential"`` (the default):
 #: what the ROM, the studies and Figs. 10-14 use, plus the inner-iteration record of the CFD.
 #: The coupling loop's per-step diagnostics (energy, cost) are summarised in the summary.
-ESSENTIAL_HISTORIES = ("t", "q", "qdot", "gaf", "monitor_displacement", "force", "moment",
-                       "inner_iterations", "inner_drop")
+ESSENTIAL_HISTORIES = (
+    "t",
+    "q",
+    "qdot",
+    "gaf",
+    "monitor_displacement",
+    "force",
+    "moment",
+    "inner_iterations",
+    "inner_drop",
+)
 
 #: Top-level config sections of a fairing run (plus "runner" and "meta").
-SECTIONS = ("flight", "structure", "mesh", "solver", "interface", "coupling", "run", "analysis", "output")
+SECTIONS = (
+    "flight",
+    "structure",
+    "mesh",
+    "solver",
+    "interface",
+    "coupling",
+    "run",
+    "analysis",
+    "output",
+)
 
 
 def _q_range(v):
@@ -170,7 +194,7 @@ def _q_range(v):
 
 @dataclass(frozen=True)
 class FlightCondition(Config):
-    """Flight condition: Mach, dynamic pressure, static temperature, angles; ideal-gas derived state.
+    """Flight condition: Mach, dynamic pressure, static temperature, angles; ideal-gas state.
 
     Parameters
     ----------
@@ -200,7 +224,9 @@ class FlightCondition(Config):
     alpha_deg: float = field(default=0.0, metadata={"check": in_range(*RANGES["alpha_deg"])})
     beta_deg: float = field(default=0.0, metadata={"check": in_range(*RANGES["beta_deg"])})
     gamma: float = field(default=1.4, metadata={"check": in_range(1.0, 3.0, lo_open=True)})
-    gas_constant: float = field(default=287.058, metadata={"check": in_range(0.0, 1e5, lo_open=True)})
+    gas_constant: float = field(
+        default=287.058, metadata={"check": in_range(0.0, 1e5, lo_open=True)}
+    )
 
     @property
     def sound_speed(self) -> float:
@@ -232,7 +258,10 @@ class FlightCondition(Config):
         return self.velocity * self.direction
 
     def viscosity(self) -> float:
-        """Sutherland's law for air, ``mu = 1.716e-5 (T/273.15)^1.5 (273.15 + 110.4)/(T + 110.4)`` [Pa s]."""
+        """Sutherland's law for air [Pa s].
+
+        ``mu = 1.716e-5 (T / 273.15)^1.5 (273.15 + 110.4) / (T + 110.4)``.
+        """
         t = self.temperature
         return 1.716e-5 * (t / 273.15) ** 1.5 * (273.15 + 110.4) / (t + 110.4)
 
@@ -242,13 +271,23 @@ class FlightCondition(Config):
 
     def record_dict(self) -> dict:
         """The run record's ``flight`` section (interfaces.md)."""
-        return {"mach": self.mach, "q_dyn": self.q_dyn, "temperature": self.temperature,
-                "alpha_deg": self.alpha_deg, "beta_deg": self.beta_deg}
+        return {
+            "mach": self.mach,
+            "q_dyn": self.q_dyn,
+            "temperature": self.temperature,
+            "alpha_deg": self.alpha_deg,
+            "beta_deg": self.beta_deg,
+        }
 
     def derived(self) -> dict:
         """Derived free-stream state (for summaries and reports)."""
-        return {"pressure": self.pressure, "density": self.density, "velocity": self.velocity,
-                "sound_speed": self.sound_speed, "viscosity": self.viscosity()}
+        return {
+            "pressure": self.pressure,
+            "density": self.density,
+            "velocity": self.velocity,
+            "sound_speed": self.sound_speed,
+            "viscosity": self.viscosity(),
+        }
 
 
 #: Working conditions of Table 2 of the paper (angle of attack 0; Figs. 10-13 also use 70 and 90).
@@ -261,8 +300,14 @@ TABLE2 = {
 def table2(condition: int, alpha_deg: float = 0.0, beta_deg: float = 0.0) -> dict:
     """The ``flight`` section of working condition 1 or 2 of Table 2 at the given angles."""
     if condition not in TABLE2:
-        raise ConfigError(f"condition = {condition!r}: Table 2 has working conditions {sorted(TABLE2)}")
-    return TABLE2[condition].replace(alpha_deg=float(alpha_deg), beta_deg=float(beta_deg)).record_dict()
+        raise ConfigError(
+            f"condition = {condition!r}: Table 2 has working conditions {sorted(TABLE2)}"
+        )
+    return (
+        TABLE2[condition]
+        .replace(alpha_deg=float(alpha_deg), beta_deg=float(beta_deg))
+        .record_dict()
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -284,11 +329,24 @@ def _default_solver(geometry) -> dict:
     L, R = geometry.total_length, geometry.shell_radius
     return {
         "gas": {"gamma": 1.4, "gas_constant": 287.058, "viscosity": "inviscid"},
-        "numerics": {"riemann": "roe", "order": 2, "limiter": "venkatakrishnan", "venkat_k": 0.05,
-                     "entropy_fix": 0.1},
-        "time": {"scheme": "dual_time", "cfl": 5.0, "cfl_max": 20.0, "cfl_ramp_iterations": 50,
-                 "pseudo_cfl": 20.0, "pseudo_cfl_start": 5.0, "inner_iterations": 10,
-                 "inner_orders": 2.0, "min_inner_iterations": 2},
+        "numerics": {
+            "riemann": "roe",
+            "order": 2,
+            "limiter": "venkatakrishnan",
+            "venkat_k": 0.05,
+            "entropy_fix": 0.1,
+        },
+        "time": {
+            "scheme": "dual_time",
+            "cfl": 5.0,
+            "cfl_max": 20.0,
+            "cfl_ramp_iterations": 50,
+            "pseudo_cfl": 20.0,
+            "pseudo_cfl_start": 5.0,
+            "inner_iterations": 10,
+            "inner_orders": 2.0,
+            "min_inner_iterations": 2,
+        },
         "boundaries": {"farfield": "farfield", "fairing": "slip_wall"},
         "reference": {"area": math.pi * R * R, "length": L, "point": [0.5 * L, 0.0, 0.0]},
     }
@@ -346,42 +404,63 @@ def resolve_config(config: dict) -> dict:
         raise ConfigError(f"config: expected a table (dict), got {type(config).__name__}")
     unknown = sorted(set(config) - set(SECTIONS) - {"runner", "meta"})
     if unknown:
-        raise ConfigError(f"config: unknown section {unknown[0]!r}; sections are {list(SECTIONS)} "
-                          "(plus 'runner' and 'meta')")
+        raise ConfigError(
+            f"config: unknown section {unknown[0]!r}; sections are {list(SECTIONS)} "
+            "(plus 'runner' and 'meta')"
+        )
     out: dict = {}
     if "runner" in config:
         out["runner"] = config["runner"]
     if "flight" not in config:
-        raise ConfigError("config.flight: missing (mach, q_dyn [Pa], temperature [K], alpha_deg, beta_deg)")
+        raise ConfigError(
+            "config.flight: missing (mach, q_dyn [Pa], temperature [K], alpha_deg, beta_deg)"
+        )
     fl = _section(config, "flight")
     gas_over = _section(_section(config, "solver"), "gas")
-    flight = FlightCondition.from_dict({**fl, **{k: gas_over[k] for k in ("gamma", "gas_constant")
-                                                 if k in gas_over}}, name="flight")
+    flight = FlightCondition.from_dict(
+        {**fl, **{k: gas_over[k] for k in ("gamma", "gas_constant") if k in gas_over}},
+        name="flight",
+    )
     out["flight"] = flight.record_dict()
 
     st = dict(_section(config, "structure"))
     unknown = sorted(set(st) - {"tau", "n_modes", "thickness", "model"})
     if unknown:
-        raise ConfigError(f"structure: unknown key {unknown[0]!r}; keys are ['model', 'n_modes', 'tau', "
-                          "'thickness']")
+        raise ConfigError(
+            f"structure: unknown key {unknown[0]!r}; keys are ['model', 'n_modes', 'tau', "
+            "'thickness']"
+        )
     structure = _structure_config(st)
     tau = st.get("tau", 1.0)
-    if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not (math.isfinite(tau) and 0.2 <= tau <= 5.0):
+    if (
+        isinstance(tau, bool)
+        or not isinstance(tau, (int, float))
+        or not (math.isfinite(tau) and 0.2 <= tau <= 5.0)
+    ):
         raise ConfigError(f"structure.tau = {tau!r}: thickness factor must lie in [0.2, 5]")
     n_modes = st.get("n_modes", 4)
     if isinstance(n_modes, bool) or not isinstance(n_modes, int) or not 1 <= n_modes <= 20:
         raise ConfigError(f"structure.n_modes = {n_modes!r}: must be an integer in [1, 20]")
     thickness = st.get("thickness", "shortcut")
     if thickness not in ("shortcut", "reanalysis"):
-        raise ConfigError(f"structure.thickness = {thickness!r}: must be 'shortcut' (paper Sec. 6.1 "
-                          "scaling) or 'reanalysis' (FE re-analysis)")
-    out["structure"] = {"tau": float(tau), "n_modes": int(n_modes), "thickness": thickness,
-                        "model": {k: v for k, v in structure.to_dict().items() if k not in ("tau", "n_modes")}}
+        raise ConfigError(
+            f"structure.thickness = {thickness!r}: must be 'shortcut' (paper Sec. 6.1 "
+            "scaling) or 'reanalysis' (FE re-analysis)"
+        )
+    out["structure"] = {
+        "tau": float(tau),
+        "n_modes": int(n_modes),
+        "thickness": thickness,
+        "model": {k: v for k, v in structure.to_dict().items() if k not in ("tau", "n_modes")},
+    }
     geometry = structure.geometry
 
     ms = dict(_section(config, "mesh"))
     if "geometry" in ms:
-        raise ConfigError("mesh.geometry: the CFD mesh uses the structure's geometry; set structure.model.geometry")
+        raise ConfigError(
+            "mesh.geometry: the CFD mesh uses the structure's geometry; "
+            "set structure.model.geometry"
+        )
     ms.setdefault("wake_alpha_deg", [flight.alpha_deg])
     ms.setdefault("wake_beta_deg", flight.beta_deg)
     mesh = FairingMeshSettings.from_dict({**ms, "geometry": geometry.to_dict()}, name="mesh")
@@ -399,8 +478,14 @@ def resolve_config(config: dict) -> dict:
     for k in ("mode", "dt"):
         if k in tm:
             raise ConfigError(f"solver.time.{k}: set by the run (run.kind, run.dt)")
-    probe = _merge(solver, {"freestream": {**flight.record_dict(), "nondimensional": False},
-                            "time": {"mode": "steady" if kind == "steady" else "unsteady", "dt": dt}}, "")
+    probe = _merge(
+        solver,
+        {
+            "freestream": {**flight.record_dict(), "nondimensional": False},
+            "time": {"mode": "steady" if kind == "steady" else "unsteady", "dt": dt},
+        },
+        "",
+    )
     resolved_solver = SolverSettings.from_dict(probe, name="solver").to_dict()
     resolved_solver.pop("freestream")
     resolved_solver["time"].pop("mode")
@@ -408,37 +493,70 @@ def resolve_config(config: dict) -> dict:
     resolved_solver.pop("output")
     out["solver"] = resolved_solver
 
-    itf = _merge({"load_patches": ["fairing"], "moving_patches": ["fairing"], "fixed_patches": ["farfield"],
-                  "monitor_point": monitor_point(geometry)}, _section(config, "interface"), "interface")
+    itf = _merge(
+        {
+            "load_patches": ["fairing"],
+            "moving_patches": ["fairing"],
+            "fixed_patches": ["farfield"],
+            "monitor_point": monitor_point(geometry),
+        },
+        _section(config, "interface"),
+        "interface",
+    )
     out["interface"] = InterfaceSettings.from_dict(itf, name="interface").to_dict()
-    out["coupling"] = CouplingSettings.from_dict(_section(config, "coupling"), name="coupling").to_dict()
-    out["analysis"] = AnalysisSettings.from_dict(_section(config, "analysis"), name="analysis").to_dict()
+    out["coupling"] = CouplingSettings.from_dict(
+        _section(config, "coupling"), name="coupling"
+    ).to_dict()
+    out["analysis"] = AnalysisSettings.from_dict(
+        _section(config, "analysis"), name="analysis"
+    ).to_dict()
 
     run_d = dict(rn)
     for k in _RUN_EXEC_KEYS:
         if k in run_d:
-            raise ConfigError(f"run.{k}: an execution option, not part of a run's identity; pass it to "
-                              "FairingCase.run() (or output.directory for snapshots)")
+            raise ConfigError(
+                f"run.{k}: an execution option, not part of a run's identity; pass it to "
+                "FairingCase.run() (or output.directory for snapshots)"
+            )
     release_eta = run_d.pop("release_eta", None if run_d.get("qdot0") else 1e-3)
-    defaults = {"kind": "free_response", "dt": 0.005, "n_steps": 1000, "steady_iterations": 200,
-                "steady_orders": 3.0, "frozen_steps": 100,
-                "max_displacement": 0.05 * geometry.total_length}
+    defaults = {
+        "kind": "free_response",
+        "dt": 0.005,
+        "n_steps": 1000,
+        "steady_iterations": 200,
+        "steady_orders": 3.0,
+        "frozen_steps": 100,
+        "max_displacement": 0.05 * geometry.total_length,
+    }
     run_d = {**defaults, **run_d}
     if run_d["kind"] == "forced_motion":
-        run_d["excitation"] = {"signal": "random", "displacement": 0.02, "band_hz": [0.2, 20.0], "seed": 0,
-                               **(run_d.get("excitation") or {})}
-        if "amplitude" in run_d["excitation"] and "displacement" not in (rn.get("excitation") or {}):
+        run_d["excitation"] = {
+            "signal": "random",
+            "displacement": 0.02,
+            "band_hz": [0.2, 20.0],
+            "seed": 0,
+            **(run_d.get("excitation") or {}),
+        }
+        if "amplitude" in run_d["excitation"] and "displacement" not in (
+            rn.get("excitation") or {}
+        ):
             run_d["excitation"].pop("displacement")
         release_eta = None
     if run_d["kind"] != "free_response":
         release_eta = None
     if release_eta is not None:
-        if not (isinstance(release_eta, (int, float)) and math.isfinite(release_eta) and release_eta > 0):
-            raise ConfigError(f"run.release_eta = {release_eta!r}: must be a number > 0 (released "
-                              "amplitude in units of the fairing length)")
+        if not (
+            isinstance(release_eta, (int, float)) and math.isfinite(release_eta) and release_eta > 0
+        ):
+            raise ConfigError(
+                f"run.release_eta = {release_eta!r}: must be a number > 0 (released "
+                "amplitude in units of the fairing length)"
+            )
         if run_d.get("qdot0"):
-            raise ConfigError("run.release_eta and run.qdot0: give one of them (qdot0 sets the "
-                              "generalized release velocity explicitly)")
+            raise ConfigError(
+                "run.release_eta and run.qdot0: give one of them (qdot0 sets the "
+                "generalized release velocity explicitly)"
+            )
     rs = RunSettings.from_dict(run_d, name="run").to_dict()
     for k in _RUN_EXEC_KEYS:
         rs.pop(k, None)
@@ -446,18 +564,36 @@ def resolve_config(config: dict) -> dict:
     out["run"] = rs
 
     outp = dict(_section(config, "output"))
-    keys = ("structure_snapshots", "snapshot_mode", "snapshot_scale", "flow_every", "directory", "histories")
+    keys = (
+        "structure_snapshots",
+        "snapshot_mode",
+        "snapshot_scale",
+        "flow_every",
+        "directory",
+        "histories",
+    )
     unknown = sorted(set(outp) - set(keys))
     if unknown:
         raise ConfigError(f"output: unknown key {unknown[0]!r}; keys are {sorted(keys)}")
-    o = {"structure_snapshots": 0, "snapshot_mode": 1, "snapshot_scale": None, "flow_every": 0,
-         "directory": None, "histories": "essential", **outp}
+    o = {
+        "structure_snapshots": 0,
+        "snapshot_mode": 1,
+        "snapshot_scale": None,
+        "flow_every": 0,
+        "directory": None,
+        "histories": "essential",
+        **outp,
+    }
     if o["histories"] not in ("essential", "all"):
-        raise ConfigError(f"output.histories = {o['histories']!r}: must be 'essential' "
-                          f"({list(ESSENTIAL_HISTORIES)}) or 'all'")
+        raise ConfigError(
+            f"output.histories = {o['histories']!r}: must be 'essential' "
+            f"({list(ESSENTIAL_HISTORIES)}) or 'all'"
+        )
     if not (isinstance(o["snapshot_mode"], int) and 1 <= o["snapshot_mode"] <= int(n_modes)):
-        raise ConfigError(f"output.snapshot_mode = {o['snapshot_mode']!r}: must be a mode number in "
-                          f"[1, {n_modes}] (snapshots span one cycle of that mode)")
+        raise ConfigError(
+            f"output.snapshot_mode = {o['snapshot_mode']!r}: must be a mode number in "
+            f"[1, {n_modes}] (snapshots span one cycle of that mode)"
+        )
     if (o["structure_snapshots"] or o["flow_every"]) and not o["directory"]:
         raise ConfigError("output.directory = None: VTK snapshots need a directory")
     for k in ("structure_snapshots", "flow_every"):
@@ -483,8 +619,9 @@ def structure_model(structure: dict):
     from ..structure.fairing import FairingStructure, fairing_modal_model
     from ..structure.thickness import scale_thickness
 
-    base = FairingStructure.from_dict({**structure["model"], "tau": 1.0, "n_modes": structure["n_modes"]},
-                                      name="structure.model")
+    base = FairingStructure.from_dict(
+        {**structure["model"], "tau": 1.0, "n_modes": structure["n_modes"]}, name="structure.model"
+    )
     tau = float(structure["tau"])
     if structure["thickness"] == "reanalysis" and tau != 1.0:
         model = fairing_modal_model(base.replace(tau=tau))
@@ -492,9 +629,12 @@ def structure_model(structure: dict):
         model = fairing_modal_model(base)
         if tau != 1.0:
             model = scale_thickness(model, tau)
-    info = {"thickness": structure["thickness"], "tau": tau,
-            "mass_kg": model.metadata.get("mass_kg"),
-            "frequencies_hz": model.frequencies_hz.tolist()}
+    info = {
+        "thickness": structure["thickness"],
+        "tau": tau,
+        "mass_kg": model.metadata.get("mass_kg"),
+        "frequencies_hz": model.frequencies_hz.tolist(),
+    }
     return model, info
 
 
@@ -521,8 +661,13 @@ class FairingCase:
         self.config = resolve_config(config)
         c = self.config
         self.flight = FlightCondition.from_dict(
-            {**c["flight"], "gamma": c["solver"]["gas"]["gamma"],
-             "gas_constant": c["solver"]["gas"]["gas_constant"]}, name="flight")
+            {
+                **c["flight"],
+                "gamma": c["solver"]["gas"]["gamma"],
+                "gas_constant": c["solver"]["gas"]["gas_constant"],
+            },
+            name="flight",
+        )
         t0 = time.perf_counter()
         self.model_info = {}
         if model is None:
@@ -531,8 +676,9 @@ class FairingCase:
         self.model_s = time.perf_counter() - t0
         geometry = _structure_config(c["structure"]).geometry
         self.geometry = geometry
-        self.mesh_settings = FairingMeshSettings.from_dict({**c["mesh"], "geometry": geometry.to_dict()},
-                                                           name="mesh")
+        self.mesh_settings = FairingMeshSettings.from_dict(
+            {**c["mesh"], "geometry": geometry.to_dict()}, name="mesh"
+        )
         t0 = time.perf_counter()
         self.mesh = mesh if mesh is not None else fairing_mesh(self.mesh_settings)
         self.mesh_s = time.perf_counter() - t0
@@ -554,18 +700,26 @@ class FairingCase:
         run_d = {k: v for k, v in c["run"].items() if k != "release_eta"}
         if c["run"]["release_eta"] is not None:
             run_d["qdot0"] = self.release_velocity().tolist()
-        run_d.update(directory=None if directory is None else str(directory),
-                     checkpoint_every=int(checkpoint_every), show_progress=show_progress)
+        run_d.update(
+            directory=None if directory is None else str(directory),
+            checkpoint_every=int(checkpoint_every),
+            show_progress=show_progress,
+        )
         solver = copy.deepcopy(c["solver"])
         out = c["output"]
         if out["flow_every"]:
-            solver["output"] = {"directory": str(Path(out["directory"]) / "flow"),
-                                "vtk_every": int(out["flow_every"])}
+            solver["output"] = {
+                "directory": str(Path(out["directory"]) / "flow"),
+                "vtk_every": int(out["flow_every"]),
+            }
         return {
             "flight": c["flight"],
             "mesh": {"preset": c["mesh"]["preset"]},
-            "structure": {"builder": "fsi_core.coupling.fairing:structure_model", "tau": 1.0,
-                          "n_modes": c["structure"]["n_modes"]},
+            "structure": {
+                "builder": "fsi_core.coupling.fairing:structure_model",
+                "tau": 1.0,
+                "n_modes": c["structure"]["n_modes"],
+            },
             "solver": solver,
             "interface": c["interface"],
             "coupling": c["coupling"],
@@ -584,19 +738,28 @@ class FairingCase:
         from .run import run_coupled
 
         t0 = time.perf_counter()
-        rec = run_coupled(self.mesh, self.model, self.case_config(
-            directory=directory, checkpoint_every=checkpoint_every, show_progress=show_progress))
+        rec = run_coupled(
+            self.mesh,
+            self.model,
+            self.case_config(
+                directory=directory, checkpoint_every=checkpoint_every, show_progress=show_progress
+            ),
+        )
         coupled_s = float(rec.summary.get("wall_s", time.perf_counter() - t0))
         t1 = time.perf_counter()
         self._finish(rec)
         post = time.perf_counter() - t1
-        rec.summary["case_s"] = {"mesh": self.mesh_s, "model": self.model_s, "coupled": coupled_s,
-                                 "post": post}
+        rec.summary["case_s"] = {
+            "mesh": self.mesh_s,
+            "model": self.model_s,
+            "coupled": coupled_s,
+            "post": post,
+        }
         rec.summary["wall_s"] = self.mesh_s + self.model_s + (time.perf_counter() - t0)
         return rec
 
     def _finish(self, rec: RunRecord) -> None:
-        """Fairing-specific summary: PSD of the monitor point, mesh/structure provenance, snapshots."""
+        """Fairing summary: PSD of the monitor point, mesh/structure provenance, snapshots."""
         from ..analysis import AnalysisError, dominant_frequency, psd
 
         c = self.config
@@ -604,11 +767,17 @@ class FairingCase:
         s = dict(rec.summary)
         s["flight_derived"] = self.flight.derived()
         s["reynolds"] = self.flight.reynolds(c["solver"]["reference"]["length"])
-        s["reference"] = {**s.get("reference", {}), "moment_point": c["solver"]["reference"]["point"],
-                          "area_definition": "pi R^2 (base circle)",
-                          "length_definition": "fairing length L"}
-        s["mesh"] = {"n_cells": int(self.mesh.n_cells), "n_nodes": int(self.mesh.n_nodes),
-                     "sizes": self.mesh_settings.sizes()}
+        s["reference"] = {
+            **s.get("reference", {}),
+            "moment_point": c["solver"]["reference"]["point"],
+            "area_definition": "pi R^2 (base circle)",
+            "length_definition": "fairing length L",
+        }
+        s["mesh"] = {
+            "n_cells": int(self.mesh.n_cells),
+            "n_nodes": int(self.mesh.n_nodes),
+            "sizes": self.mesh_settings.sizes(),
+        }
         s["structure"] = {**self.model_info, "n_structural_nodes": int(self.model.n_nodes)}
         if rec.kind == "free_response":
             s["release_qdot0"] = self.release_velocity().tolist()
@@ -620,19 +789,31 @@ class FairingCase:
             try:
                 spectra = [psd(t[sel], x[sel, k]) for k in range(3)]
                 f = spectra[0][0]
-                s["monitor_psd"] = {"frequency_hz": f.tolist(), "psd": [p[1].tolist() for p in spectra],
-                                    "components": ["x", "y", "z"], "units": "m^2/Hz",
-                                    "window": [float(t[sel][0]), float(t[sel][-1])]}
-                s["monitor_frequency_hz"] = [dominant_frequency(t[sel], x[sel, k]) for k in range(3)]
+                s["monitor_psd"] = {
+                    "frequency_hz": f.tolist(),
+                    "psd": [p[1].tolist() for p in spectra],
+                    "components": ["x", "y", "z"],
+                    "units": "m^2/Hz",
+                    "window": [float(t[sel][0]), float(t[sel][-1])],
+                }
+                s["monitor_frequency_hz"] = [
+                    dominant_frequency(t[sel], x[sel, k]) for k in range(3)
+                ]
             except (AnalysisError, ValueError) as exc:
                 s["monitor_psd"] = {"error": str(exc)}
         out = c["output"]
         if out["structure_snapshots"] and "q" in h and h["q"].shape[0] > 2:
             try:
                 s["snapshots"] = write_structure_snapshots(
-                    Path(out["directory"]) / "structure", self.model, self._structure_mesh(), h["t"], h["q"],
-                    n_frames=int(out["structure_snapshots"]), scale=out["snapshot_scale"],
-                    frequency_hz=float(self.model.frequencies_hz[out["snapshot_mode"] - 1]))
+                    Path(out["directory"]) / "structure",
+                    self.model,
+                    self._structure_mesh(),
+                    h["t"],
+                    h["q"],
+                    n_frames=int(out["structure_snapshots"]),
+                    scale=out["snapshot_scale"],
+                    frequency_hz=float(self.model.frequencies_hz[out["snapshot_mode"] - 1]),
+                )
             except (OSError, ConfigError) as exc:
                 s["snapshots"] = {"error": f"{type(exc).__name__}: {exc}"}
         if out["flow_every"]:
@@ -646,18 +827,31 @@ class FairingCase:
         from ..structure.fairing import FairingStructure
         from ..structure.geometry import mesh_half_shell
 
-        st = FairingStructure.from_dict({**self.config["structure"]["model"], "tau": 1.0},
-                                        name="structure.model")
+        st = FairingStructure.from_dict(
+            {**self.config["structure"]["model"], "tau": 1.0}, name="structure.model"
+        )
         shell = mesh_half_shell(st.geometry, st.mesh_size)
         if shell.nodes.shape != self.model.node_coords.shape or not np.allclose(
-                shell.nodes, self.model.node_coords, atol=1e-9 * st.geometry.total_length):
-            raise ConfigError("structure snapshots: the regenerated shell mesh does not match the modal "
-                              "model's nodes (structure mesh changed?)")
+            shell.nodes, self.model.node_coords, atol=1e-9 * st.geometry.total_length
+        ):
+            raise ConfigError(
+                "structure snapshots: the regenerated shell mesh does not match the modal "
+                "model's nodes (structure mesh changed?)"
+            )
         return shell
 
 
-def write_structure_snapshots(directory, model, shell, t, q, *, n_frames: int = 9, scale=None,
-                              frequency_hz: float | None = None) -> dict:
+def write_structure_snapshots(
+    directory,
+    model,
+    shell,
+    t,
+    q,
+    *,
+    n_frames: int = 9,
+    scale=None,
+    frequency_hz: float | None = None,
+) -> dict:
     """Deformed structure over the last cycle of the response (Fig. 15), as a VTU series + PVD.
 
     Frames at ``t_end - T + k T / n_frames``, ``k = 1..n_frames`` (1/9 T ... T
@@ -677,8 +871,10 @@ def write_structure_snapshots(directory, model, shell, t, q, *, n_frames: int = 
     f = float(model.frequencies_hz[0]) if frequency_hz is None else float(frequency_hz)
     period = 1.0 / f
     if t[-1] - t[0] < period:
-        raise ConfigError(f"structure snapshots: the record ({t[-1] - t[0]:.3g} s) is shorter than one cycle "
-                          f"({period:.3g} s)")
+        raise ConfigError(
+            f"structure snapshots: the record ({t[-1] - t[0]:.3g} s) is shorter than one cycle "
+            f"({period:.3g} s)"
+        )
     times = t[-1] - period + period * np.arange(1, n_frames + 1) / n_frames
     qs = np.stack([np.interp(times, t, q[:, i]) for i in range(q.shape[1])], axis=1)
     disp = np.einsum("km,mnj->knj", qs, model.mode_shapes)
@@ -689,18 +885,33 @@ def write_structure_snapshots(directory, model, shell, t, q, *, n_frames: int = 
     files = []
     for k in range(n_frames):
         pts = model.node_coords + scale * disp[k]
-        m = meshio.Mesh(pts, [("triangle", shell.triangles)],
-                        point_data={"displacement": disp[k], "magnitude": np.linalg.norm(disp[k], axis=1)},
-                        cell_data={"region": [shell.tri_region.astype(np.int32)]})
+        m = meshio.Mesh(
+            pts,
+            [("triangle", shell.triangles)],
+            point_data={"displacement": disp[k], "magnitude": np.linalg.norm(disp[k], axis=1)},
+            cell_data={"region": [shell.tri_region.astype(np.int32)]},
+        )
         path = directory / f"structure_{k + 1:02d}.vtu"
         m.write(path)
         files.append(path.name)
     pvd = directory / "structure.pvd"
-    rows = "\n".join(f'    <DataSet timestep="{tt:.6f}" file="{fn}"/>' for tt, fn in zip(times, files))
-    pvd.write_text(f'<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
-                   f"{rows}\n  </Collection>\n</VTKFile>\n")
-    return {"directory": str(directory), "pvd": pvd.name, "files": files, "times": times.tolist(),
-            "scale": float(scale), "max_displacement_m": zmax, "period_s": period}
+    rows = "\n".join(
+        f'    <DataSet timestep="{tt:.6f}" file="{fn}"/>'
+        for tt, fn in zip(times, files, strict=True)
+    )
+    pvd.write_text(
+        f'<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+        f"{rows}\n  </Collection>\n</VTKFile>\n"
+    )
+    return {
+        "directory": str(directory),
+        "pvd": pvd.name,
+        "files": files,
+        "times": times.tolist(),
+        "scale": float(scale),
+        "max_displacement_m": zmax,
+        "period_s": period,
+    }
 
 
 def run(config: dict) -> RunRecord:

@@ -152,27 +152,39 @@ class FairingMeshSettings(Config):
 
     def check(self) -> None:
         if self.preset not in PRESETS:
-            raise ConfigError(f"FairingMeshSettings.preset = {self.preset!r}: must be one of {list(PRESETS)}")
+            raise ConfigError(
+                f"FairingMeshSettings.preset = {self.preset!r}: must be one of {list(PRESETS)}"
+            )
         for a in self.wake_alpha_deg:
             if not (math.isfinite(a) and -180.0 <= a <= 180.0):
-                raise ConfigError(f"FairingMeshSettings.wake_alpha_deg = {self.wake_alpha_deg!r}: "
-                                  f"angle {a!r} must lie in [-180, 180] deg")
+                raise ConfigError(
+                    f"FairingMeshSettings.wake_alpha_deg = {self.wake_alpha_deg!r}: "
+                    f"angle {a!r} must lie in [-180, 180] deg"
+                )
         if not self.wake_alpha_deg:
-            raise ConfigError("FairingMeshSettings.wake_alpha_deg = (): give at least one flow direction")
+            raise ConfigError(
+                "FairingMeshSettings.wake_alpha_deg = (): give at least one flow direction"
+            )
         g = self.geometry
         # the sphere must hold the fairing with room to spare (at least 2 fairing lengths
         # from the centre): a far-field boundary closer than that reflects the flow's
         # disturbance back onto the body
         if self.farfield_radius < 2.0 * g.total_length:
-            raise ConfigError(f"FairingMeshSettings.farfield_radius = {self.farfield_radius!r}: must be "
-                              f">= 2 fairing lengths ({2.0 * g.total_length:g} m)")
+            raise ConfigError(
+                f"FairingMeshSettings.farfield_radius = {self.farfield_radius!r}: must be "
+                f">= 2 fairing lengths ({2.0 * g.total_length:g} m)"
+            )
         if self.h_surface > 0.6 * g.shell_radius:
-            raise ConfigError(f"FairingMeshSettings: surface size {self.h_surface:.4g} m (size_factor "
-                              f"{self.factor:g}) exceeds 0.6 shell radii ({0.6 * g.shell_radius:g} m); "
-                              "the shell's curvature would not be represented")
+            raise ConfigError(
+                f"FairingMeshSettings: surface size {self.h_surface:.4g} m (size_factor "
+                f"{self.factor:g}) exceeds 0.6 shell radii ({0.6 * g.shell_radius:g} m); "
+                "the shell's curvature would not be represented"
+            )
         if self.h_far < self.h_surface:
-            raise ConfigError(f"FairingMeshSettings.farfield_size = {self.farfield_size!r}: far-field size "
-                              f"{self.h_far:.4g} m is below the surface size {self.h_surface:.4g} m")
+            raise ConfigError(
+                f"FairingMeshSettings.farfield_size = {self.farfield_size!r}: far-field size "
+                f"{self.h_far:.4g} m is below the surface size {self.h_surface:.4g} m"
+            )
 
     # -- resolved sizes ----------------------------------------------------------
     @property
@@ -202,10 +214,15 @@ class FairingMeshSettings(Config):
 
     def sizes(self) -> dict:
         """The resolved mesh sizes [m] (for reports and provenance)."""
-        return {"factor": self.factor, "surface": self.h_surface, "edge": self.h_edge,
-                "wake": self.h_wake, "farfield": self.h_far,
-                "wake_length": self.wake_length * self.geometry.total_length,
-                "wake_radius": self.wake_radius * self.geometry.shell_radius}
+        return {
+            "factor": self.factor,
+            "surface": self.h_surface,
+            "edge": self.h_edge,
+            "wake": self.h_wake,
+            "farfield": self.h_far,
+            "wake_length": self.wake_length * self.geometry.total_length,
+            "wake_radius": self.wake_radius * self.geometry.shell_radius,
+        }
 
 
 def _flow_direction(alpha_deg: float, beta_deg: float) -> np.ndarray:
@@ -222,6 +239,7 @@ def _wake_expression(s: FairingMeshSettings) -> str:
     rw = s.wake_radius * R
     n_seg = max(2, int(math.ceil(L / R)) + 1)
     starts = np.linspace(0.0, L, n_seg)
+
     def num(v: float) -> str:  # gmsh's expression parser reads no exponent notation
         return f"({float(v):.12f})"
 
@@ -233,15 +251,18 @@ def _wake_expression(s: FairingMeshSettings) -> str:
             # t: downstream distance of the foot point on the segment a_k + t d, t in [0, lw]
             t = f"Min({num(lw)},Max(0,{px}*{dx}+y*{dy}+z*{dz}))"
             r = f"Sqrt(({px}-{t}*{dx})^2+(y-{t}*{dy})^2+(z-{t}*{dz})^2)"
-            terms.append(f"{num(s.h_wake)}*(1+{t}/{num(L)})+{num(s.wake_grading)}*Max(0,{r}-{num(rw)})")
+            terms.append(
+                f"{num(s.h_wake)}*(1+{t}/{num(L)})+{num(s.wake_grading)}*Max(0,{r}-{num(rw)})"
+            )
     expr = terms[0]
     for term in terms[1:]:
         expr = f"Min({expr},{term})"
     return expr
 
 
-def build_fairing_mesh(settings: FairingMeshSettings | None = None, *, save=None,
-                       renumber: bool = True) -> Mesh:
+def build_fairing_mesh(
+    settings: FairingMeshSettings | None = None, *, save=None, renumber: bool = True
+) -> Mesh:
     """Generate the fairing CFD mesh with gmsh (no cache; see :func:`fairing_mesh`).
 
     Parameters
@@ -271,9 +292,11 @@ def build_fairing_mesh(settings: FairingMeshSettings | None = None, *, save=None
         shell = sorted({t for m in mapping[1:] for d, t in m if d == 2})
         far = sorted(t for _, t in gmsh.model.getEntities(2) if t not in shell)
         if len(vols) != 1 or not shell or not far:
-            raise ConfigError(f"fairing mesh: unexpected topology after embedding the shell "
-                              f"({len(vols)} volumes, {len(shell)} shell and {len(far)} far-field surfaces)")
-        # free boundary curves of the shell: separation edges and base rim (each borders one surface)
+            raise ConfigError(
+                f"fairing mesh: unexpected topology after embedding the shell "
+                f"({len(vols)} volumes, {len(shell)} shell and {len(far)} far-field surfaces)"
+            )
+        # free boundary curves of the shell: separation edges and base rim (one surface each)
         edge_curves = []
         for _, c in gmsh.model.getEntities(1):
             up, _ = gmsh.model.getAdjacencies(1, c)
@@ -317,8 +340,8 @@ def build_fairing_mesh(settings: FairingMeshSettings | None = None, *, save=None
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
         gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-        gmsh.option.setNumber("Mesh.Algorithm", 6)       # Frontal-Delaunay surfaces
-        gmsh.option.setNumber("Mesh.Algorithm3D", 1)     # Delaunay tetrahedra
+        gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay surfaces
+        gmsh.option.setNumber("Mesh.Algorithm3D", 1)  # Delaunay tetrahedra
         gmsh.option.setNumber("Mesh.Optimize", 1 if s.optimize else 0)
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         gmsh.model.mesh.generate(3)
@@ -351,14 +374,24 @@ def cache_key(settings: FairingMeshSettings) -> str:
     """Hash of the resolved settings, the gmsh version and the generator's source."""
     import gmsh
 
-    payload = json.dumps({"settings": settings.to_dict(), "mesh_version": MESH_VERSION,
-                          "gmsh": getattr(gmsh, "__version__", "?"), "source": _source_hash()},
-                         sort_keys=True)
+    payload = json.dumps(
+        {
+            "settings": settings.to_dict(),
+            "mesh_version": MESH_VERSION,
+            "gmsh": getattr(gmsh, "__version__", "?"),
+            "source": _source_hash(),
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
 
-def fairing_mesh(settings: FairingMeshSettings | dict | None = None, *, cache: bool = True,
-                 cache_dir: str | Path | None = None) -> Mesh:
+def fairing_mesh(
+    settings: FairingMeshSettings | dict | None = None,
+    *,
+    cache: bool = True,
+    cache_dir: str | Path | None = None,
+) -> Mesh:
     """The fairing CFD mesh for ``settings``, from the user cache when it is there.
 
     Parameters
@@ -386,9 +419,18 @@ def fairing_mesh(settings: FairingMeshSettings | dict | None = None, *, cache: b
     try:
         mesh = build_fairing_mesh(s, save=tmp)
         os.replace(tmp, path)
-        (folder / f"{path.stem}.json").write_text(json.dumps(
-            {"settings": s.to_dict(), "sizes": s.sizes(), "n_cells": mesh.n_cells,
-             "mesh_hash": mesh.hash()}, indent=1, sort_keys=True))
+        (folder / f"{path.stem}.json").write_text(
+            json.dumps(
+                {
+                    "settings": s.to_dict(),
+                    "sizes": s.sizes(),
+                    "n_cells": mesh.n_cells,
+                    "mesh_hash": mesh.hash(),
+                },
+                indent=1,
+                sort_keys=True,
+            )
+        )
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -403,43 +445,62 @@ def _settings(settings) -> FairingMeshSettings:
         return settings
     if isinstance(settings, dict):
         return FairingMeshSettings.from_dict(settings, name="mesh")
-    raise ConfigError(f"mesh settings: expected FairingMeshSettings or dict, got {type(settings).__name__}")
+    raise ConfigError(
+        f"mesh settings: expected FairingMeshSettings or dict, got {type(settings).__name__}"
+    )
 
 
 def mesh_report(mesh: Mesh, settings: FairingMeshSettings | None = None) -> str:
     """Text report: cell counts, patch sizes, far-field radius, baffle closure, quality."""
     s = FairingMeshSettings() if settings is None else settings
     q = mesh.quality()
-    lines = [f"fairing mesh (preset {s.preset}, size factor {s.factor:g}, wake alpha "
-             f"{list(s.wake_alpha_deg)} deg): {mesh.n_cells} cells, {mesh.n_nodes} nodes, {mesh.n_faces} faces"]
+    lines = [
+        f"fairing mesh (preset {s.preset}, size factor {s.factor:g}, wake alpha "
+        f"{list(s.wake_alpha_deg)} deg): {mesh.n_cells} cells, {mesh.n_nodes} nodes, "
+        f"{mesh.n_faces} faces"
+    ]
     sz = s.sizes()
-    lines.append("  sizes [m]: " + ", ".join(f"{k} {v:.3g}" for k, v in sz.items() if k != "factor"))
+    lines.append(
+        "  sizes [m]: " + ", ".join(f"{k} {v:.3g}" for k, v in sz.items() if k != "factor")
+    )
     fb = mesh.patch(BAFFLE)
     ff = mesh.patch(FARFIELD)
-    area = mesh.face_area[fb.start:fb.stop].sum() / 2.0
-    lines.append(f"  baffle '{BAFFLE}': {fb.size} faces ({fb.size // 2} per side), wetted area per side "
-                 f"{area:.4g} m^2 (exact {s.geometry.area():.4g})")
-    r = np.linalg.norm(mesh.face_centre[ff.start:ff.stop] - np.asarray(s.centre), axis=1)
-    lines.append(f"  far field '{FARFIELD}': {ff.size} faces, radius {r.min():.4g}..{r.max():.4g} m "
-                 f"(sphere {s.farfield_radius:g} m)")
+    area = mesh.face_area[fb.start : fb.stop].sum() / 2.0
+    lines.append(
+        f"  baffle '{BAFFLE}': {fb.size} faces ({fb.size // 2} per side), wetted area per side "
+        f"{area:.4g} m^2 (exact {s.geometry.area():.4g})"
+    )
+    r = np.linalg.norm(mesh.face_centre[ff.start : ff.stop] - np.asarray(s.centre), axis=1)
+    lines.append(
+        f"  far field '{FARFIELD}': {ff.size} faces, radius {r.min():.4g}..{r.max():.4g} m "
+        f"(sphere {s.farfield_radius:g} m)"
+    )
     lines.append("  " + str(q).replace("\n", "\n  "))
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     """``python -m fsi_core.mesh.fairing --preset coarse --alpha 90 [--vtk out.vtu]``."""
-    p = argparse.ArgumentParser(prog="python -m fsi_core.mesh.fairing", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m fsi_core.mesh.fairing", description=__doc__.split("\n\n")[0]
+    )
     p.add_argument("--preset", default="coarse", choices=list(PRESETS))
     p.add_argument("--size-factor", type=float, default=None)
-    p.add_argument("--alpha", type=float, nargs="+", default=[0.0], help="wake angle(s) of attack [deg]")
+    p.add_argument(
+        "--alpha", type=float, nargs="+", default=[0.0], help="wake angle(s) of attack [deg]"
+    )
     p.add_argument("--beta", type=float, default=0.0, help="wake sideslip [deg]")
     p.add_argument("--vtk", default=None, help="write the volume mesh (.vtu) here")
     p.add_argument("--surface-vtk", default=None, help="write the baffle and far field (.vtu) here")
     p.add_argument("--no-cache", action="store_true")
     args = p.parse_args(argv)
     try:
-        s = FairingMeshSettings(preset=args.preset, size_factor=args.size_factor,
-                                wake_alpha_deg=tuple(args.alpha), wake_beta_deg=args.beta)
+        s = FairingMeshSettings(
+            preset=args.preset,
+            size_factor=args.size_factor,
+            wake_alpha_deg=tuple(args.alpha),
+            wake_beta_deg=args.beta,
+        )
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -113,7 +113,8 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
         growth = np.array([np.nanmax(d["delta_full"]) for d in free])
         picks = [int(np.nanargmin(growth)), int(np.nanargmax(growth))]
         fig, axes = plt.subplots(2, 1, figsize=(9, 5.5))
-        for ax, k, kind in zip(axes, picks, ("most convergent", "most divergent"), strict=True):
+        kinds = ("most convergent", "most divergent" if growth[picks[1]] > 0 else "least damped")
+        for ax, k, kind in zip(axes, picks, kinds, strict=True):
             mode = int(np.nanargmax(free[k]["delta_full"]))
             ax.plot(
                 free[k]["t_full"],

@@ -35,17 +35,22 @@ each run's mean; the loss is the mean squared error in units of
 Training: first a linear model per training condition on the projected
 windows (ridge, GCV penalty): its kernel is where the hypernetwork's output
 layer starts (solved by least squares through every condition's kernel) and
-its response at rest is what the static head is fitted to; then the rest is
-trained with Adam
-(mini-batches, a two-epoch linear learning-rate warm-up, then halving on
-plateaus) with early stopping on validation runs held out from training
+its response at rest is what the static head is fitted to; then everything
+but the static head is trained with Adam (mini-batches, gradient-norm
+clipping, a two-epoch linear learning-rate warm-up, then halving on
+plateaus; the hypernetwork at ``learning_rate`` divided by the number of
+weights it generates per output, since Adam moves each of them by about the
+rate) with early stopping on validation runs held out from training
 (``validation_fraction``, never the last run of a condition; with one run per
 condition, the last fifth of each run). The best validation state is kept,
-the least-squares start included. Deterministic for a given ``seed``: seeded torch
-generator, ``torch.use_deterministic_algorithms(True)`` and ``n_threads``
-threads during ``fit`` (the previous settings are restored). Ensemble: members
-trained with seeds ``seed, seed + 1, ...``; the point prediction is their mean
-and ``sigma`` their standard deviation.
+the least-squares start included, so training can only improve on it.
+
+Deterministic for a given ``seed``: seeded torch generator,
+``torch.use_deterministic_algorithms(True)``, ``n_threads`` torch threads and
+one BLAS thread during ``fit`` (the previous settings are restored).
+Ensemble: members trained with seeds ``seed, seed + 1, ...`` (random
+condition encoders and nonlinear branches); the point prediction is their
+mean and ``sigma`` their standard deviation.
 """
 
 from __future__ import annotations

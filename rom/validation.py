@@ -71,18 +71,28 @@ def split_by_condition(records, *, held_out_fraction: float = 0.25, seed: int = 
     """Split records into (train_forced, test_forced, test_free, held_out_conditions).
 
     About ``held_out_fraction`` of the conditions that have a free-response
-    run (of all conditions if none has) are held out, drawn in a seeded order,
+    run (of all conditions if none has) are held out, drawn in a seeded order
+    that alternates conditions with and without a divergent free response,
     each kept inside the hull of the training conditions.
     """
     if not 0 < held_out_fraction < 1:
         raise ConfigError(f"held_out_fraction = {held_out_fraction!r}: must lie in (0, 1)")
     conds = sorted({_condition(r) for r in records})
     with_free = {_condition(r) for r in records if r.kind == "free_response"}
+    divergent = {
+        _condition(r) for r in records if r.kind == "free_response" and r.is_divergent_result
+    }
     # a fraction of the conditions that can be judged (have free responses), else of all
     want = max(1, int(round(held_out_fraction * (len(with_free) or len(conds)))))
     rng = np.random.default_rng(seed)
     order = [conds[i] for i in rng.permutation(len(conds))]
-    order = [c for c in order if c in with_free] + [c for c in order if c not in with_free]
+    # candidates with a divergent and with no divergent free response alternate, so the
+    # test holds both classes where the data allow it
+    div = [c for c in order if c in divergent]
+    conv = [c for c in order if c in with_free and c not in divergent]
+    alt = [c for pair in zip(div, conv, strict=False) for c in pair]
+    alt += div[len(alt) // 2 :] + conv[len(alt) // 2 :]
+    order = alt + [c for c in order if c not in with_free]
     held: list = []
     for c in order:
         if len(held) == want:

@@ -178,3 +178,22 @@ def test_stability_map_on_a_grid():
     assert np.all(out["delta"][0, 0, 1, 0] > out["delta"][0, 0, 0, 0])
     assert np.all(out["delta"][0, 0, 1, 1] < out["delta"][0, 0, 1, 0])
     assert out["wall_s"] > 0
+
+
+def test_replay_of_a_free_response_record():
+    """simulate_like rebuilds the run's structure from the record and judges it the same way."""
+    from rom import modal_model_from_record, simulate_like
+
+    rec = T.free_response(0.55, 45.0, 700.0, 1.2)
+    mm = modal_model_from_record(rec)
+    ref = scale_thickness(T.shell().model, 1.2)
+    np.testing.assert_allclose(mm.frequencies_hz, ref.frequencies_hz, rtol=1e-12)
+    np.testing.assert_allclose(mm.damping_ratios, ref.damping_ratios, rtol=1e-12)
+    from rom.scaling import mode_scale
+
+    np.testing.assert_allclose(mode_scale(mm), mode_scale(ref), rtol=1e-12)
+    out = simulate_like(T.tiny_model("volterra"), rec)
+    assert out["delta"].shape == (1, 4)
+    # same tolerance as the predictor comparison: the decay estimator's accuracy
+    assert np.max(np.abs(out["delta"][0] - np.array(rec.summary["delta"]))) < 1e-3
+    assert list(out["class"][0]) == rec.summary["class"]

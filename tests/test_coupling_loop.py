@@ -15,9 +15,19 @@ import pytest
 
 from fsi_core.cfd import DivergenceError, FlowSolver
 from fsi_core.config import ConfigError
-from fsi_core.coupling import (CaseConfig, CoupledSimulation, FluidStructureInterface, RunRecord,
-                               load_case, mass_from_mass_ratio, resolve_config, rigid_mode_field,
-                               rigid_section_model, run_case, run_coupled)
+from fsi_core.coupling import (
+    CaseConfig,
+    CoupledSimulation,
+    FluidStructureInterface,
+    RunRecord,
+    load_case,
+    mass_from_mass_ratio,
+    resolve_config,
+    rigid_mode_field,
+    rigid_section_model,
+    run_case,
+    run_coupled,
+)
 from fsi_core.mesh import rectangle
 from fsi_core.structure.modal import ModalModel
 
@@ -28,8 +38,14 @@ CYL_BC = {"cylinder": "wall", "inlet": "farfield", "outlet": "farfield", "sides"
 def cylinder_mesh():
     from fsi_core.mesh import gmsh_cases
 
-    return gmsh_cases.cylinder_2d(n_quarter=6, n_radial=5, first_cell=0.05, wake_size=1.0,
-                                  far_size=3.0, domain=(-6.0, 12.0, -6.0, 6.0))
+    return gmsh_cases.cylinder_2d(
+        n_quarter=6,
+        n_radial=5,
+        first_cell=0.05,
+        wake_size=1.0,
+        far_size=3.0,
+        domain=(-6.0, 12.0, -6.0, 6.0),
+    )
 
 
 @pytest.fixture
@@ -39,11 +55,15 @@ def cyl(cylinder_mesh):
 
 
 def _cyl_case(**run):
-    base = {"flight": {"mach": 0.2, "nondimensional": True},
-            "solver": {"gas": {"viscosity": "constant", "reynolds": 50.0}, "boundaries": CYL_BC,
-                       "time": {"inner_iterations": 6, "min_inner_iterations": 2,
-                                "preconditioning": True}},
-            "run": {"kind": "free_response", "dt": 0.2, "n_steps": 4}}
+    base = {
+        "flight": {"mach": 0.2, "nondimensional": True},
+        "solver": {
+            "gas": {"viscosity": "constant", "reynolds": 50.0},
+            "boundaries": CYL_BC,
+            "time": {"inner_iterations": 6, "min_inner_iterations": 2, "preconditioning": True},
+        },
+        "run": {"kind": "free_response", "dt": 0.2, "n_steps": 4},
+    }
     base["run"].update(run)
     return base
 
@@ -65,17 +85,31 @@ def test_uniform_flow_is_preserved_on_an_arbitrarily_moving_mesh():
     nodes = np.c_[rng.uniform(-0.5, 3.5, 12), rng.uniform(-0.5, 2.5, 12), np.zeros(12)]
     shapes = np.zeros((2, 12, 3))
     shapes[:, :, :2] = rng.standard_normal((2, 12, 2))
-    model = ModalModel(node_coords=nodes, frequencies_hz=[1.0, 2.0], damping_ratios=0.0,
-                       mode_shapes=shapes)
+    model = ModalModel(
+        node_coords=nodes, frequencies_hz=[1.0, 2.0], damping_ratios=0.0, mode_shapes=shapes
+    )
     sides = ["xmin", "xmax", "ymin", "ymax"]
-    cfg = load_case({
-        "flight": {"mach": 0.5, "nondimensional": True, "alpha_deg": 30.0},
-        "solver": {"boundaries": {s: "farfield" for s in sides},
-                   "time": {"inner_iterations": 4, "min_inner_iterations": 4}},
-        "interface": {"moving_patches": sides},
-        "run": {"kind": "forced_motion", "dt": 0.05, "n_steps": 10,
-                "excitation": {"signal": "random", "displacement": 0.06, "band_hz": [0.5, 4.0],
-                               "ramp_fraction": 0.0}}})
+    cfg = load_case(
+        {
+            "flight": {"mach": 0.5, "nondimensional": True, "alpha_deg": 30.0},
+            "solver": {
+                "boundaries": {s: "farfield" for s in sides},
+                "time": {"inner_iterations": 4, "min_inner_iterations": 4},
+            },
+            "interface": {"moving_patches": sides},
+            "run": {
+                "kind": "forced_motion",
+                "dt": 0.05,
+                "n_steps": 10,
+                "excitation": {
+                    "signal": "random",
+                    "displacement": 0.06,
+                    "band_hz": [0.5, 4.0],
+                    "ramp_fraction": 0.0,
+                },
+            },
+        }
+    )
     sim = CoupledSimulation(mesh, model, cfg)
     sim.prepare()
     sim.release()
@@ -89,8 +123,9 @@ def test_uniform_flow_is_preserved_on_an_arbitrarily_moving_mesh():
     moved = np.abs(mesh.nodes - mesh.nodes_ref).max()
     assert moved > 0.01
     surf = sim.deformer.surface_nodes
-    np.testing.assert_allclose(mesh.nodes[surf] - mesh.nodes_ref[surf],
-                               sim.interface.surface_displacement(q), atol=1e-14)
+    np.testing.assert_allclose(
+        mesh.nodes[surf] - mesh.nodes_ref[surf], sim.interface.surface_displacement(q), atol=1e-14
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -102,11 +137,13 @@ def test_virtual_work_of_the_transfer_pair_is_consistent(cyl):
     """Fluid-side work = structure-side work (H^T transfer) = q . F (Eq. 9), for elastic shapes."""
     rng = np.random.default_rng(3)
     ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-    nodes = np.concatenate([np.c_[r * np.cos(ang + r), r * np.sin(ang + r), np.zeros(24)]
-                            for r in (0.5, 0.8)])
+    nodes = np.concatenate(
+        [np.c_[r * np.cos(ang + r), r * np.sin(ang + r), np.zeros(24)] for r in (0.5, 0.8)]
+    )
     shapes = rng.standard_normal((3, nodes.shape[0], 3))
-    model = ModalModel(node_coords=nodes, frequencies_hz=[1.0, 2.0, 3.0], damping_ratios=0.0,
-                       mode_shapes=shapes)
+    model = ModalModel(
+        node_coords=nodes, frequencies_hz=[1.0, 2.0, 3.0], damping_ratios=0.0, mode_shapes=shapes
+    )
     itf = FluidStructureInterface(cyl, model, ["cylinder"], np.zeros(0, np.int64))
     f = rng.standard_normal((itf.faces.size, 3))
     q = rng.standard_normal(3)
@@ -125,8 +162,14 @@ def test_virtual_work_of_the_transfer_pair_is_consistent(cyl):
 
 def test_spring_mounted_body_without_fluid_load_is_exact(cyl):
     m = 3.0
-    model = rigid_section_model(mass=m, dofs=("x", "y", "pitch"), frequencies_hz=(0.3, 0.2, 0.5),
-                                damping_ratios=(0.02, 0.0, 0.05), inertia=0.4, node_radius=0.5)
+    model = rigid_section_model(
+        mass=m,
+        dofs=("x", "y", "pitch"),
+        frequencies_hz=(0.3, 0.2, 0.5),
+        damping_ratios=(0.02, 0.0, 0.05),
+        inertia=0.4,
+        node_radius=0.5,
+    )
     q0 = np.array([0.0, 0.05, 0.0]) * math.sqrt(m)
     v0 = np.array([0.03, 0.0, 0.02]) * math.sqrt(m)
     case = _cyl_case(n_steps=12, q0=list(q0), qdot0=list(v0), ramp_steps=3)
@@ -148,11 +191,12 @@ def test_spring_mounted_body_without_fluid_load_is_exact(cyl):
     np.testing.assert_array_equal(h["gaf"], 0.0)
     # the wall follows the rigid motion u = t + theta x r (small rotation, linearised)
     wall = sim.deformer.surface_nodes
-    amp = (model.metadata["modal_matrix"] @ h["q"][-1])  # DOF amplitudes (x, y, theta)
+    amp = model.metadata["modal_matrix"] @ h["q"][-1]  # DOF amplitudes (x, y, theta)
     u = np.tensordot(amp, rigid_mode_field(cyl.nodes_ref[wall], ("x", "y", "rz")), axes=(0, 0))
     np.testing.assert_allclose(cyl.nodes[wall] - cyl.nodes_ref[wall], u, atol=1e-13)
-    np.testing.assert_allclose(h["monitor_displacement"][-1],
-                               sim.interface.monitor_displacement(h["q"][-1]), atol=1e-15)
+    np.testing.assert_allclose(
+        h["monitor_displacement"][-1], sim.interface.monitor_displacement(h["q"][-1]), atol=1e-15
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -161,10 +205,19 @@ def test_spring_mounted_body_without_fluid_load_is_exact(cyl):
 
 
 def test_mesh_inversion_ends_as_a_classified_result(cyl, tmp_path):
-    """Forced transverse motion of 5 D in a +-6 D box: the ring cells invert; status, reason, state."""
-    case = _cyl_case(kind="forced_motion", n_steps=12, dt=0.25, directory=str(tmp_path),
-                     excitation={"signal": "harmonic", "frequency_hz": 0.1, "displacement": 5.0,
-                                 "ramp_fraction": 0.0})
+    """Forced transverse motion of 5 D in a +-6 D box: cells invert; status, reason, state."""
+    case = _cyl_case(
+        kind="forced_motion",
+        n_steps=12,
+        dt=0.25,
+        directory=str(tmp_path),
+        excitation={
+            "signal": "harmonic",
+            "frequency_hz": 0.1,
+            "displacement": 5.0,
+            "ramp_fraction": 0.0,
+        },
+    )
     rec = run_coupled(cyl, _viv_model(), case)
     assert rec.status == "mesh_inverted"
     assert rec.is_divergent_result
@@ -197,8 +250,9 @@ def test_flow_blowup_and_other_errors_are_classified(cyl, monkeypatch):
     def failing(self, dt=None, nodes_next=None):
         calls["n"] += 1
         if calls["n"] == 3:
-            raise DivergenceError("flow solution diverged (nan) in cell 7", step=3, iteration=2,
-                                  cell=7, reason="nan")
+            raise DivergenceError(
+                "flow solution diverged (nan) in cell 7", step=3, iteration=2, cell=7, reason="nan"
+            )
         return orig(self, dt, nodes_next)
 
     monkeypatch.setattr(FlowSolver, "step", failing)
@@ -224,9 +278,13 @@ def test_flow_blowup_and_other_errors_are_classified(cyl, monkeypatch):
 # ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("coupling", [{"scheme": "weak", "predictor": "force_linear"},
-                                      {"scheme": "strong", "accelerator": "iqn_ils",
-                                       "tolerance": 1e-6}])
+@pytest.mark.parametrize(
+    "coupling",
+    [
+        {"scheme": "weak", "predictor": "force_linear"},
+        {"scheme": "strong", "accelerator": "iqn_ils", "tolerance": 1e-6},
+    ],
+)
 def test_restart_from_a_checkpoint_continues_the_same_run(cylinder_mesh, tmp_path, coupling):
     model = _viv_model()
     case = _cyl_case(n_steps=6, qdot0=[0.2], checkpoint_every=3, directory=str(tmp_path))
@@ -253,8 +311,11 @@ def test_restart_from_a_checkpoint_continues_the_same_run(cylinder_mesh, tmp_pat
 
 def test_forced_motion_record_has_what_the_rom_needs(cyl):
     model = _viv_model(dofs=("x", "y"))
-    case = _cyl_case(kind="forced_motion", n_steps=6, excitation={
-        "signal": "chirp", "displacement": 0.02, "band_hz": [0.1, 0.4], "seed": 2})
+    case = _cyl_case(
+        kind="forced_motion",
+        n_steps=6,
+        excitation={"signal": "chirp", "displacement": 0.02, "band_hz": [0.1, 0.4], "seed": 2},
+    )
     rec = run_coupled(cyl, model, case)
     assert rec.status == "completed" and rec.kind == "forced_motion"
     h = rec.histories
@@ -270,18 +331,31 @@ def test_forced_motion_record_has_what_the_rom_needs(cyl):
     assert rec.summary["reference"]["mach"] == pytest.approx(0.2, rel=1e-12)
     json.dumps(rec.summary)  # JSON-safe
     # the fluid does work on a moving cylinder, and Eq. 9 is the force on a translation mode
-    np.testing.assert_allclose(h["gaf"][:, 1], h["force"][:, 1] * scale[1], rtol=1e-10,
-                               atol=1e-12 * np.abs(h["gaf"][:, 1]).max())
+    np.testing.assert_allclose(
+        h["gaf"][:, 1],
+        h["force"][:, 1] * scale[1],
+        rtol=1e-10,
+        atol=1e-12 * np.abs(h["gaf"][:, 1]).max(),
+    )
 
 
 def test_energy_balance_weak_versus_strong_with_cfd(cylinder_mesh):
-    """On the real solver the interface energy error of the strong scheme is far below the weak one."""
+    """On the flow solver the strong scheme's interface energy error is far below the weak one's."""
     model = _viv_model()
     v0 = 0.2 * math.sqrt(mass_from_mass_ratio(10.0, 1.0, 1.0, 1.0))
     err = {}
-    for name, c in (("weak", {"scheme": "weak"}),
-                    ("strong", {"scheme": "strong", "accelerator": "iqn_ils", "tolerance": 1e-7,
-                                "max_subiterations": 15})):
+    for name, c in (
+        ("weak", {"scheme": "weak"}),
+        (
+            "strong",
+            {
+                "scheme": "strong",
+                "accelerator": "iqn_ils",
+                "tolerance": 1e-7,
+                "max_subiterations": 15,
+            },
+        ),
+    ):
         case = _cyl_case(n_steps=8, qdot0=[v0])
         case["coupling"] = c
         rec = run_coupled(copy.deepcopy(cylinder_mesh), model, case)
@@ -289,7 +363,7 @@ def test_energy_balance_weak_versus_strong_with_cfd(cylinder_mesh):
         err[name] = rec.summary["energy"]["relative_interface_error"]
         if name == "strong":
             assert rec.summary["coupling"]["unconverged_steps"] == 0
-    assert err["strong"] < 1e-4       # tolerance 1e-7 of the force, 8 steps
+    assert err["strong"] < 1e-4  # tolerance 1e-7 of the force, 8 steps
     assert err["strong"] < 0.01 * err["weak"]
 
 
@@ -300,7 +374,10 @@ def test_energy_balance_weak_versus_strong_with_cfd(cylinder_mesh):
 
 def test_case_config_validation_and_resolution(tmp_path):
     case = _cyl_case(qdot0=[0.1])
-    case["structure"] = {"builder": "rigid_section", "options": {"mass": 1.0, "frequencies_hz": 0.2}}
+    case["structure"] = {
+        "builder": "rigid_section",
+        "options": {"mass": 1.0, "frequencies_hz": 0.2},
+    }
     res = resolve_config(case)
     assert res["solver"]["time"]["dt"] == 0.2 and res["solver"]["time"]["mode"] == "unsteady"
     assert resolve_config(res) == res  # idempotent (the data layer hashes it)
@@ -323,9 +400,11 @@ def test_case_config_validation_and_resolution(tmp_path):
         load_case(bad)
     toml = tmp_path / "case.toml"
     toml.write_text(
-        '[flight]\nmach = 0.2\nnondimensional = true\n'
-        '[solver.boundaries]\nxmin = "farfield"\nxmax = "farfield"\nymin = "farfield"\nymax = "farfield"\n'
-        '[run]\nkind = "rigid"\ndt = 0.1\nn_steps = 2\n')
+        "[flight]\nmach = 0.2\nnondimensional = true\n"
+        '[solver.boundaries]\nxmin = "farfield"\nxmax = "farfield"\n'
+        'ymin = "farfield"\nymax = "farfield"\n'
+        '[run]\nkind = "rigid"\ndt = 0.1\nn_steps = 2\n'
+    )
     cfg = CaseConfig.from_toml(toml)
     assert cfg.run.kind == "rigid" and cfg.flight.mach == 0.2
 
@@ -335,10 +414,14 @@ def test_run_case_builds_mesh_and_model_from_the_config():
     case = {
         "flight": {"mach": 0.3, "nondimensional": True},
         "mesh": {"preset": "box", "builder": "rectangle", "options": {"nx": 4, "ny": 3}},
-        "structure": {"builder": "fsi_core.coupling.rigid:rigid_section_model",
-                      "options": {"mass": 2.0, "frequencies_hz": [1.0]}},
-        "solver": {"boundaries": {s: "farfield" for s in ("xmin", "xmax", "ymin", "ymax")},
-                   "time": {"inner_iterations": 3}},
+        "structure": {
+            "builder": "fsi_core.coupling.rigid:rigid_section_model",
+            "options": {"mass": 2.0, "frequencies_hz": [1.0]},
+        },
+        "solver": {
+            "boundaries": {s: "farfield" for s in ("xmin", "xmax", "ymin", "ymax")},
+            "time": {"inner_iterations": 3},
+        },
         "run": {"kind": "rigid", "dt": 0.1, "n_steps": 2},
     }
     rec = run_case(case)
@@ -365,7 +448,15 @@ def test_incremental_mesh_deformation_matches_modal_at_small_amplitude(cylinder_
         out[mode] = rec.histories
     # y ~ 0.01 D: the spring stiffnesses change by O(1e-2) between the two linearisations,
     # the interior node positions by O(1e-4) D, the loads by far less than their own size
-    np.testing.assert_allclose(out["incremental"]["q"], out["modal"]["q"], rtol=1e-3,
-                               atol=1e-6 * np.abs(out["modal"]["q"]).max())
-    np.testing.assert_allclose(out["incremental"]["gaf"], out["modal"]["gaf"], rtol=0,
-                               atol=1e-2 * np.abs(out["modal"]["gaf"]).max())
+    np.testing.assert_allclose(
+        out["incremental"]["q"],
+        out["modal"]["q"],
+        rtol=1e-3,
+        atol=1e-6 * np.abs(out["modal"]["q"]).max(),
+    )
+    np.testing.assert_allclose(
+        out["incremental"]["gaf"],
+        out["modal"]["gaf"],
+        rtol=0,
+        atol=1e-2 * np.abs(out["modal"]["gaf"]).max(),
+    )

@@ -7,9 +7,19 @@ import numpy as np
 import pytest
 
 from fsi_core.config import ConfigError
-from fsi_core.coupling import (AmplitudeLimitReached, CouplingDriver, CouplingSettings, Loads,
-                               accelerators, excitation, excitations, mass_from_mass_ratio,
-                               predictors, rigid_mode_field, rigid_section_model)
+from fsi_core.coupling import (
+    AmplitudeLimitReached,
+    CouplingDriver,
+    CouplingSettings,
+    Loads,
+    accelerators,
+    excitation,
+    excitations,
+    mass_from_mass_ratio,
+    predictors,
+    rigid_mode_field,
+    rigid_section_model,
+)
 from fsi_core.coupling.schemes import History, make_accelerator, make_predictor
 from fsi_core.structure.integrators import integrators
 
@@ -29,7 +39,7 @@ def _history(fn, dfn, times):
 def test_predictor_is_exact_for_polynomials_of_its_order(name):
     """Each predictor extrapolates a polynomial of its order exactly (non-uniform steps)."""
     p = make_predictor(name)
-    times = [0.0, 0.3, 0.7]   # unequal steps: the variable-step formulas are exercised
+    times = [0.0, 0.3, 0.7]  # unequal steps: the variable-step formulas are exercised
     t_next = 1.2
     coef = np.array([0.4, -1.3, 0.7])
     order = p.order
@@ -38,7 +48,7 @@ def test_predictor_is_exact_for_polynomials_of_its_order(name):
         return np.array([sum(coef[k] * t**k for k in range(order + 1))])
 
     def df(t):
-        return np.array([sum(k * coef[k] * t**(k - 1) for k in range(1, order + 1))])
+        return np.array([sum(k * coef[k] * t ** (k - 1) for k in range(1, order + 1))])
 
     h = _history(f, df, times)
     if p.kind == "force":
@@ -57,8 +67,11 @@ def test_predictor_orders_of_accuracy():
         p = make_predictor(name)
         errs = []
         for h in (0.1, 0.05):
-            hist = _history(lambda t: np.array([np.sin(t)]), lambda t: np.array([np.cos(t)]),
-                            [1.0 - 2 * h, 1.0 - h, 1.0])
+            hist = _history(
+                lambda t: np.array([np.sin(t)]),
+                lambda t: np.array([np.cos(t)]),
+                [1.0 - 2 * h, 1.0 - h, 1.0],
+            )
             errs.append(abs(p.force(1.0 + h, hist)[0] - np.sin(1.0 + h)))
         observed = math.log2(errs[0] / errs[1])
         # local extrapolation error O(h^(p+1)); +-0.3 covers the pre-asymptotic range at h = 0.1
@@ -87,7 +100,7 @@ def test_accelerator_converges_on_contractive_affine_map(name):
     acc = make_accelerator(name, omega=0.5)
     acc.start_step()
     x = np.zeros(3)
-    for k in range(200):
+    for _ in range(200):
         hx = H(x)
         if np.linalg.norm(hx - x) < 1e-12:
             break
@@ -181,22 +194,32 @@ def test_signal_bad_input_is_refused():
 def test_rigid_translation_section_is_mass_normalised():
     m = mass_from_mass_ratio(10.0, 1.0, 1.0, 1.0)
     assert m == pytest.approx(10.0 * math.pi / 4.0, rel=1e-15)
-    model = rigid_section_model(mass=m, dofs=("inline", "transverse"), frequencies_hz=0.2,
-                                damping_ratios=0.01)
+    model = rigid_section_model(
+        mass=m, dofs=("inline", "transverse"), frequencies_hz=0.2, damping_ratios=0.01
+    )
     np.testing.assert_allclose(model.frequencies_hz, [0.2, 0.2], rtol=1e-14)
     np.testing.assert_allclose(model.damping_ratios, [0.01, 0.01], rtol=1e-12)
     assert model.mode_names == ("x", "y")
     # phi = e / sqrt(m) at every node: kinetic energy (1/2) m |phi|^2 = 1/2
-    np.testing.assert_allclose(model.mode_shapes[0], np.tile([1 / math.sqrt(m), 0, 0], (model.n_nodes, 1)))
-    np.testing.assert_allclose(model.mode_shapes[1], np.tile([0, 1 / math.sqrt(m), 0], (model.n_nodes, 1)))
+    np.testing.assert_allclose(
+        model.mode_shapes[0], np.tile([1 / math.sqrt(m), 0, 0], (model.n_nodes, 1))
+    )
+    np.testing.assert_allclose(
+        model.mode_shapes[1], np.tile([0, 1 / math.sqrt(m), 0], (model.n_nodes, 1))
+    )
 
 
 def test_plunge_pitch_with_static_unbalance_matches_analytic_eigenvalues():
     """Typical section: m h'' + S a'' + k_h h = 0, S h'' + I_p a'' + k_a a = 0."""
-    m, ic, xa = 2.0, 0.05, 0.1          # mass, inertia about the CG, CG aft of the axis
+    m, ic, xa = 2.0, 0.05, 0.1  # mass, inertia about the CG, CG aft of the axis
     kh, ka = 800.0, 30.0
-    model = rigid_section_model(mass=m, dofs=("plunge", "pitch"), stiffness=(kh, ka), inertia=ic,
-                                centre_of_mass=(xa, 0.0, 0.0))
+    model = rigid_section_model(
+        mass=m,
+        dofs=("plunge", "pitch"),
+        stiffness=(kh, ka),
+        inertia=ic,
+        centre_of_mass=(xa, 0.0, 0.0),
+    )
     S = m * xa
     ip = ic + m * xa**2
     # plunge = +y, pitch = +rz: a rotation theta moves the CG by +xa theta in y -> coupling +S
@@ -209,7 +232,9 @@ def test_plunge_pitch_with_static_unbalance_matches_analytic_eigenvalues():
     np.testing.assert_allclose(phi.T @ M @ phi, np.eye(2), atol=1e-12)
     # the stored shapes are rigid fields of those DOF amplitudes
     unit = rigid_mode_field(model.node_coords, ("y", "rz"))
-    np.testing.assert_allclose(model.mode_shapes, np.tensordot(phi.T, unit, axes=(1, 0)), atol=1e-14)
+    np.testing.assert_allclose(
+        model.mode_shapes, np.tensordot(phi.T, unit, axes=(1, 0)), atol=1e-14
+    )
 
 
 def test_rigid_section_bad_input():
@@ -302,17 +327,29 @@ def test_zero_load_reproduces_exact_free_vibration(scheme):
         assert abs(observed - order) < 0.25, (scheme, observed)  # asymptotic at w dt <= 0.13
 
 
-SCHEMES = [("weak", "none", "aitken"), ("weak", "force_linear", "aitken"),
-           ("weak", "displacement_second_order", "aitken"), ("strong", "none", "constant"),
-           ("strong", "force_linear", "aitken"), ("strong", "none", "iqn_ils")]
+SCHEMES = [
+    ("weak", "none", "aitken"),
+    ("weak", "force_linear", "aitken"),
+    ("weak", "displacement_second_order", "aitken"),
+    ("strong", "none", "constant"),
+    ("strong", "force_linear", "aitken"),
+    ("strong", "none", "iqn_ils"),
+]
 
 
 def _energy_run(scheme, predictor, accelerator, dt, periods=2.0, tol=1e-10):
     model = _one_dof(1.0, 0.0)
     fluid = SpringDamperFluid(kappa=20.0, beta=0.3, q0=0.1)  # the fluid sits at q0 at release
     # omega = 0.9: the force fixed point of this fluid contracts strongly at small dt
-    s = CouplingSettings(scheme=scheme, predictor=predictor, accelerator=accelerator,
-                         integrator="exact", tolerance=tol, max_subiterations=50, omega=0.9)
+    s = CouplingSettings(
+        scheme=scheme,
+        predictor=predictor,
+        accelerator=accelerator,
+        integrator="exact",
+        tolerance=tol,
+        max_subiterations=50,
+        omega=0.9,
+    )
     drv = CouplingDriver(fluid, model, s, dt=dt)
     drv.release([0.1], [0.0])
     for _ in range(int(round(periods / dt))):
@@ -328,7 +365,7 @@ E0 = 0.5 * (2 * np.pi) ** 2 * 0.1**2  # initial structural energy
 
 @pytest.mark.parametrize("scheme,predictor,accelerator", SCHEMES)
 def test_energy_balance_per_scheme(scheme, predictor, accelerator):
-    """Energy created at the interface per scheme (work given to the structure minus work of the fluid).
+    """Energy created at the interface per scheme (work given to the structure - work of the fluid).
 
     Zero-order hold: first order in dt; with a predictor: at least second
     order; strong coupling: zero to the sub-iteration tolerance. The total
@@ -360,7 +397,7 @@ def test_energy_balance_per_scheme(scheme, predictor, accelerator):
 
 
 def test_strong_coupling_converges_to_the_coupled_ode():
-    """Strong coupling: the response converges (2nd order, BDF2 fluid) to the exact coupled solution,
+    """Strong coupling: the response converges (2nd order, BDF2 fluid) to the exact solution,
     where the zero-order-hold weak scheme is only first order."""
     kappa, beta = 20.0, 0.3
     w2 = (2 * np.pi) ** 2 + kappa
@@ -394,8 +431,9 @@ def test_amplitude_limit_stops_a_growing_response():
     """Negative fluid damping: the response grows and the loop stops at the limit."""
     model = _one_dof(1.0, 0.0)
     fluid = SpringDamperFluid(kappa=0.0, beta=-2.0)
-    drv = CouplingDriver(fluid, model, CouplingSettings(integrator="exact"), dt=0.01,
-                         max_displacement=1.0)
+    drv = CouplingDriver(
+        fluid, model, CouplingSettings(integrator="exact"), dt=0.01, max_displacement=1.0
+    )
     drv.release([0.0], [0.5])
     with pytest.raises(AmplitudeLimitReached, match="max_displacement = 1"):
         for _ in range(5000):

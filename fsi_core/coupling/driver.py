@@ -82,7 +82,8 @@ class AmplitudeLimitReached(RuntimeError):
             f"displacement amplitude limit reached at step {step}: max wall displacement "
             f"{amplitude:.4g} m > max_displacement = {limit:.4g} m (q = "
             f"{np.array2string(self.q, precision=4)}); the structure is diverging - the run "
-            "stops before the mesh inverts")
+            "stops before the mesh inverts"
+        )
 
 
 class SubiterationError(RuntimeError):
@@ -104,8 +105,15 @@ class CouplingDriver:
         Amplitude limit [m] on ``fluid.max_displacement(q)``.
     """
 
-    def __init__(self, fluid, model: ModalModel, settings: CouplingSettings | None = None, *,
-                 dt: float, max_displacement: float | None = None):
+    def __init__(
+        self,
+        fluid,
+        model: ModalModel,
+        settings: CouplingSettings | None = None,
+        *,
+        dt: float,
+        max_displacement: float | None = None,
+    ):
         self.fluid = fluid
         self.model = model
         self.settings = settings or CouplingSettings()
@@ -116,8 +124,13 @@ class CouplingDriver:
         s = self.settings
         self.integrator = make_integrator(s.integrator, model)
         self.predictor = make_predictor(s.predictor)
-        self.accelerator = make_accelerator(s.accelerator, omega=s.omega, omega_max=s.omega_max,
-                                            reuse=s.reuse, filter_tol=s.filter_tol)
+        self.accelerator = make_accelerator(
+            s.accelerator,
+            omega=s.omega,
+            omega_max=s.omega_max,
+            reuse=s.reuse,
+            filter_tol=s.filter_tol,
+        )
         m = model.n_modes
         if getattr(fluid, "n_modes", m) != m:
             raise ConfigError(f"fluid partner has {fluid.n_modes} modes, the model {m}")
@@ -147,13 +160,20 @@ class CouplingDriver:
 
     def _record(self, info: dict) -> None:
         L = self.loads
-        row = {"t": self.t, "q": self.q.copy(), "qdot": self.qdot.copy(), "gaf": L.gaf.copy(),
-               "force": L.force.copy(), "moment": L.moment.copy(),
-               "monitor_displacement": self.fluid.monitor(self.q),
-               "q_fluid": self.q_fluid.copy(),
-               "energy_structure": self.energy(self.q, self.qdot),
-               "work_fluid": self.work_fluid.copy(), "work_input": self.work_input.copy(),
-               "work_structure": self.work_structure.copy()}
+        row = {
+            "t": self.t,
+            "q": self.q.copy(),
+            "qdot": self.qdot.copy(),
+            "gaf": L.gaf.copy(),
+            "force": L.force.copy(),
+            "moment": L.moment.copy(),
+            "monitor_displacement": self.fluid.monitor(self.q),
+            "q_fluid": self.q_fluid.copy(),
+            "energy_structure": self.energy(self.q, self.qdot),
+            "work_fluid": self.work_fluid.copy(),
+            "work_input": self.work_input.copy(),
+            "work_structure": self.work_structure.copy(),
+        }
         for k in ("inner_iterations", "inner_drop", "subiterations", "coupling_residual"):
             row[k] = float(info.get(k, 0.0))
         for k in COST_KEYS:
@@ -179,9 +199,13 @@ class CouplingDriver:
         if structure:
             self.work_input += 0.5 * (F0 + f1) * (q1 - self.q)
             dE = self.energy(q1, v1) - self.energy(self.q, self.qdot)
-            diss = 0.5 * self.dt * self.mu * self.c * (self.qdot ** 2 + v1 ** 2)
+            diss = 0.5 * self.dt * self.mu * self.c * (self.qdot**2 + v1**2)
             self.work_structure += dE + diss
-        self.q, self.qdot, self.q_fluid = np.array(q1, float), np.array(v1, float), np.array(qf1, float)
+        self.q, self.qdot, self.q_fluid = (
+            np.array(q1, float),
+            np.array(v1, float),
+            np.array(qf1, float),
+        )
         self.loads = loads1
         self.t += self.dt
         self.n += 1
@@ -192,12 +216,14 @@ class CouplingDriver:
 
     # ------------------------------------------------------------------ start
     def release(self, q0=None, qdot0=None, *, t0: float = 0.0) -> None:
-        """Start the coupled march at ``t0`` from ``(q0, qdot0)``; the fluid must already sit at ``q0``.
+        """Start the coupled march at ``t0`` from ``(q0, qdot0)`` (the fluid must sit at ``q0``).
 
         The loads ``F_0`` of the current fluid state are the first sample.
         """
         self.q = np.zeros(self.m) if q0 is None else np.array(q0, dtype=float).reshape(self.m)
-        self.qdot = np.zeros(self.m) if qdot0 is None else np.array(qdot0, dtype=float).reshape(self.m)
+        self.qdot = (
+            np.zeros(self.m) if qdot0 is None else np.array(qdot0, dtype=float).reshape(self.m)
+        )
         self.q_fluid = self.q.copy()
         self.t = float(t0)
         self.n = 0
@@ -294,8 +320,10 @@ class CouplingDriver:
         info["coupling_residual"] = res
         if not converged:
             self.n_unconverged += 1
-            msg = (f"strong coupling: step {step} did not converge in {s.max_subiterations} "
-                   f"sub-iterations (relative force residual {res:.3e} > {s.tolerance:g})")
+            msg = (
+                f"strong coupling: step {step} did not converge in {s.max_subiterations} "
+                f"sub-iterations (relative force residual {res:.3e} > {s.tolerance:g})"
+            )
             if s.on_nonconvergence == "fail":
                 raise SubiterationError(msg)
             log.warning(msg)
@@ -305,7 +333,7 @@ class CouplingDriver:
         return info
 
     def step_prescribed(self, q1, qdot1) -> dict:
-        """One forced-motion step: the interface moves to the prescribed ``q1`` (no structure solve)."""
+        """One forced-motion step: the interface moves to the prescribed ``q1`` (no structure)."""
         if not self.released:
             raise ConfigError("CouplingDriver.step_prescribed: call release() first")
         q1 = np.asarray(q1, dtype=float).reshape(self.m)
@@ -328,12 +356,22 @@ class CouplingDriver:
 
     # ------------------------------------------------------------------ checkpoint state
     def state_dict(self) -> dict:
-        """Everything the loop needs to continue bit-identically (with the fluid's own checkpoint)."""
-        d = {"n": np.array(self.n), "t": np.array(self.t), "q": self.q, "qdot": self.qdot,
-             "q_fluid": self.q_fluid, "gaf": self.loads.gaf, "force": self.loads.force,
-             "moment": self.loads.moment, "work_fluid": self.work_fluid,
-             "work_input": self.work_input, "work_structure": self.work_structure, "f_scale": np.array(self.f_scale),
-             "n_unconverged": np.array(self.n_unconverged)}
+        """Everything the loop needs to continue bit-identically (plus the fluid's checkpoint)."""
+        d = {
+            "n": np.array(self.n),
+            "t": np.array(self.t),
+            "q": self.q,
+            "qdot": self.qdot,
+            "q_fluid": self.q_fluid,
+            "gaf": self.loads.gaf,
+            "force": self.loads.force,
+            "moment": self.loads.moment,
+            "work_fluid": self.work_fluid,
+            "work_input": self.work_input,
+            "work_structure": self.work_structure,
+            "f_scale": np.array(self.f_scale),
+            "n_unconverged": np.array(self.n_unconverged),
+        }
         for k, v in self.hist.state_dict().items():
             d[f"hist_{k}"] = v
         for k, v in self.accelerator.state_dict().items():
@@ -347,7 +385,9 @@ class CouplingDriver:
 
         self.n = int(d["n"])
         self.t = float(d["t"])
-        self.q, self.qdot, self.q_fluid = (np.array(d[k], dtype=float) for k in ("q", "qdot", "q_fluid"))
+        self.q, self.qdot, self.q_fluid = (
+            np.array(d[k], dtype=float) for k in ("q", "qdot", "q_fluid")
+        )
         self.loads = Loads(np.array(d["gaf"]), np.array(d["force"]), np.array(d["moment"]))
         self.work_fluid = np.array(d["work_fluid"], dtype=float)
         self.work_structure = np.array(d["work_structure"], dtype=float)

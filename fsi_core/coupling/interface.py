@@ -72,8 +72,16 @@ class FluidStructureInterface:
     build_time_s : float
     """
 
-    def __init__(self, mesh, model: ModalModel, load_patches, surface_nodes, *,
-                 settings: InterpolationSettings | None = None, monitor_point=None):
+    def __init__(
+        self,
+        mesh,
+        model: ModalModel,
+        load_patches,
+        surface_nodes,
+        *,
+        settings: InterpolationSettings | None = None,
+        monitor_point=None,
+    ):
         t0 = time.perf_counter()
         if not isinstance(model, ModalModel):
             raise ConfigError(f"model: expected a ModalModel, got {type(model).__name__}")
@@ -83,11 +91,14 @@ class FluidStructureInterface:
         names = [p.name for p in mesh.patches]
         for nm in self.load_patches:
             if nm not in names:
-                raise ConfigError(f"interface.load_patches: {nm!r} is not a patch of the mesh ({names})")
+                raise ConfigError(
+                    f"interface.load_patches: {nm!r} is not a patch of the mesh ({names})"
+                )
         self.n_modes = model.n_modes
         m = self.n_modes
-        self.faces = (mesh.faces_of(list(self.load_patches)) if self.load_patches
-                      else np.zeros(0, np.int64))
+        self.faces = (
+            mesh.faces_of(list(self.load_patches)) if self.load_patches else np.zeros(0, np.int64)
+        )
         self.surface_nodes = np.asarray(surface_nodes, dtype=np.int64)
         self.planar = mesh.ndim == 2
         centres, shapes = self._control_points(model)
@@ -98,9 +109,10 @@ class FluidStructureInterface:
         if self.planar:  # 2-D: interpolate in the x-y plane, both node layers alike
             x_faces = x_faces * [1.0, 1.0, 0.0]
             x_nodes = x_nodes * [1.0, 1.0, 0.0]
-        self.face_operator = (self.interpolator.operator(x_faces) if self.faces.size else None)
-        self.phi_faces = (self.face_operator.apply_modes(shapes) if self.faces.size
-                          else np.zeros((m, 0, 3)))
+        self.face_operator = self.interpolator.operator(x_faces) if self.faces.size else None
+        self.phi_faces = (
+            self.face_operator.apply_modes(shapes) if self.faces.size else np.zeros((m, 0, 3))
+        )
         self.phi_nodes = self._apply(x_nodes, shapes)
         if monitor_point is None:
             k = int(np.argmax(np.linalg.norm(shapes, axis=2).sum(axis=0)))
@@ -114,14 +126,22 @@ class FluidStructureInterface:
             scale = float(np.abs(self.phi_nodes).max())
             if zmax > 1e-9 * scale:
                 i = int(np.argmax(np.abs(self.phi_nodes[..., 2]).max(axis=1)))
-                raise ConfigError(f"mode {i} moves the 2-D mesh out of its plane (|phi_z| up to "
-                                  f"{zmax:.3e} of {scale:.3e}); a 2-D case needs in-plane modes")
+                raise ConfigError(
+                    f"mode {i} moves the 2-D mesh out of its plane (|phi_z| up to "
+                    f"{zmax:.3e} of {scale:.3e}); a 2-D case needs in-plane modes"
+                )
             self.phi_nodes[..., 2] = 0.0
         # Eq. 9 operator on the flattened traction: F = Phi_f (m, 3 nf) @ (t S).ravel()
         self._phi_flat = np.ascontiguousarray(self.phi_faces.reshape(m, -1))
         self.build_time_s = time.perf_counter() - t0
-        log.info("interface: %d modes on %d load faces and %d surface nodes (%s), built in %.3g s",
-                 m, self.faces.size, self.surface_nodes.size, self.settings.kernel, self.build_time_s)
+        log.info(
+            "interface: %d modes on %d load faces and %d surface nodes (%s), built in %.3g s",
+            m,
+            self.faces.size,
+            self.surface_nodes.size,
+            self.settings.kernel,
+            self.build_time_s,
+        )
 
     def _control_points(self, model):
         """Structural nodes and shapes; for a 2-D mesh projected onto the x-y plane.
@@ -138,15 +158,17 @@ class FluidStructureInterface:
         tol = 1e-9 * max(float(np.linalg.norm(np.ptp(xy, axis=0))), 1e-300)
         key = np.round(xy / tol).astype(np.int64)
         _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        order = np.argsort(first)       # keep the structural node order (first occurrences)
+        order = np.argsort(first)  # keep the structural node order (first occurrences)
         rank = np.empty_like(order)
         rank[order] = np.arange(order.size)
         first, inv = first[order], rank[inv.ravel()]
         merged = phi[:, first, :]
         dev = np.abs(phi - merged[:, inv, :]).max() if phi.size else 0.0
         if dev > 1e-9 * max(float(np.abs(phi).max()), 1e-300):
-            raise ConfigError(f"the modal model has nodes that coincide in (x, y) with different mode "
-                              f"shapes (up to {dev:.3e}); a 2-D case needs z-independent modes")
+            raise ConfigError(
+                f"the modal model has nodes that coincide in (x, y) with different mode "
+                f"shapes (up to {dev:.3e}); a 2-D case needs z-independent modes"
+            )
         pts = np.zeros((first.size, 3))
         pts[:, :2] = xy[first]
         return pts, merged
@@ -214,9 +236,15 @@ class FluidStructureInterface:
         w_s = float(np.sum(u_s * self.nodal_forces(f)))
         w_q = float(q @ (self._phi_flat @ f.reshape(-1)))
         scale = max(abs(w_f), abs(w_s), 1e-300)
-        return {"fluid": w_f, "structure": w_s, "generalized": w_q,
-                "relative_difference": max(abs(w_f - w_s), abs(w_f - w_q)) / scale}
+        return {
+            "fluid": w_f,
+            "structure": w_s,
+            "generalized": w_q,
+            "relative_difference": max(abs(w_f - w_s), abs(w_f - w_q)) / scale,
+        }
 
     def __repr__(self) -> str:
-        return (f"FluidStructureInterface(n_modes={self.n_modes}, n_faces={self.faces.size}, "
-                f"n_surface_nodes={self.surface_nodes.size}, kernel={self.settings.kernel!r})")
+        return (
+            f"FluidStructureInterface(n_modes={self.n_modes}, n_faces={self.faces.size}, "
+            f"n_surface_nodes={self.surface_nodes.size}, kernel={self.settings.kernel!r})"
+        )

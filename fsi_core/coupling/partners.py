@@ -193,13 +193,14 @@ class CFDPartner:
         return self.deformer.deform(np.asarray(q, dtype=float), out=self._x_next, check=False)
 
     def check_mesh(self, x, q) -> None:
-        """Raise :class:`MeshInvertedError` if a cell of the mesh at ``x`` is inverted/degenerate."""
+        """Raise MeshInvertedError if a cell of the mesh at ``x`` is inverted/degenerate."""
         with self._threads():
             _, vmin = self.mesh.cell_volume_check(x)
         bad = np.flatnonzero(~(vmin > self._ratio * self._ref_subvol))
         if bad.size:
-            raise MeshInvertedError(bad, float(vmin[bad].min()), self.max_displacement(q), q=q,
-                                    step=self.step_index + 1)
+            raise MeshInvertedError(
+                bad, float(vmin[bad].min()), self.max_displacement(q), q=q, step=self.step_index + 1
+            )
 
     def advance(self, dt: float, q_next) -> dict:
         """One CFD step to ``t + dt`` with the interface moving linearly to ``q_next``.
@@ -230,9 +231,14 @@ class CFDPartner:
         t_cfd = time.perf_counter() - t0
         self.step_index += 1
         self.last_step = res
-        return {"mesh": t_mesh, "check": t_check, "cfd": t_cfd,
-                "inner_iterations": int(res.inner_iterations),
-                "inner_drop": float(res.residual_drop_orders), "inner_converged": bool(res.converged)}
+        return {
+            "mesh": t_mesh,
+            "check": t_check,
+            "cfd": t_cfd,
+            "inner_iterations": int(res.inner_iterations),
+            "inner_drop": float(res.residual_drop_orders),
+            "inner_converged": bool(res.converged),
+        }
 
     # -- state ---------------------------------------------------------------
     def _deformer_state(self):
@@ -277,8 +283,10 @@ class CFDPartner:
         dpath = path.with_name(path.name + ".deform.npz")
         if self.deformer is not None and self.deformer.config.mode != "modal":
             if not dpath.exists():
-                raise ConfigError(f"checkpoint {str(path)!r}: the incremental deformer state "
-                                  f"{str(dpath)!r} is missing")
+                raise ConfigError(
+                    f"checkpoint {str(path)!r}: the incremental deformer state "
+                    f"{str(dpath)!r} is missing"
+                )
             with np.load(dpath) as z:
                 self._set_deformer_state((z["x"], z["surface"]))
 

@@ -45,8 +45,16 @@ log = logging.getLogger(__name__)
 #: Rigid-body DOFs: translations along x, y, z and rotations about axes through p.
 DOFS = ("x", "y", "z", "rx", "ry", "rz")
 #: Common names of section DOFs (2-D sections live in the x-y plane, flow along +x).
-DOF_ALIASES = {"inline": "x", "surge": "x", "drag": "x", "transverse": "y", "crossflow": "y",
-               "plunge": "y", "heave": "y", "pitch": "rz"}
+DOF_ALIASES = {
+    "inline": "x",
+    "surge": "x",
+    "drag": "x",
+    "transverse": "y",
+    "crossflow": "y",
+    "plunge": "y",
+    "heave": "y",
+    "pitch": "rz",
+}
 
 
 def _cross_matrix(s) -> np.ndarray:
@@ -56,9 +64,15 @@ def _cross_matrix(s) -> np.ndarray:
 
 def mass_from_mass_ratio(mass_ratio: float, density: float, diameter: float, span: float) -> float:
     """Mass of a circular cylinder from the mass ratio (Eq. 22): ``m = m* rho pi D^2 L / 4``."""
-    for name, v in (("mass_ratio", mass_ratio), ("density", density), ("diameter", diameter),
-                    ("span", span)):
-        if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0):
+    for name, v in (
+        ("mass_ratio", mass_ratio),
+        ("density", density),
+        ("diameter", diameter),
+        ("span", span),
+    ):
+        if not (
+            isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0
+        ):
             raise ConfigError(f"{name} = {v!r}: must be a finite number > 0")
     return float(mass_ratio) * float(density) * math.pi * float(diameter) ** 2 * float(span) / 4.0
 
@@ -105,10 +119,21 @@ def _default_nodes(p, radius):
     return p + radius * np.concatenate([ring, octa], axis=0)
 
 
-def rigid_section_model(*, mass: float, dofs=("y",), frequencies_hz=None, stiffness=None,
-                        damping_ratios=0.0, inertia=None, reference_point=(0.0, 0.0, 0.0),
-                        centre_of_mass=None, nodes=None, node_radius: float = 1.0,
-                        mode_names=None, metadata=None) -> ModalModel:
+def rigid_section_model(
+    *,
+    mass: float,
+    dofs=("y",),
+    frequencies_hz=None,
+    stiffness=None,
+    damping_ratios=0.0,
+    inertia=None,
+    reference_point=(0.0, 0.0, 0.0),
+    centre_of_mass=None,
+    nodes=None,
+    node_radius: float = 1.0,
+    mode_names=None,
+    metadata=None,
+) -> ModalModel:
     """A :class:`ModalModel` of a rigid body on springs (plunge, pitch, in-line ...).
 
     Parameters
@@ -154,7 +179,9 @@ def rigid_section_model(*, mass: float, dofs=("y",), frequencies_hz=None, stiffn
     """
     names = _resolve_dofs(dofs)
     n = len(names)
-    if not (isinstance(mass, (int, float, np.floating, np.integer)) and math.isfinite(mass) and mass > 0):
+    if not (
+        isinstance(mass, (int, float, np.floating, np.integer)) and math.isfinite(mass) and mass > 0
+    ):
         raise ConfigError(f"mass = {mass!r}: must be a finite number > 0")
     p = check_array("reference_point", reference_point, shape=(3,))
     c = p if centre_of_mass is None else check_array("centre_of_mass", centre_of_mass, shape=(3,))
@@ -162,8 +189,10 @@ def rigid_section_model(*, mass: float, dofs=("y",), frequencies_hz=None, stiffn
     rot = [d for d in names if d.startswith("r")]
     if inertia is None:
         if rot:
-            raise ConfigError(f"inertia = None: rotational DOFs {rot} need the inertia about the "
-                              "centre of mass [kg m^2]")
+            raise ConfigError(
+                f"inertia = None: rotational DOFs {rot} need the inertia about the "
+                "centre of mass [kg m^2]"
+            )
         jc = np.zeros((3, 3))
     else:
         ji = np.asarray(inertia, dtype=float)
@@ -181,23 +210,36 @@ def rigid_section_model(*, mass: float, dofs=("y",), frequencies_hz=None, stiffn
     diag = np.diag(M).copy()
     bad = np.flatnonzero(~(diag > 0))
     if bad.size:
-        raise ConfigError(f"inertia: DOF {names[bad[0]]!r} has zero inertia about the reference point")
+        raise ConfigError(
+            f"inertia: DOF {names[bad[0]]!r} has zero inertia about the reference point"
+        )
     if (frequencies_hz is None) == (stiffness is None):
         raise ConfigError("rigid_section_model: give exactly one of frequencies_hz and stiffness")
     if stiffness is None:
-        f = check_array("frequencies_hz", np.broadcast_to(np.asarray(frequencies_hz, dtype=float),
-                                                          (n,)).copy(), shape=(n,))
+        f = check_array(
+            "frequencies_hz",
+            np.broadcast_to(np.asarray(frequencies_hz, dtype=float), (n,)).copy(),
+            shape=(n,),
+        )
         if np.any(~(f > 0)):
             raise ConfigError(f"frequencies_hz = {f.tolist()!r}: must be > 0")
         k = (2.0 * np.pi * f) ** 2 * diag
     else:
-        k = check_array("stiffness", np.broadcast_to(np.asarray(stiffness, dtype=float), (n,)).copy(),
-                        shape=(n,))
+        k = check_array(
+            "stiffness",
+            np.broadcast_to(np.asarray(stiffness, dtype=float), (n,)).copy(),
+            shape=(n,),
+        )
         if np.any(~(k > 0)):
-            raise ConfigError(f"stiffness = {k.tolist()!r}: springs must be > 0 (a free rigid-body "
-                              "mode has no natural frequency)")
-    z = check_array("damping_ratios", np.broadcast_to(np.asarray(damping_ratios, dtype=float),
-                                                      (n,)).copy(), shape=(n,))
+            raise ConfigError(
+                f"stiffness = {k.tolist()!r}: springs must be > 0 (a free rigid-body "
+                "mode has no natural frequency)"
+            )
+    z = check_array(
+        "damping_ratios",
+        np.broadcast_to(np.asarray(damping_ratios, dtype=float), (n,)).copy(),
+        shape=(n,),
+    )
     if np.any((z < 0) | (z >= 1)):
         raise ConfigError(f"damping_ratios = {z.tolist()!r}: must lie in [0, 1)")
     K = np.diag(k)
@@ -211,24 +253,47 @@ def rigid_section_model(*, mass: float, dofs=("y",), frequencies_hz=None, stiffn
         phi = np.diag(1.0 / np.sqrt(diag))
         labels = list(names)
     if np.any(~(w2 > 0)):
-        raise ConfigError(f"rigid_section_model: non-positive eigenvalue {w2.min():.3e} (check the springs)")
+        raise ConfigError(
+            f"rigid_section_model: non-positive eigenvalue {w2.min():.3e} (check the springs)"
+        )
     cm = phi.T @ C @ phi
     off = np.abs(cm - np.diag(np.diag(cm))).max() if n > 1 else 0.0
     if off > 1e-8 * max(np.abs(np.diag(cm)).max(), 1e-300):
-        log.warning("rigid_section_model: the dampers are not proportional; the modal damping "
-                    "matrix has off-diagonal terms up to %.3g (diagonal kept, as Eq. 8 assumes)", off)
+        log.warning(
+            "rigid_section_model: the dampers are not proportional; the modal damping "
+            "matrix has off-diagonal terms up to %.3g (diagonal kept, as Eq. 8 assumes)",
+            off,
+        )
     omega = np.sqrt(w2)
     zeta = np.diag(cm) / (2.0 * omega)
     if np.any(zeta >= 1):
-        raise ConfigError(f"damping_ratios: modal damping ratio {zeta.max():.3g} >= 1 (over-damped)")
-    x = (_default_nodes(p, float(node_radius)) if nodes is None
-         else check_array("nodes", nodes, shape=(None, 3)))
-    unit = rigid_mode_field(x, names, p)                 # (n_dofs, n_nodes, 3)
-    shapes = np.tensordot(phi.T, unit, axes=(1, 0))      # mode i = sum_j phi_ji u_j
-    meta = {"source": "fsi_core.coupling.rigid.rigid_section_model", "dofs": names,
-            "mass": float(mass), "mass_matrix": M.tolist(), "stiffness_matrix": K.tolist(),
-            "damping_matrix": C.tolist(), "modal_matrix": phi.tolist(),
-            "reference_point": p.tolist(), "centre_of_mass": c.tolist()}
+        raise ConfigError(
+            f"damping_ratios: modal damping ratio {zeta.max():.3g} >= 1 (over-damped)"
+        )
+    x = (
+        _default_nodes(p, float(node_radius))
+        if nodes is None
+        else check_array("nodes", nodes, shape=(None, 3))
+    )
+    unit = rigid_mode_field(x, names, p)  # (n_dofs, n_nodes, 3)
+    shapes = np.tensordot(phi.T, unit, axes=(1, 0))  # mode i = sum_j phi_ji u_j
+    meta = {
+        "source": "fsi_core.coupling.rigid.rigid_section_model",
+        "dofs": names,
+        "mass": float(mass),
+        "mass_matrix": M.tolist(),
+        "stiffness_matrix": K.tolist(),
+        "damping_matrix": C.tolist(),
+        "modal_matrix": phi.tolist(),
+        "reference_point": p.tolist(),
+        "centre_of_mass": c.tolist(),
+    }
     meta.update(metadata or {})
-    return ModalModel(node_coords=x, frequencies_hz=omega / (2.0 * np.pi), damping_ratios=zeta,
-                      mode_shapes=shapes, mode_names=tuple(mode_names or labels), metadata=meta)
+    return ModalModel(
+        node_coords=x,
+        frequencies_hz=omega / (2.0 * np.pi),
+        damping_ratios=zeta,
+        mode_shapes=shapes,
+        mode_names=tuple(mode_names or labels),
+        metadata=meta,
+    )

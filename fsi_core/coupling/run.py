@@ -61,8 +61,18 @@ from .record import RunRecord
 from .settings import CaseConfig
 from .signals import excitation, raised_cosine_ramp
 
-__all__ = ["run_case", "run_coupled", "resolve_config", "CoupledSimulation", "mesh_builders",
-           "model_builders", "build_mesh", "build_model", "load_case", "CHECKPOINT_NAME"]
+__all__ = [
+    "run_case",
+    "run_coupled",
+    "resolve_config",
+    "CoupledSimulation",
+    "mesh_builders",
+    "model_builders",
+    "build_mesh",
+    "build_model",
+    "load_case",
+    "CHECKPOINT_NAME",
+]
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +89,9 @@ model_builders = Registry("modal-model builder")
 def _import_dotted(ref: str):
     mod, _, attr = ref.partition(":")
     if not mod or not attr:
-        raise ConfigError(f"builder = {ref!r}: not registered and not a dotted path 'package.module:function'")
+        raise ConfigError(
+            f"builder = {ref!r}: not registered and not a dotted path 'package.module:function'"
+        )
     try:
         obj = importlib.import_module(mod)
     except ImportError as exc:
@@ -149,21 +161,26 @@ def build_model(cfg: CaseConfig) -> ModalModel:
         opts["path"] = st.path
     model = fn(**opts)
     if not isinstance(model, ModalModel):
-        raise ConfigError(f"structure.builder = {st.builder!r}: returned {type(model).__name__}, "
-                          "not a ModalModel")
+        raise ConfigError(
+            f"structure.builder = {st.builder!r}: returned {type(model).__name__}, not a ModalModel"
+        )
     if st.modes is not None:
         model = model.select(list(st.modes))
     elif st.n_modes is not None:
         if st.n_modes > model.n_modes:
-            raise ConfigError(f"structure.n_modes = {st.n_modes}: the model has only {model.n_modes} modes")
+            raise ConfigError(
+                f"structure.n_modes = {st.n_modes}: the model has only {model.n_modes} modes"
+            )
         model = model.select(range(st.n_modes))
     if st.tau != 1.0:
         model = scale_thickness(model, st.tau)
     if st.damping_ratios is not None:
         z = np.asarray(st.damping_ratios, dtype=float)
         if z.size not in (1, model.n_modes):
-            raise ConfigError(f"structure.damping_ratios = {list(st.damping_ratios)!r}: give one "
-                              f"value or {model.n_modes}")
+            raise ConfigError(
+                f"structure.damping_ratios = {list(st.damping_ratios)!r}: give one "
+                f"value or {model.n_modes}"
+            )
         model = model.with_damping(np.broadcast_to(z, (model.n_modes,)).copy())
     return model
 
@@ -175,7 +192,9 @@ def load_case(config) -> CaseConfig:
     if isinstance(config, (str, Path)):
         return CaseConfig.from_toml(config)
     if not isinstance(config, dict):
-        raise ConfigError(f"config: expected a dict, a CaseConfig or a TOML path, got {type(config).__name__}")
+        raise ConfigError(
+            f"config: expected a dict, a CaseConfig or a TOML path, got {type(config).__name__}"
+        )
     return CaseConfig.from_dict(copy.deepcopy(config), name="config")
 
 
@@ -223,30 +242,42 @@ class CoupledSimulation:
         load = list(walls) if itf.load_patches is None else list(itf.load_patches)
         for nm in load:
             if nm not in walls:
-                raise ConfigError(f"interface.load_patches: {nm!r} is not a wall patch of the solver "
-                                  f"(wall patches: {walls})")
+                raise ConfigError(
+                    f"interface.load_patches: {nm!r} is not a wall patch of the solver "
+                    f"(wall patches: {walls})"
+                )
         moving = load if itf.moving_patches is None else list(itf.moving_patches)
         moves = rs.kind in ("free_response", "forced_motion")
         self.deformer = None
         surface = np.zeros(0, np.int64)
         if moves:
             if not moving:
-                raise ConfigError("interface.moving_patches: a moving structure needs at least one "
-                                  "moving patch (no wall patch to default to)")
-            self.deformer = SpringDeformer(mesh, moving, sliding=itf.sliding_patches,
-                                           fixed=itf.fixed_patches, config=itf.spring)
+                raise ConfigError(
+                    "interface.moving_patches: a moving structure needs at least one "
+                    "moving patch (no wall patch to default to)"
+                )
+            self.deformer = SpringDeformer(
+                mesh,
+                moving,
+                sliding=itf.sliding_patches,
+                fixed=itf.fixed_patches,
+                config=itf.spring,
+            )
             surface = self.deformer.surface_nodes
-        self.interface = FluidStructureInterface(mesh, model, load, surface,
-                                                 settings=itf.interpolation,
-                                                 monitor_point=itf.monitor_point)
+        self.interface = FluidStructureInterface(
+            mesh, model, load, surface, settings=itf.interpolation, monitor_point=itf.monitor_point
+        )
         t_modes = time.perf_counter()
         if self.deformer is not None:
             self.deformer.set_modes(self.interface.phi_nodes)
         self.deform_setup_s = time.perf_counter() - t_modes
-        self.fluid = CFDPartner(self.solver, self.interface, self.deformer, gauge=itf.gauge_pressure)
+        self.fluid = CFDPartner(
+            self.solver, self.interface, self.deformer, gauge=itf.gauge_pressure
+        )
         dt = rs.dt if rs.dt is not None else 1.0
-        self.driver = CouplingDriver(self.fluid, model, cfg.coupling, dt=dt,
-                                     max_displacement=rs.max_displacement)
+        self.driver = CouplingDriver(
+            self.fluid, model, cfg.coupling, dt=dt, max_displacement=rs.max_displacement
+        )
         self.prescribed = None
         if rs.kind == "forced_motion":
             self.prescribed = self._prescribed_motion()
@@ -264,17 +295,28 @@ class CoupledSimulation:
         t = np.arange(rs.n_steps + 1) * rs.dt
         modes = list(range(m)) if ex.modes is None else list(ex.modes)
         if any(i < 0 or i >= m for i in modes) or len(set(modes)) != len(modes):
-            raise ConfigError(f"run.excitation.modes = {ex.modes!r}: indices must be distinct and in "
-                              f"[0, {m})")
-        x, xd = excitation(ex.signal, t, len(modes), band_hz=ex.band_hz, frequency_hz=ex.frequency_hz,
-                           seed=ex.seed, ramp_fraction=ex.ramp_fraction, phases=ex.phases)
+            raise ConfigError(
+                f"run.excitation.modes = {ex.modes!r}: indices must be distinct and in [0, {m})"
+            )
+        x, xd = excitation(
+            ex.signal,
+            t,
+            len(modes),
+            band_hz=ex.band_hz,
+            frequency_hz=ex.frequency_hz,
+            seed=ex.seed,
+            ramp_fraction=ex.ramp_fraction,
+            phases=ex.phases,
+        )
         if ex.displacement is not None:
             amp = ex.displacement / mode_scale(self.model)[modes]
         else:
             a = np.asarray(ex.amplitude, dtype=float)
             if a.size not in (1, len(modes)):
-                raise ConfigError(f"run.excitation.amplitude = {list(ex.amplitude)!r}: give one value "
-                                  f"or one per driven mode ({len(modes)})")
+                raise ConfigError(
+                    f"run.excitation.amplitude = {list(ex.amplitude)!r}: give one value "
+                    f"or one per driven mode ({len(modes)})"
+                )
             amp = np.broadcast_to(a, (len(modes),))
         q = np.zeros((t.size, m))
         qd = np.zeros((t.size, m))
@@ -284,7 +326,7 @@ class CoupledSimulation:
 
     # ------------------------------------------------------------------ procedure
     def geometry_update_cost(self) -> float:
-        """Time [s] of one ALE geometry update (swept volumes + geometry + solver geometry), measured once."""
+        """Time [s] of one ALE geometry update (swept volumes, geometry, solver geometry), once."""
         if self._geometry_cost is None:
             m = self.mesh
             x = m.nodes.copy()
@@ -307,13 +349,14 @@ class CoupledSimulation:
             self.fluid.advance(dt, e[k] * q_target)
 
     def prepare(self, show: bool | None = None) -> None:
-        """Steps 2-3 of the procedure: frozen flow, frozen unsteady steps, ramp to the start position."""
+        """Steps 2-3 of the procedure: frozen flow, frozen unsteady steps, ramp to the start."""
         rs = self.cfg.run
         if rs.initial_state is not None:
             self.solver.load_checkpoint(rs.initial_state)
         if rs.steady_iterations > 0:
-            self.steady = self.solver.solve_steady(rs.steady_iterations, rs.steady_orders,
-                                                   show_progress=show)
+            self.steady = self.solver.solve_steady(
+                rs.steady_iterations, rs.steady_orders, show_progress=show
+            )
         if rs.kind == "steady":
             return
         for _ in progress(range(rs.frozen_steps), desc="frozen", disable=_disable(show)):
@@ -338,13 +381,18 @@ class CoupledSimulation:
         rs = self.cfg.run
         m = self.model.n_modes
         q0 = self.start_position()
-        v0 = (self.prescribed[2][0].copy() if self.prescribed is not None
-              else _per_mode("run.qdot0", rs.qdot0, m))
+        v0 = (
+            self.prescribed[2][0].copy()
+            if self.prescribed is not None
+            else _per_mode("run.qdot0", rs.qdot0, m)
+        )
         self.t_release = float(self.solver.time)
         self.driver.release(q0, v0, t0=0.0)
 
-    def march(self, n_steps: int | None = None, *, show: bool | None = None, checkpoint=None) -> None:
-        """Advance to ``n_steps`` steps after the release (checkpoints every ``run.checkpoint_every``)."""
+    def march(
+        self, n_steps: int | None = None, *, show: bool | None = None, checkpoint=None
+    ) -> None:
+        """Advance to ``n_steps`` steps after the release (checkpoints: ``checkpoint_every``)."""
         rs = self.cfg.run
         total = rs.n_steps if n_steps is None else int(n_steps)
         d = self.driver
@@ -374,7 +422,7 @@ class CoupledSimulation:
         return Path(self.cfg.run.directory) / CHECKPOINT_NAME
 
     def save_checkpoint(self, path=None) -> Path:
-        """Flow checkpoint + loop state, written atomically (the flow file first, then the index)."""
+        """Flow checkpoint + loop state, (the flow file first, then the index)."""
         path = self.checkpoint_path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         n = self.driver.n
@@ -382,9 +430,14 @@ class CoupledSimulation:
         self.fluid.save(flow)
         resolved = self.cfg.resolved()
         state = self.driver.state_dict()
-        meta = {"format": CHECKPOINT_FORMAT, "config_hash": _config_hash(resolved),
-                "mesh_hash": self.mesh_hash, "flow": flow.name, "t_release": self.t_release,
-                "code_version": code_version()}
+        meta = {
+            "format": CHECKPOINT_FORMAT,
+            "config_hash": _config_hash(resolved),
+            "mesh_hash": self.mesh_hash,
+            "flow": flow.name,
+            "t_release": self.t_release,
+            "code_version": code_version(),
+        }
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez(tmp, meta=np.array(json.dumps(meta)), **state)
         old = None
@@ -415,8 +468,10 @@ class CoupledSimulation:
         if meta["mesh_hash"] != self.mesh_hash:
             raise ConfigError(f"coupled checkpoint {str(path)!r}: written for another mesh")
         if meta["config_hash"] != _config_hash(self.cfg.resolved()):
-            raise ConfigError(f"coupled checkpoint {str(path)!r}: written for a different case "
-                              "(only run.n_steps, checkpoint_every, resume may differ)")
+            raise ConfigError(
+                f"coupled checkpoint {str(path)!r}: written for a different case "
+                "(only run.n_steps, checkpoint_every, resume may differ)"
+            )
         self.fluid.load(path.with_name(meta["flow"]))
         self.driver.load_state(state)
         self.t_release = meta["t_release"]
@@ -435,14 +490,18 @@ class CoupledSimulation:
             "reference": fs.reference(length=ref.length, area=ref.area),
             "mode_frequencies_hz": self.model.frequencies_hz.tolist(),
             "mode_scale": mode_scale(self.model).tolist(),
-            "mode_names": list(self.model.mode_names) or [f"mode{i + 1}" for i in range(self.model.n_modes)],
+            "mode_names": list(self.model.mode_names)
+            or [f"mode{i + 1}" for i in range(self.model.n_modes)],
             "n_cells": int(self.mesh.n_cells),
             "t_release": self.t_release,
             "setup_s": self.setup_s,
         }
         if self.steady is not None:
-            out["steady"] = {"converged": bool(self.steady.converged), "iterations": int(self.steady.iterations),
-                             "residual_drop_orders": float(self.steady.residual_drop_orders)}
+            out["steady"] = {
+                "converged": bool(self.steady.converged),
+                "iterations": int(self.steady.iterations),
+                "residual_drop_orders": float(self.steady.residual_drop_orders),
+            }
         if "t" not in h or h["t"].size == 0:
             return out
         t = h["t"]
@@ -461,8 +520,9 @@ class CoupledSimulation:
         out["cm"] = float(M[2]) / (qs * ref.length)
         q = h["q"]
         if cfg.run.kind == "free_response" and nt > 8:
-            res = modal_decay_rates(t, q, t_start=t0, on_error="record", tol=an.tol,
-                                    min_cycles=an.min_cycles)
+            res = modal_decay_rates(
+                t, q, t_start=t0, on_error="record", tol=an.tol, min_cycles=an.min_cycles
+            )
             out["delta"] = [r.delta for r in res]
             out["delta_stderr"] = [r.stderr for r in res]
             out["class"] = [r.cls for r in res]
@@ -484,36 +544,46 @@ class CoupledSimulation:
         # energy balance of the coupling scheme
         wf, wi, ws = h["work_fluid"][-1], h["work_input"][-1], h["work_structure"][-1]
         den = max(float(np.abs(wf).sum()), 1e-300)
-        out["energy"] = {"work_fluid": wf.tolist(), "work_input": wi.tolist(),
-                         "work_structure": ws.tolist(), "interface_error": (wi - wf).tolist(),
-                         "total_error": (ws - wf).tolist(),
-                         "relative_interface_error": float(np.abs(wi - wf).sum()) / den,
-                         "relative_total_error": float(np.abs(ws - wf).sum()) / den,
-                         "note": "interface_error = work the structure was given minus work of the "
-                                 "fluid (created by the coupling scheme); total_error adds the "
-                                 "structural integrator's quadrature error"}
+        out["energy"] = {
+            "work_fluid": wf.tolist(),
+            "work_input": wi.tolist(),
+            "work_structure": ws.tolist(),
+            "interface_error": (wi - wf).tolist(),
+            "total_error": (ws - wf).tolist(),
+            "relative_interface_error": float(np.abs(wi - wf).sum()) / den,
+            "relative_total_error": float(np.abs(ws - wf).sum()) / den,
+            "note": "interface_error = work the structure was given minus work of the "
+            "fluid (created by the coupling scheme); total_error adds the "
+            "structural integrator's quadrature error",
+        }
         out["cost"] = self.cost_summary(h)
-        out["coupling"] = {"scheme": cfg.coupling.scheme, "predictor": cfg.coupling.predictor,
-                           "integrator": cfg.coupling.integrator,
-                           "mean_subiterations": float(h["subiterations"][1:].mean()) if nt > 1 else 0.0,
-                           "unconverged_steps": int(self.driver.n_unconverged)}
+        out["coupling"] = {
+            "scheme": cfg.coupling.scheme,
+            "predictor": cfg.coupling.predictor,
+            "integrator": cfg.coupling.integrator,
+            "mean_subiterations": float(h["subiterations"][1:].mean()) if nt > 1 else 0.0,
+            "unconverged_steps": int(self.driver.n_unconverged),
+        }
         out["inner_iterations_mean"] = float(h["inner_iterations"][1:].mean()) if nt > 1 else 0.0
         return out
 
     def cost_summary(self, h=None) -> dict:
-        """Median cost per step of each component and the coupling share relative to the CFD step."""
+        """Median cost per step of each component and the coupling share of the CFD step."""
         h = self.driver.histories() if h is None else h
         if "t" not in h or h["t"].size < 2:
             return {}
         per = {k: float(np.median(h[f"cost_{k}"][1:])) for k in COST_KEYS}
         cfd = per["cfd"]
         coupling = sum(v for k, v in per.items() if k != "cfd")
-        return {"median_s_per_step": per, "coupling_s_per_step": coupling,
-                "coupling_fraction_of_cfd": coupling / cfd if cfd > 0 else float("nan"),
-                "geometry_update_s": self.geometry_update_cost(),
-                "note": "cfd includes the ALE geometry update inside FlowSolver.step "
-                        "(geometry_update_s, measured once); coupling = interpolation (wall loads "
-                        "+ Eq. 9) + structure + mesh update + mesh check + sub-iteration state copies"}
+        return {
+            "median_s_per_step": per,
+            "coupling_s_per_step": coupling,
+            "coupling_fraction_of_cfd": coupling / cfd if cfd > 0 else float("nan"),
+            "geometry_update_s": self.geometry_update_cost(),
+            "note": "cfd includes the ALE geometry update inside FlowSolver.step "
+            "(geometry_update_s, measured once); coupling = interpolation (wall loads "
+            "+ Eq. 9) + structure + mesh update + mesh check + sub-iteration state copies",
+        }
 
 
 def _disable(show):
@@ -603,10 +673,16 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
             sim.solver.load_checkpoint(extra["flow_state"])
         except Exception as exc:  # noqa: BLE001 - keep the classification, report the problem
             extra["saved_state_error"] = f"{type(exc).__name__}: {exc}"
-    if (status != "completed" and rs.directory is not None and sim.driver.released
-            and "saved_state_error" not in extra):
+    if (
+        status != "completed"
+        and rs.directory is not None
+        and sim.driver.released
+        and "saved_state_error" not in extra
+    ):
         try:  # the last accepted state, for inspection or a restart with other settings
-            extra["saved_state"] = str(sim.save_checkpoint(Path(rs.directory) / "diverged_state.npz"))
+            extra["saved_state"] = str(
+                sim.save_checkpoint(Path(rs.directory) / "diverged_state.npz")
+            )
         except Exception as exc:  # noqa: BLE001 - a failed save must not hide the result
             extra["saved_state_error"] = f"{type(exc).__name__}: {exc}"
     if status != "completed":
@@ -619,24 +695,40 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
     if "interface_check" not in summary:
         summary["interface_check"] = _interface_check(sim)
     kind = rs.kind
-    return RunRecord(run_id=_run_id(resolved), kind=kind, config=resolved, mesh_hash=sim.mesh_hash,
-                     code_version=code_version(), status=status, reason=reason[:2000],
-                     histories=hist, summary=_json_safe(summary))
+    return RunRecord(
+        run_id=_run_id(resolved),
+        kind=kind,
+        config=resolved,
+        mesh_hash=sim.mesh_hash,
+        code_version=code_version(),
+        status=status,
+        reason=reason[:2000],
+        histories=hist,
+        summary=_json_safe(summary),
+    )
 
 
 def _interface_check(sim: CoupledSimulation) -> dict:
-    """SU2-style virtual-work check of the transfer pair on the current loads, and set-up figures."""
+    """SU2-style virtual-work check of the transfer pair on the current loads, set-up figures."""
     itf = sim.interface
-    out = {"n_load_faces": int(itf.faces.size), "n_surface_nodes": int(itf.surface_nodes.size),
-           "build_s": itf.build_time_s, "deform_modes_s": sim.deform_setup_s}
+    out = {
+        "n_load_faces": int(itf.faces.size),
+        "n_surface_nodes": int(itf.surface_nodes.size),
+        "build_s": itf.build_time_s,
+        "deform_modes_s": sim.deform_setup_s,
+    }
     if itf.faces.size:
         wl = sim.solver.wall_loads(list(itf.load_patches))
         f = wl.traction * wl.area[:, None]
         q = np.ones(itf.n_modes)
         vw = itf.virtual_work_check(f, q)
         out["virtual_work"] = vw
-        log.info("virtual work: fluid %.10e, structure %.10e (relative difference %.2e)",
-                 vw["fluid"], vw["structure"], vw["relative_difference"])
+        log.info(
+            "virtual work: fluid %.10e, structure %.10e (relative difference %.2e)",
+            vw["fluid"],
+            vw["structure"],
+            vw["relative_difference"],
+        )
     return out
 
 
@@ -658,7 +750,10 @@ def _json_safe(o):
 
 
 def _run_id(resolved: dict) -> str:
-    return "run-" + hashlib.sha1(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return (
+        "run-"
+        + hashlib.sha1(json.dumps(resolved, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    )
 
 
 def run_case(config) -> RunRecord:

@@ -85,9 +85,12 @@ class History:
         self.force: list[np.ndarray] = []
 
     def push(self, t, q, qdot, force) -> None:
-        for lst, v in ((self.t, float(t)), (self.q, np.array(q, dtype=float)),
-                       (self.qdot, np.array(qdot, dtype=float)),
-                       (self.force, np.array(force, dtype=float))):
+        for lst, v in (
+            (self.t, float(t)),
+            (self.q, np.array(q, dtype=float)),
+            (self.qdot, np.array(qdot, dtype=float)),
+            (self.force, np.array(force, dtype=float)),
+        ):
             lst.append(v)
             if len(lst) > self.depth:
                 del lst[0]
@@ -96,8 +99,12 @@ class History:
         return len(self.t)
 
     def state_dict(self) -> dict:
-        return {"t": np.array(self.t), "q": np.array(self.q), "qdot": np.array(self.qdot),
-                "force": np.array(self.force)}
+        return {
+            "t": np.array(self.t),
+            "q": np.array(self.q),
+            "qdot": np.array(self.qdot),
+            "force": np.array(self.force),
+        }
 
     def load_state(self, d: dict) -> None:
         self.t = [float(v) for v in np.atleast_1d(d["t"])]
@@ -216,8 +223,9 @@ class Accelerator:
 
     name = ""
 
-    def __init__(self, omega: float = 0.5, omega_max: float = 1.0, reuse: int = 8,
-                 filter_tol: float = 1e-10):
+    def __init__(
+        self, omega: float = 0.5, omega_max: float = 1.0, reuse: int = 8, filter_tol: float = 1e-10
+    ):
         self.omega0 = float(omega)
         self.omega_max = float(omega_max)
         self.reuse = int(reuse)
@@ -267,7 +275,9 @@ class AitkenRelaxation(Accelerator):
 
     def start_step(self):
         self._r_prev = None
-        self.omega = min(abs(self.omega), self.omega_max) if math.isfinite(self.omega) else self.omega0
+        self.omega = (
+            min(abs(self.omega), self.omega_max) if math.isfinite(self.omega) else self.omega0
+        )
 
     def update(self, x, hx):
         r = hx - x
@@ -295,7 +305,7 @@ class IQNILS(Accelerator):
 
     def __init__(self, *a, **kw):
         super().__init__(*a, **kw)
-        self._old_V: list[np.ndarray] = []   # per past step: (m, k) secant columns
+        self._old_V: list[np.ndarray] = []  # per past step: (m, k) secant columns
         self._old_W: list[np.ndarray] = []
         self._V: list[np.ndarray] = []
         self._W: list[np.ndarray] = []
@@ -310,7 +320,7 @@ class IQNILS(Accelerator):
     def _matrices(self):
         cols_v = list(reversed(self._V))  # newest first
         cols_w = list(reversed(self._W))
-        for v, w in zip(reversed(self._old_V), reversed(self._old_W)):
+        for v, w in zip(reversed(self._old_V), reversed(self._old_W), strict=True):
             cols_v.extend(v.T)
             cols_w.extend(w.T)
         if not cols_v:
@@ -349,12 +359,12 @@ class IQNILS(Accelerator):
         if self._V and self.reuse > 0:
             self._old_V.append(np.stack(self._V, axis=1))
             self._old_W.append(np.stack(self._W, axis=1))
-            del self._old_V[:-self.reuse]
-            del self._old_W[:-self.reuse]
+            del self._old_V[: -self.reuse]
+            del self._old_W[: -self.reuse]
 
     def state_dict(self):
         d = {"n_old": np.array(len(self._old_V))}
-        for i, (v, w) in enumerate(zip(self._old_V, self._old_W)):
+        for i, (v, w) in enumerate(zip(self._old_V, self._old_W, strict=True)):
             d[f"V{i}"], d[f"W{i}"] = v, w
         return d
 

@@ -58,9 +58,18 @@ from ..structure.integrators import integrators
 from .schemes import accelerators, predictors
 from .signals import excitations
 
-__all__ = ["FlightSettings", "MeshSettings", "StructureSettings", "InterfaceSettings",
-           "CouplingSettings", "ExcitationSettings", "RunSettings", "AnalysisSettings",
-           "CaseConfig", "RUN_KINDS"]
+__all__ = [
+    "FlightSettings",
+    "MeshSettings",
+    "StructureSettings",
+    "InterfaceSettings",
+    "CouplingSettings",
+    "ExcitationSettings",
+    "RunSettings",
+    "AnalysisSettings",
+    "CaseConfig",
+    "RUN_KINDS",
+]
 
 #: Run kinds the coupling loop performs (a subset of the record's KINDS).
 RUN_KINDS = ("free_response", "forced_motion", "rigid", "steady")
@@ -71,6 +80,7 @@ def _registered(registry):
         if v not in registry:
             return f"unknown {registry.kind}; available: {registry.names()}"
         return None
+
     return check
 
 
@@ -99,22 +109,32 @@ class FlightSettings(Config):
 
     def check(self):
         if self.mach is None:
-            raise ConfigError("FlightSettings.mach = None: the flight condition needs a Mach number")
+            raise ConfigError(
+                "FlightSettings.mach = None: the flight condition needs a Mach number"
+            )
         if self.nondimensional:
             for k in ("q_dyn", "temperature"):
                 if getattr(self, k) is not None:
-                    raise ConfigError(f"FlightSettings.{k} = {getattr(self, k)!r}: a non-dimensional "
-                                      "free stream is set by density and speed; leave it out")
+                    raise ConfigError(
+                        f"FlightSettings.{k} = {getattr(self, k)!r}: a non-dimensional "
+                        "free stream is set by density and speed; leave it out"
+                    )
         else:
             for k in ("q_dyn", "temperature"):
                 if getattr(self, k) is None:
-                    raise ConfigError(f"FlightSettings.{k} = None: required for a dimensional flight "
-                                      "condition (or set nondimensional = true)")
+                    raise ConfigError(
+                        f"FlightSettings.{k} = None: required for a dimensional flight "
+                        "condition (or set nondimensional = true)"
+                    )
 
     def freestream(self) -> dict:
         """The ``[cfd.freestream]`` table of :class:`fsi_core.cfd.SolverSettings`."""
-        d = {"mach": self.mach, "alpha_deg": self.alpha_deg, "beta_deg": self.beta_deg,
-             "nondimensional": self.nondimensional}
+        d = {
+            "mach": self.mach,
+            "alpha_deg": self.alpha_deg,
+            "beta_deg": self.beta_deg,
+            "nondimensional": self.nondimensional,
+        }
         if self.nondimensional:
             d.update(density=self.density, speed=self.speed)
         else:
@@ -152,13 +172,15 @@ class StructureSettings(Config):
     tau: float = field(default=1.0, metadata={"check": positive})
     n_modes: int | None = field(default=None, metadata={"check": positive})
     modes: tuple[int, ...] | None = None
-    damping_ratios: tuple[float, ...] | None = field(default=None,
-                                                      metadata={"check": in_range(0.0, 1.0, hi_open=True)})
+    damping_ratios: tuple[float, ...] | None = field(
+        default=None, metadata={"check": in_range(0.0, 1.0, hi_open=True)}
+    )
 
     def check(self):
         if self.n_modes is not None and self.modes is not None:
-            raise ConfigError(f"StructureSettings.modes = {list(self.modes)!r}: give n_modes or "
-                              "modes, not both")
+            raise ConfigError(
+                f"StructureSettings.modes = {list(self.modes)!r}: give n_modes or modes, not both"
+            )
 
 
 @dataclass(frozen=True)
@@ -217,9 +239,11 @@ class CouplingSettings(Config):
 
     def check(self):
         if self.scheme == "strong" and predictors.get(self.predictor).kind != "force":
-            raise ConfigError(f"CouplingSettings.predictor = {self.predictor!r}: the strong scheme "
-                              "iterates on the force; use a force predictor ('none', "
-                              "'force_linear', 'force_quadratic') for its first iterate")
+            raise ConfigError(
+                f"CouplingSettings.predictor = {self.predictor!r}: the strong scheme "
+                "iterates on the force; use a force predictor ('none', "
+                "'force_linear', 'force_quadratic') for its first iterate"
+            )
 
 
 @dataclass(frozen=True)
@@ -245,8 +269,10 @@ class ExcitationSettings(Config):
 
     def check(self):
         if (self.amplitude is None) == (self.displacement is None):
-            raise ConfigError("ExcitationSettings: give exactly one of amplitude (generalized) "
-                              "and displacement [m]")
+            raise ConfigError(
+                "ExcitationSettings: give exactly one of amplitude (generalized) "
+                "and displacement [m]"
+            )
 
 
 @dataclass(frozen=True)
@@ -291,30 +317,41 @@ class RunSettings(Config):
     def check(self):
         if self.kind != "steady":
             if self.dt is None:
-                raise ConfigError(f"RunSettings.dt = None: a {self.kind} run needs a physical time step")
+                raise ConfigError(
+                    f"RunSettings.dt = None: a {self.kind} run needs a physical time step"
+                )
             if self.n_steps < 1:
-                raise ConfigError(f"RunSettings.n_steps = {self.n_steps!r}: a {self.kind} run needs "
-                                  ">= 1 step")
+                raise ConfigError(
+                    f"RunSettings.n_steps = {self.n_steps!r}: a {self.kind} run needs >= 1 step"
+                )
         elif self.steady_iterations < 1 and self.initial_state is None:
             raise ConfigError("RunSettings.steady_iterations = 0: a steady run needs iterations")
         if self.kind == "forced_motion" and self.excitation is None:
-            raise ConfigError("RunSettings.excitation = None: a forced-motion run needs [run.excitation]")
+            raise ConfigError(
+                "RunSettings.excitation = None: a forced-motion run needs [run.excitation]"
+            )
         if self.kind != "forced_motion" and self.excitation is not None:
-            raise ConfigError(f"RunSettings.excitation: only a forced-motion run takes one (kind = "
-                              f"{self.kind!r})")
+            raise ConfigError(
+                f"RunSettings.excitation: only a forced-motion run takes one (kind = {self.kind!r})"
+            )
         if self.steady_iterations > 0 and self.initial_state is not None:
-            raise ConfigError("RunSettings.initial_state: give a flow checkpoint or steady_iterations, "
-                              "not both")
+            raise ConfigError(
+                "RunSettings.initial_state: give a flow checkpoint or steady_iterations, not both"
+            )
         if self.checkpoint_every and self.directory is None:
-            raise ConfigError(f"RunSettings.checkpoint_every = {self.checkpoint_every}: needs a "
-                              "directory for the checkpoints")
+            raise ConfigError(
+                f"RunSettings.checkpoint_every = {self.checkpoint_every}: needs a "
+                "directory for the checkpoints"
+            )
         for name in ("q0", "qdot0"):
             v = getattr(self, name)
             if any(not math.isfinite(x) for x in v):
                 raise ConfigError(f"RunSettings.{name} = {list(v)!r}: must be finite")
         if self.kind != "free_response" and (any(self.q0) or any(self.qdot0)):
-            raise ConfigError(f"RunSettings.q0/qdot0: only a free-response run is released with an "
-                              f"initial state (kind = {self.kind!r})")
+            raise ConfigError(
+                f"RunSettings.q0/qdot0: only a free-response run is released with an "
+                f"initial state (kind = {self.kind!r})"
+            )
 
 
 @dataclass(frozen=True)
@@ -327,7 +364,9 @@ class AnalysisSettings(Config):
     """
 
     t_start: float | None = field(default=None, metadata={"check": nonnegative})
-    transient_fraction: float = field(default=0.25, metadata={"check": in_range(0.0, 1.0, hi_open=True)})
+    transient_fraction: float = field(
+        default=0.25, metadata={"check": in_range(0.0, 1.0, hi_open=True)}
+    )
     tol: float = field(default=1e-3, metadata={"check": nonnegative})
     min_cycles: float = field(default=3.0, metadata={"check": positive})
 
@@ -372,16 +411,22 @@ class CaseConfig(Config):
             time.setdefault("mode", "steady")
         else:
             if time.get("mode", "unsteady") != "unsteady":
-                raise ConfigError(f"CaseConfig.solver.time.mode = {time['mode']!r}: a {self.run.kind} "
-                                  "run steps in time; use 'unsteady' (or leave it out)")
+                raise ConfigError(
+                    f"CaseConfig.solver.time.mode = {time['mode']!r}: a {self.run.kind} "
+                    "run steps in time; use 'unsteady' (or leave it out)"
+                )
             if time.get("dt") is not None and float(time["dt"]) != float(self.run.dt):
-                raise ConfigError(f"CaseConfig.solver.time.dt = {time['dt']!r}: differs from run.dt = "
-                                  f"{self.run.dt!r}; set the physical step in [run] only")
+                raise ConfigError(
+                    f"CaseConfig.solver.time.dt = {time['dt']!r}: differs from run.dt = "
+                    f"{self.run.dt!r}; set the physical step in [run] only"
+                )
             time["mode"] = "unsteady"
             time["dt"] = float(self.run.dt)
             if time.get("scheme", "dual_time") != "dual_time":
-                raise ConfigError(f"CaseConfig.solver.time.scheme = {time['scheme']!r}: moving meshes "
-                                  "need 'dual_time'")
+                raise ConfigError(
+                    f"CaseConfig.solver.time.scheme = {time['scheme']!r}: moving meshes "
+                    "need 'dual_time'"
+                )
         d["time"] = time
         if self.run.directory is not None:
             out = dict(d.get("output", {}))

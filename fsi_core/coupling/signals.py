@@ -65,7 +65,9 @@ def raised_cosine_ramp(t, t_ramp: float):
 
 def _band(band_hz):
     if band_hz is None:
-        raise ConfigError("band_hz = None: this signal needs a frequency band [f_low, f_high] in Hz")
+        raise ConfigError(
+            "band_hz = None: this signal needs a frequency band [f_low, f_high] in Hz"
+        )
     lo, hi = (float(v) for v in band_hz)
     if not (0.0 < lo < hi and math.isfinite(hi)):
         raise ConfigError(f"band_hz = {list(band_hz)!r}: need 0 < f_low < f_high")
@@ -78,16 +80,19 @@ def _apply_ramp(x, xd, t, ramp):
 
 
 @excitations.register("random")
-def random_multisine(t, n_modes: int, *, band_hz=None, seed: int = 0, ramp_fraction: float = 0.1,
-                     **_):
+def random_multisine(
+    t, n_modes: int, *, band_hz=None, seed: int = 0, ramp_fraction: float = 0.1, **_
+):
     """Band-limited random multisine, one disjoint set of frequency lines per mode."""
     lo, hi = _band(band_hz)
     T = float(t[-1] - t[0])
     j = np.arange(max(1, math.ceil(lo * T)), math.floor(hi * T) + 1)
     if j.size < n_modes:
-        raise ConfigError(f"band_hz = [{lo:g}, {hi:g}]: a {T:g} s record holds only {j.size} "
-                          f"frequency lines (spacing 1/T = {1 / T:.4g} Hz); need at least one per "
-                          f"mode ({n_modes}): widen the band or run longer")
+        raise ConfigError(
+            f"band_hz = [{lo:g}, {hi:g}]: a {T:g} s record holds only {j.size} "
+            f"frequency lines (spacing 1/T = {1 / T:.4g} Hz); need at least one per "
+            f"mode ({n_modes}): widen the band or run longer"
+        )
     rng = np.random.default_rng(seed)
     f = j / T
     ph = rng.uniform(0.0, 2.0 * np.pi, size=f.size)
@@ -157,23 +162,38 @@ def multistep_3211(t, n_modes: int, *, band_hz=None, seed: int = 0, **_):
             start += period
             n_trains += 1
         if n_trains == 0:
-            raise ConfigError(f"signal '3211': a {tt[-1]:g} s record is shorter than one 3-2-1-1 "
-                              f"train of mode {i} ({8 * t0 + i * t0:.4g} s at band_hz = "
-                              f"[{lo:g}, {hi:g}]): run longer or raise the band")
+            raise ConfigError(
+                f"signal '3211': a {tt[-1]:g} s record is shorter than one 3-2-1-1 "
+                f"train of mode {i} ({8 * t0 + i * t0:.4g} s at band_hz = "
+                f"[{lo:g}, {hi:g}]): run longer or raise the band"
+            )
     return x, xd
 
 
 @excitations.register("harmonic")
-def harmonic(t, n_modes: int, *, frequency_hz=None, seed: int = 0, ramp_fraction: float = 0.0,
-             phases=None, **_):
+def harmonic(
+    t,
+    n_modes: int,
+    *,
+    frequency_hz=None,
+    seed: int = 0,
+    ramp_fraction: float = 0.0,
+    phases=None,
+    **_,
+):
     """``sin(2 pi f t + phase_i)``; phases default to 0 for every mode."""
     if frequency_hz is None or not (float(frequency_hz) > 0 and math.isfinite(float(frequency_hz))):
-        raise ConfigError(f"frequency_hz = {frequency_hz!r}: the harmonic signal needs a frequency > 0")
+        raise ConfigError(
+            f"frequency_hz = {frequency_hz!r}: the harmonic signal needs a frequency > 0"
+        )
     tt = t - t[0]
     T = float(tt[-1])
     w = 2.0 * np.pi * float(frequency_hz)
-    ph = np.zeros(n_modes) if phases is None else np.broadcast_to(
-        np.asarray(phases, dtype=float), (n_modes,))
+    ph = (
+        np.zeros(n_modes)
+        if phases is None
+        else np.broadcast_to(np.asarray(phases, dtype=float), (n_modes,))
+    )
     arg = w * tt[:, None] + ph[None, :]
     return _apply_ramp(np.sin(arg), w * np.cos(arg), tt, ramp_fraction * T)
 
@@ -206,6 +226,8 @@ def excitation(signal: str, t, n_modes: int, **options):
     peak = np.abs(x).max(axis=0)
     if np.any(~(peak > 0)):
         bad = int(np.flatnonzero(~(peak > 0))[0])
-        raise ConfigError(f"signal {signal!r}: mode {bad} is identically zero over the record "
-                          f"({t[-1] - t[0]:g} s); check the band and the run length")
+        raise ConfigError(
+            f"signal {signal!r}: mode {bad} is identically zero over the record "
+            f"({t[-1] - t[0]:g} s); check the band and the run length"
+        )
     return x / peak, xd / peak

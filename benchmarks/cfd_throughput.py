@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import shutil
 import statistics
 import subprocess
@@ -47,15 +46,20 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
 
-from fsi_core.cfd import (FlowSolver, FreeStreamSettings, NumericsSettings,  # noqa: E402
-                          SolverSettings, TimeSettings)
+from fsi_core.cfd import (  # noqa: E402
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.mesh import rectangle  # noqa: E402
 from fsi_core.mesh.gmsh_cases import sphere_3d  # noqa: E402
 from fsi_core.mesh.io import read  # noqa: E402
 
 NAME = "cfd_throughput"
 SPHERE_FACTORS = {"1e4": 2.676, "1e5": 1.242, "1e6": 0.576}
-SQUARE_N = {"1e4": 71, "1e5": 224, "1e6": 707}   # 2 n^2 triangles
+SQUARE_N = {"1e4": 71, "1e5": 224, "1e6": 707}  # 2 n^2 triangles
 PEERS = Path(os.environ.get("FSI_PEERS", "/work/shared/peers"))
 CACHE = Path(os.environ.get("FSI_BENCH_CACHE", Path(tempfile.gettempdir()) / "fsi_bench_cache"))
 
@@ -70,20 +74,36 @@ def sphere_mesh(size: str):
 
 def square_mesh(size: str):
     n = SQUARE_N[size]
-    return rectangle(n, n, lengths=(10.0, 10.0), origin=(-5.0, -5.0), cell="tri", perturb=0.2,
-                     names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"}), None
+    return rectangle(
+        n,
+        n,
+        lengths=(10.0, 10.0),
+        origin=(-5.0, -5.0),
+        cell="tri",
+        perturb=0.2,
+        names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"},
+    ), None
 
 
 def settings(mesh, threads):
     if mesh.ndim == 3:
-        bcs = {"inlet": "farfield", "outlet": "farfield", "sides": "slip_wall", "sphere": "slip_wall"}
+        bcs = {
+            "inlet": "farfield",
+            "outlet": "farfield",
+            "sides": "slip_wall",
+            "sphere": "slip_wall",
+        }
     else:
         bcs = {"far": "farfield", "wall": "slip_wall"}
-    return SolverSettings(freestream=FreeStreamSettings(mach=0.6, nondimensional=True),
-                          numerics=NumericsSettings(riemann="roe", limiter="venkatakrishnan"),
-                          time=TimeSettings(mode="unsteady", dt=1.0, inner_iterations=40,
-                                            inner_orders=2.0, pseudo_cfl=1e3),
-                          boundaries=bcs, threads=threads)
+    return SolverSettings(
+        freestream=FreeStreamSettings(mach=0.6, nondimensional=True),
+        numerics=NumericsSettings(riemann="roe", limiter="venkatakrishnan"),
+        time=TimeSettings(
+            mode="unsteady", dt=1.0, inner_iterations=40, inner_orders=2.0, pseudo_cfl=1e3
+        ),
+        boundaries=bcs,
+        threads=threads,
+    )
 
 
 def _median_time(fn, repeats):
@@ -117,11 +137,19 @@ def measure(mesh, threads, repeats, dual_steps):
     # isentropic vortex advected through the square (2-D)
     if mesh.ndim == 2:
         from fsi_core.cfd.exact import isentropic_vortex
+
         fs = sol.freestream
         x = mesh.cell_centroid
-        sol.set_primitive(isentropic_vortex(x[:, 0], x[:, 1], strength=1.0,
-                                            velocity=fs.velocity[:2], rho_inf=fs.density,
-                                            p_inf=fs.pressure))
+        sol.set_primitive(
+            isentropic_vortex(
+                x[:, 0],
+                x[:, 1],
+                strength=1.0,
+                velocity=fs.velocity[:2],
+                rho_inf=fs.density,
+                p_inf=fs.pressure,
+            )
+        )
     else:
         sol.set_primitive(sol.freestream.primitive())
     dt = 20.0 * dt_stable  # acoustic CFL 20
@@ -130,10 +158,16 @@ def measure(mesh, threads, repeats, dual_steps):
         r = sol.step(dt)
         steps.append((r.wall_s, r.inner_iterations, r.residual_drop_orders))
     mem = sol.memory_bytes()
-    out = {"cells": mesh.n_cells, "faces": mesh.n_faces, "ndim": mesh.ndim,
-           "residual_s": t_res, "cell_residuals_per_s": mesh.n_cells / t_res,
-           "explicit_stage_s": t_stage, "bytes_per_cell": mem["per_cell"],
-           "dual_time_dt_over_explicit": 20.0}
+    out = {
+        "cells": mesh.n_cells,
+        "faces": mesh.n_faces,
+        "ndim": mesh.ndim,
+        "residual_s": t_res,
+        "cell_residuals_per_s": mesh.n_cells / t_res,
+        "explicit_stage_s": t_stage,
+        "bytes_per_cell": mem["per_cell"],
+        "dual_time_dt_over_explicit": 20.0,
+    }
     if steps:
         later = steps[1:] if len(steps) > 1 else steps  # the first step is BDF1 from rest
         out["dual_time_step_s"] = statistics.median(s[0] for s in later)
@@ -173,16 +207,32 @@ def run_openfoam(msh: Path, work: Path, nsteps: int = 60) -> dict:
     to_msh22(msh, m22)
     case = work / "case"
     shutil.rmtree(case, ignore_errors=True)
-    env = dict(os.environ, WM_PROJECT_DIR="/usr/share/openfoam", OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    subprocess.run([sys.executable, str(PEERS / "make_sphere_case.py"), str(case), str(m22),
-                    str(nsteps)], check=True, env=env, capture_output=True)
+    env = dict(
+        os.environ,
+        WM_PROJECT_DIR="/usr/share/openfoam",
+        OMPI_ALLOW_RUN_AS_ROOT="1",
+        OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+    )
+    subprocess.run(
+        [sys.executable, str(PEERS / "make_sphere_case.py"), str(case), str(m22), str(nsteps)],
+        check=True,
+        env=env,
+        capture_output=True,
+    )
     subprocess.run(["decomposePar"], cwd=case, check=True, env=env, capture_output=True)
-    subprocess.run(["bash", str(PEERS / "run_sphere_bench.sh"), str(case)], check=True, env=env,
-                   capture_output=True)
+    subprocess.run(
+        ["bash", str(PEERS / "run_sphere_bench.sh"), str(case)],
+        check=True,
+        env=env,
+        capture_output=True,
+    )
     out = work / "result.json"
-    subprocess.run([sys.executable, str(PEERS / "analyse_sphere.py"), str(case), str(out)],
-                   check=True, env=env, capture_output=True)
+    subprocess.run(
+        [sys.executable, str(PEERS / "analyse_sphere.py"), str(case), str(out)],
+        check=True,
+        env=env,
+        capture_output=True,
+    )
     res = json.loads(out.read_text())
     res = res if isinstance(res, list) else [res]
     return {f"ranks_{r['ranks']}": r for r in res}
@@ -198,8 +248,11 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS)
     ap.add_argument("--no-openfoam", action="store_true")
     args = ap.parse_args(argv)
-    sizes = args.sizes.split(",") if args.sizes else (["1e4", "1e5"] if args.quick else
-                                                       ["1e4", "1e5", "1e6"])
+    sizes = (
+        args.sizes.split(",")
+        if args.sizes
+        else (["1e4", "1e5"] if args.quick else ["1e4", "1e5", "1e6"])
+    )
     repeats = 5 if args.quick else 11
     rows = []
     ofoam = {}
@@ -207,18 +260,31 @@ def main(argv=None):
         for dim, make in ((2, square_mesh), (3, sphere_mesh)):
             t0 = time.perf_counter()
             mesh, path = make(size)
-            print(f"[{dim}-D {size}] {mesh.n_cells} cells (mesh {time.perf_counter() - t0:.0f} s)",
-                  flush=True)
+            print(
+                f"[{dim}-D {size}] {mesh.n_cells} cells (mesh {time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
             row = measure(mesh, args.threads, repeats, dual_steps=3 if size != "1e6" else 2)
             row["size"] = size
             rows.append(row)
-            print("   ", {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()},
-                  flush=True)
-            if dim == 3 and size in ("1e5", "1e6") and not args.no_openfoam and openfoam_available():
+            print(
+                "   ",
+                {k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()},
+                flush=True,
+            )
+            if (
+                dim == 3
+                and size in ("1e5", "1e6")
+                and not args.no_openfoam
+                and openfoam_available()
+            ):
                 try:
                     ofoam[size] = run_openfoam(path, CACHE / f"openfoam_{size}")
-                    print("    OpenFOAM:", {k: v["s_per_step"] for k, v in ofoam[size].items()},
-                          flush=True)
+                    print(
+                        "    OpenFOAM:",
+                        {k: v["s_per_step"] for k, v in ofoam[size].items()},
+                        flush=True,
+                    )
                 except (subprocess.CalledProcessError, OSError, KeyError, ValueError) as exc:
                     print(f"    OpenFOAM failed: {exc}", flush=True)
             del mesh
@@ -231,24 +297,28 @@ def main(argv=None):
         ours = next(r for r in rows3 if r["size"] == size)
         if of2:
             ratio = ours["explicit_stage_s"] / of2["s_per_step"]
-            ratio_info = {"mesh": size, "cells": ours["cells"], "ours_explicit_stage_s":
-                          ours["explicit_stage_s"], "openfoam_2rank_s_per_step": of2["s_per_step"],
-                          "ours_rk3_step_estimate_s": 3 * ours["explicit_stage_s"]}
+            ratio_info = {
+                "mesh": size,
+                "cells": ours["cells"],
+                "ours_explicit_stage_s": ours["explicit_stage_s"],
+                "openfoam_2rank_s_per_step": of2["s_per_step"],
+                "ours_rk3_step_estimate_s": 3 * ours["explicit_stage_s"],
+            }
             break
     payload = {
         "cell_residuals_per_s_3d": big3["cell_residuals_per_s"],
         "bytes_per_cell_3d": big3["bytes_per_cell"],
         "openfoam_time_ratio": ratio,
         "openfoam_ratio_definition": "our wall time of one residual + explicit update (2 numba "
-                                     "threads) / rhoCentralFoam wall time per step (2 MPI ranks), "
-                                     "same mesh; < 1 means we are faster",
+        "threads) / rhoCentralFoam wall time per step (2 MPI ranks), "
+        "same mesh; < 1 means we are faster",
         "openfoam_ratio_detail": ratio_info,
         "openfoam": ofoam,
         "rows": rows,
         "threads": args.threads,
         "quick": args.quick,
         "note": "timings are medians; the machine was shared with other jobs unless stated "
-                "otherwise, so absolute rates are lower bounds",
+        "otherwise, so absolute rates are lower bounds",
     }
     path = write_result(NAME, payload)
     plot(rows, ofoam)
@@ -257,6 +327,7 @@ def main(argv=None):
 
 def plot(rows, ofoam):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -270,14 +341,25 @@ def plot(rows, ofoam):
         ax[1].loglog(n, [x["bytes_per_cell"] for x in r], mk, label=f"ours {dim}-D")
         d = [x for x in r if "dual_time_step_s" in x]
         if d:
-            ax[2].loglog([x["cells"] for x in d], [x["dual_time_step_s"] for x in d], mk,
-                         label=f"ours {dim}-D")
+            ax[2].loglog(
+                [x["cells"] for x in d],
+                [x["dual_time_step_s"] for x in d],
+                mk,
+                label=f"ours {dim}-D",
+            )
     for size, res in ofoam.items():
         for k, v in res.items():
-            ax[0].loglog(v["cells"], v["cell_updates_per_s"], "k^" if k == "ranks_2" else "kv",
-                         label=f"OpenFOAM {k.replace('_', ' ')}" if size == sorted(ofoam)[0] else None)
-            ax[1].loglog(v["cells"], v["peak_rss_mb_sum_ranks"] * 1e6 / v["cells"],
-                         "k^" if k == "ranks_2" else "kv")
+            ax[0].loglog(
+                v["cells"],
+                v["cell_updates_per_s"],
+                "k^" if k == "ranks_2" else "kv",
+                label=f"OpenFOAM {k.replace('_', ' ')}" if size == sorted(ofoam)[0] else None,
+            )
+            ax[1].loglog(
+                v["cells"],
+                v["peak_rss_mb_sum_ranks"] * 1e6 / v["cells"],
+                "k^" if k == "ranks_2" else "kv",
+            )
     ax[0].axhline(1e6, color="gray", ls=":", lw=1)
     ax[0].set(xlabel="cells", ylabel="cell residuals / s", title="2nd-order Euler residual")
     ax[1].set(xlabel="cells", ylabel="bytes / cell", title="memory")

@@ -42,15 +42,28 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
 
-from fsi_core.cfd import (FlowSolver, FreeStreamSettings, GasSettings, NumericsSettings,  # noqa: E402
-                          ReferenceSettings, SolverSettings, TimeSettings)
+from fsi_core.cfd import (  # noqa: E402
+    FlowSolver,
+    FreeStreamSettings,
+    GasSettings,
+    NumericsSettings,
+    ReferenceSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.mesh.gmsh_cases import cylinder_2d  # noqa: E402
 
 NAME = "cylinder_re100"
 CACHE = Path(os.environ.get("FSI_BENCH_CACHE", Path(tempfile.gettempdir()) / "fsi_bench_cache"))
 LITERATURE = {"strouhal": (0.164, 0.165), "cd_mean": (1.33, 1.35), "cl_amplitude": 0.33}
-OPENFOAM = {"strouhal": 0.1646, "cd_mean": 1.366, "cl_amplitude": 0.3335,
-            "wall_s_per_convective_time": 4.0, "cells": 36466, "ranks": 2}
+OPENFOAM = {
+    "strouhal": 0.1646,
+    "cd_mean": 1.366,
+    "cl_amplitude": 0.3335,
+    "wall_s_per_convective_time": 4.0,
+    "cells": 36466,
+    "ranks": 2,
+}
 MESHES = {
     "coarse": dict(n_quarter=20, n_radial=20, first_cell=0.02, wake_size=0.2, far_size=2.0),
     "medium": dict(n_quarter=28, n_radial=28, first_cell=0.014, wake_size=0.14, far_size=1.6),
@@ -64,11 +77,22 @@ def settings(mach, dt, riemann, span):
         gas=GasSettings(viscosity="constant", reynolds=100.0, prandtl=0.7),
         freestream=FreeStreamSettings(mach=mach, nondimensional=True),
         numerics=NumericsSettings(riemann=riemann, limiter="venkatakrishnan"),
-        time=TimeSettings(mode="unsteady", dt=dt, inner_iterations=30, inner_orders=2.0,
-                          pseudo_cfl=1e3, preconditioning=True),
-        boundaries={"inlet": "farfield", "outlet": "farfield", "sides": "farfield",
-                    "cylinder": "wall"},
-        reference=ReferenceSettings(area=1.0 * span, length=1.0))
+        time=TimeSettings(
+            mode="unsteady",
+            dt=dt,
+            inner_iterations=30,
+            inner_orders=2.0,
+            pseudo_cfl=1e3,
+            preconditioning=True,
+        ),
+        boundaries={
+            "inlet": "farfield",
+            "outlet": "farfield",
+            "sides": "farfield",
+            "cylinder": "wall",
+        },
+        reference=ReferenceSettings(area=1.0 * span, length=1.0),
+    )
 
 
 def analyse(t, cd, cl, n_periods):
@@ -78,31 +102,56 @@ def analyse(t, cd, cl, n_periods):
     clm = cl - np.mean(cl[tail])
     idx = np.flatnonzero((clm[:-1] < 0) & (clm[1:] >= 0))
     if idx.size < 3:
-        return {"strouhal": None, "cd_mean": float(np.mean(cd[tail])), "cl_amplitude":
-                float(0.5 * (cl[tail].max() - cl[tail].min())), "periods_used": 0,
-                "shedding": False}
+        return {
+            "strouhal": None,
+            "cd_mean": float(np.mean(cd[tail])),
+            "cl_amplitude": float(0.5 * (cl[tail].max() - cl[tail].min())),
+            "periods_used": 0,
+            "shedding": False,
+        }
     tz = t[idx] - clm[idx] * (t[idx + 1] - t[idx]) / (clm[idx + 1] - clm[idx])
-    tz = tz[-(n_periods + 1):]
+    tz = tz[-(n_periods + 1) :]
     period = np.diff(tz)
     m = (t >= tz[0]) & (t <= tz[-1])
     cd_mean = float(np.trapezoid(cd[m], t[m]) / (t[m][-1] - t[m][0]))
-    amps = [0.5 * (cl[(t >= a) & (t < b)].max() - cl[(t >= a) & (t < b)].min())
-            for a, b in zip(tz[:-1], tz[1:])]
+    amps = [
+        0.5 * (cl[(t >= a) & (t < b)].max() - cl[(t >= a) & (t < b)].min())
+        for a, b in zip(tz[:-1], tz[1:], strict=True)
+    ]
     half = len(amps) // 2
     growth = (np.mean(amps[half:]) / np.mean(amps[:half]) - 1.0) if half else None
-    return {"strouhal": float(1.0 / period.mean()), "period_std": float(np.std(period)),
-            "cd_mean": cd_mean, "cl_amplitude": float(np.mean(amps)),
-            "periods_used": int(period.size), "t_window": [float(tz[0]), float(tz[-1])],
-            "amplitude_growth_over_window": growth, "shedding": True}
+    return {
+        "strouhal": float(1.0 / period.mean()),
+        "period_std": float(np.std(period)),
+        "cd_mean": cd_mean,
+        "cl_amplitude": float(np.mean(amps)),
+        "periods_used": int(period.size),
+        "t_window": [float(tz[0]), float(tz[-1])],
+        "amplitude_growth_over_window": growth,
+        "shedding": True,
+    }
 
 
-def run_case(label, mesh_name, *, dt, t_end, mach=0.2, riemann="roe_lm", domain=DOMAIN,
-             n_periods=10, resume=False):
+def run_case(
+    label,
+    mesh_name,
+    *,
+    dt,
+    t_end,
+    mach=0.2,
+    riemann="roe_lm",
+    domain=DOMAIN,
+    n_periods=10,
+    resume=False,
+):
     t0 = time.perf_counter()
     mesh = cylinder_2d(**MESHES[mesh_name], domain=domain)
     span = float(np.ptp(mesh.nodes[:, 2]))
-    print(f"[{label}] {mesh_name} mesh {mesh.n_cells} cells, domain {domain}, dt {dt}, "
-          f"t_end {t_end} ({time.perf_counter() - t0:.0f} s to mesh)", flush=True)
+    print(
+        f"[{label}] {mesh_name} mesh {mesh.n_cells} cells, domain {domain}, dt {dt}, "
+        f"t_end {t_end} ({time.perf_counter() - t0:.0f} s to mesh)",
+        flush=True,
+    )
     sol = FlowSolver(mesh, settings(mach, dt, riemann, span))
     work = CACHE / f"cylinder_{label}"
     ck = work / "checkpoint.npz"
@@ -131,24 +180,39 @@ def run_case(label, mesh_name, *, dt, t_end, mach=0.2, riemann="roe_lm", domain=
             (work / "history.json").write_text(json.dumps(hist))
         if time.perf_counter() - last_print > 60:
             last_print = time.perf_counter()
-            print(f"[{label}] t = {sol.time:.2f}  cd {c['cd']:.4f}  cl {c['cl']:+.4f}  inner "
-                  f"{r.inner_iterations} ({r.residual_drop_orders:.2f} orders)  "
-                  f"{r.wall_s:.2f} s/step", flush=True)
+            print(
+                f"[{label}] t = {sol.time:.2f}  cd {c['cd']:.4f}  cl {c['cl']:+.4f}  inner "
+                f"{r.inner_iterations} ({r.residual_drop_orders:.2f} orders)  "
+                f"{r.wall_s:.2f} s/step",
+                flush=True,
+            )
     res = analyse(hist["t"], hist["cd"], hist["cl"], n_periods)
     t = np.asarray(hist["t"])
     wall = np.asarray(hist["wall"])
     win = (t >= res["t_window"][0]) & (t <= res["t_window"][1]) if res.get("t_window") else t > 0
-    res.update({
-        "label": label, "mesh": mesh_name, "cells": mesh.n_cells, "domain": list(domain),
-        "dt": dt, "t_end": t_end, "mach": mach, "riemann": riemann,
-        "wall_s_per_convective_time": float(wall[win].sum() / (t[win][-1] - t[win][0] + dt)),
-        "inner_iterations_mean": float(np.mean(hist["inner"][len(hist["inner"]) // 2:])),
-        "inner_iterations_max": int(np.max(hist["inner"][len(hist["inner"]) // 2:])),
-        "steps_per_convective_time": 1.0 / dt, "threads": sol.threads,
-        "memory_bytes_per_cell": sol.memory_bytes()["per_cell"],
-    })
-    print(f"[{label}] -> St {res['strouhal']}, Cd {res['cd_mean']:.4f}, Cl amp "
-          f"{res['cl_amplitude']:.4f}, {res['wall_s_per_convective_time']:.1f} s per D/U", flush=True)
+    res.update(
+        {
+            "label": label,
+            "mesh": mesh_name,
+            "cells": mesh.n_cells,
+            "domain": list(domain),
+            "dt": dt,
+            "t_end": t_end,
+            "mach": mach,
+            "riemann": riemann,
+            "wall_s_per_convective_time": float(wall[win].sum() / (t[win][-1] - t[win][0] + dt)),
+            "inner_iterations_mean": float(np.mean(hist["inner"][len(hist["inner"]) // 2 :])),
+            "inner_iterations_max": int(np.max(hist["inner"][len(hist["inner"]) // 2 :])),
+            "steps_per_convective_time": 1.0 / dt,
+            "threads": sol.threads,
+            "memory_bytes_per_cell": sol.memory_bytes()["per_cell"],
+        }
+    )
+    print(
+        f"[{label}] -> St {res['strouhal']}, Cd {res['cd_mean']:.4f}, Cl amp "
+        f"{res['cl_amplitude']:.4f}, {res['wall_s_per_convective_time']:.1f} s per D/U",
+        flush=True,
+    )
     return res, hist
 
 
@@ -162,31 +226,60 @@ def main(argv=None):
     runs = {}
     hist_main = None
     if args.quick:
-        res, hist_main = run_case("quick", "coarse", dt=0.08, t_end=90.0, riemann=args.riemann,
-                                  n_periods=6, resume=args.resume)
+        res, hist_main = run_case(
+            "quick",
+            "coarse",
+            dt=0.08,
+            t_end=90.0,
+            riemann=args.riemann,
+            n_periods=6,
+            resume=args.resume,
+        )
         runs["quick"] = res
         main_res = res
     else:
         only = set(args.only.split(",")) if args.only else {"peer", "grid", "domain", "dt"}
         main_res = None
         if "peer" in only or "grid" in only:
-            res, hist_main = run_case("peer", "peer", dt=0.04, t_end=150.0, riemann=args.riemann,
-                                      resume=args.resume)
+            res, hist_main = run_case(
+                "peer", "peer", dt=0.04, t_end=150.0, riemann=args.riemann, resume=args.resume
+            )
             runs["peer"] = main_res = res
         if "grid" in only:
             for mname in ("coarse", "medium"):
-                runs[f"grid_{mname}"], _ = run_case(f"grid_{mname}", mname, dt=0.04, t_end=150.0,
-                                                    riemann=args.riemann, resume=args.resume)
+                runs[f"grid_{mname}"], _ = run_case(
+                    f"grid_{mname}",
+                    mname,
+                    dt=0.04,
+                    t_end=150.0,
+                    riemann=args.riemann,
+                    resume=args.resume,
+                )
         if "domain" in only:
-            for lab, dom in (("half", (-10.0, 20.0, -10.0, 10.0)), ("default", DOMAIN),
-                             ("double", (-40.0, 80.0, -40.0, 40.0))):
-                runs[f"domain_{lab}"], _ = run_case(f"domain_{lab}", "coarse", dt=0.05,
-                                                    t_end=150.0, domain=dom, riemann=args.riemann,
-                                                    resume=args.resume)
+            for lab, dom in (
+                ("half", (-10.0, 20.0, -10.0, 10.0)),
+                ("default", DOMAIN),
+                ("double", (-40.0, 80.0, -40.0, 40.0)),
+            ):
+                runs[f"domain_{lab}"], _ = run_case(
+                    f"domain_{lab}",
+                    "coarse",
+                    dt=0.05,
+                    t_end=150.0,
+                    domain=dom,
+                    riemann=args.riemann,
+                    resume=args.resume,
+                )
         if "dt" in only:
             for dt in (0.1, 0.05, 0.025):
-                runs[f"dt_{dt}"], _ = run_case(f"dt_{dt}", "coarse", dt=dt, t_end=150.0,
-                                               riemann=args.riemann, resume=args.resume)
+                runs[f"dt_{dt}"], _ = run_case(
+                    f"dt_{dt}",
+                    "coarse",
+                    dt=dt,
+                    t_end=150.0,
+                    riemann=args.riemann,
+                    resume=args.resume,
+                )
         if main_res is None:
             main_res = next(iter(runs.values()))
     payload = {
@@ -212,6 +305,7 @@ def main(argv=None):
 
 def plot(hist, runs):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -224,8 +318,10 @@ def plot(hist, runs):
         ax[0].legend(fontsize=8)
     labels = list(runs)
     x = np.arange(len(labels))
-    for a, key, ref in ((ax[1], "strouhal", LITERATURE["strouhal"]),
-                        (ax[2], "cd_mean", LITERATURE["cd_mean"])):
+    for a, key, ref in (
+        (ax[1], "strouhal", LITERATURE["strouhal"]),
+        (ax[2], "cd_mean", LITERATURE["cd_mean"]),
+    ):
         vals = [runs[k][key] if runs[k][key] is not None else np.nan for k in labels]
         a.plot(x, vals, "o")
         a.axhspan(ref[0], ref[1], color="g", alpha=0.2, label="literature")

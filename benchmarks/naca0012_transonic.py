@@ -31,8 +31,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
 
-from fsi_core.cfd import (FlowSolver, FreeStreamSettings, NumericsSettings,  # noqa: E402
-                          ReferenceSettings, SolverSettings, TimeSettings)
+from fsi_core.cfd import (  # noqa: E402
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    ReferenceSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.mesh.gmsh_cases import naca0012  # noqa: E402
 
 NAME = "naca0012_transonic"
@@ -47,12 +53,19 @@ def solve(level: str, iterations: int, riemann: str):
     span = float(np.ptp(mesh.nodes[:, 2]))
     s = SolverSettings(
         freestream=FreeStreamSettings(mach=MACH, alpha_deg=ALPHA, nondimensional=True),
-        numerics=NumericsSettings(riemann=riemann, limiter="venkatakrishnan", venkat_k=5.0,
-                                  freeze_limiter=iterations // 2),
-        time=TimeSettings(cfl=5.0, cfl_max=100.0, cfl_ramp_iterations=100,
-                          max_iterations=iterations, tolerance_orders=8.0),
+        numerics=NumericsSettings(
+            riemann=riemann, limiter="venkatakrishnan", venkat_k=5.0, freeze_limiter=iterations // 2
+        ),
+        time=TimeSettings(
+            cfl=5.0,
+            cfl_max=100.0,
+            cfl_ramp_iterations=100,
+            max_iterations=iterations,
+            tolerance_orders=8.0,
+        ),
         boundaries={"airfoil": "slip_wall", "farfield": "farfield"},
-        reference=ReferenceSettings(area=1.0 * span, length=1.0, point=(0.25, 0.0, 0.0)))
+        reference=ReferenceSettings(area=1.0 * span, length=1.0, point=(0.25, 0.0, 0.0)),
+    )
     sol = FlowSolver(mesh, s)
     track = {"iteration": [], "cl": [], "cd": []}
 
@@ -69,16 +82,25 @@ def solve(level: str, iterations: int, riemann: str):
     freeze = iterations // 2
     r = np.asarray(res.residuals)
     out = {
-        "level": level, "cells": mesh.n_cells, "cl": c["cl"], "cd": c["cd"], "cm": c["cm"],
-        "iterations": res.iterations, "residual_drop_orders": res.residual_drop_orders,
+        "level": level,
+        "cells": mesh.n_cells,
+        "cl": c["cl"],
+        "cd": c["cd"],
+        "cm": c["cm"],
+        "iterations": res.iterations,
+        "residual_drop_orders": res.residual_drop_orders,
         "residual_drop_before_freeze": float(np.log10(r[0] / r[:freeze].min())),
         "cl_at_freeze": float(np.interp(freeze, track["iteration"], track["cl"])),
         "cd_at_freeze": float(np.interp(freeze, track["iteration"], track["cd"])),
-        "wall_s": time.perf_counter() - t0, "threads": sol.threads, "riemann": riemann,
+        "wall_s": time.perf_counter() - t0,
+        "threads": sol.threads,
+        "riemann": riemann,
     }
-    print(f"[{level}] {mesh.n_cells} cells: cl {c['cl']:.4f} cd {c['cd']:.5f} cm {c['cm']:.4f}, "
-          f"{res.iterations} it, {res.residual_drop_orders:.1f} orders, {out['wall_s']:.0f} s",
-          flush=True)
+    print(
+        f"[{level}] {mesh.n_cells} cells: cl {c['cl']:.4f} cd {c['cd']:.5f} cm {c['cm']:.4f}, "
+        f"{res.iterations} it, {res.residual_drop_orders:.1f} orders, {out['wall_s']:.0f} s",
+        flush=True,
+    )
     return out, res.residuals, track, (xc, cp, mesh)
 
 
@@ -93,10 +115,18 @@ def main(argv=None):
         n = ITERATIONS[lv]
         runs[lv], hists[lv], tracks[lv], cps[lv] = solve(lv, n, args.riemann)
     finest = runs[levels[-1]]
-    payload = {"cl": finest["cl"], "cd": finest["cd"], "cm": finest["cm"], "mesh": levels[-1],
-               "mach": MACH, "alpha_deg": ALPHA, "reference": AGARD, "runs": runs,
-               "quick": args.quick,
-               "note": "Euler; the machine was shared with other jobs (wall times are upper bounds)"}
+    payload = {
+        "cl": finest["cl"],
+        "cd": finest["cd"],
+        "cm": finest["cm"],
+        "mesh": levels[-1],
+        "mach": MACH,
+        "alpha_deg": ALPHA,
+        "reference": AGARD,
+        "runs": runs,
+        "quick": args.quick,
+        "note": "Euler; the machine was shared with other jobs (wall times are upper bounds)",
+    }
     path = write_result(NAME, payload)
     plot(runs, hists, tracks, cps)
     print("wrote", path)
@@ -104,11 +134,12 @@ def main(argv=None):
 
 def plot(runs, hists, tracks, cps):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.2))
-    for lv, (xc, cp, mesh) in cps.items():
+    for lv, (xc, cp, _mesh) in cps.items():
         o = np.argsort(xc[:, 0])
         up = xc[o, 1] >= 0
         ax[0].plot(xc[o, 0][up], -cp[o][up], "-", lw=1, label=f"{lv} upper")
@@ -117,8 +148,11 @@ def plot(runs, hists, tracks, cps):
     ax[0].legend(fontsize=7)
     for lv, h in hists.items():
         ax[1].semilogy(h, lw=0.8, label=lv)
-    ax[1].set(xlabel="iteration", ylabel="scaled RMS residual", title="convergence (limiter frozen "
-              "at half budget)")
+    ax[1].set(
+        xlabel="iteration",
+        ylabel="scaled RMS residual",
+        title="convergence (limiter frozen at half budget)",
+    )
     ax[1].legend(fontsize=8)
     n = [runs[k]["cells"] for k in runs]
     ax[2].plot(n, [runs[k]["cl"] for k in runs], "o-", label="Cl")

@@ -18,8 +18,9 @@ def mesh():
 def _solver(mesh, beta):
     bcs = {p.name: "farfield" for p in mesh.patches}
     bcs["plate"] = "slip_wall"
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, beta_deg=beta, nondimensional=True),
-                       boundaries=bcs)
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, beta_deg=beta, nondimensional=True), boundaries=bcs
+    )
     return FlowSolver(mesh, s)
 
 
@@ -42,10 +43,12 @@ def test_load_is_the_pressure_difference_across_the_plate(mesh):
     n = loads.area_vec / loads.area[:, None]
     lower = n[:, 2] > 0  # fluid-outward normal +z: the face seen from below
     assert lower.sum() == (~lower).sum()
-    assert np.all(loads.pressure[lower] > sol.freestream.pressure)   # compression below
+    assert np.all(loads.pressure[lower] > sol.freestream.pressure)  # compression below
     assert np.all(loads.pressure[~lower] < sol.freestream.pressure)  # expansion above
     f, _ = sol.forces(["plate"])
     # net force = sum over both sides of (p - p_inf) n S = integral of the pressure jump, along +z
-    dp = np.sum(loads.pressure[lower] * loads.area[lower]) - np.sum(loads.pressure[~lower] * loads.area[~lower])
+    dp = np.sum(loads.pressure[lower] * loads.area[lower]) - np.sum(
+        loads.pressure[~lower] * loads.area[~lower]
+    )
     assert f[2] == pytest.approx(dp, rel=1e-12)
     assert f[2] > 0 and abs(f[0]) < 1e-12 * abs(f[2]) and abs(f[1]) < 1e-12 * abs(f[2])

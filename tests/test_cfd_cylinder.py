@@ -6,9 +6,14 @@ and the drag (D'Alembert: zero) must vanish with it.
 import math
 
 import numpy as np
-import pytest
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.mesh import extrude_2d
 
 
@@ -26,25 +31,30 @@ def o_grid(n_theta, n_r, r0=0.5, r1=10.0):
     i, j = (a.ravel() for a in np.meshgrid(np.arange(n_r), np.arange(n_theta), indexing="ij"))
     quads = np.stack([nid(i, j), nid(i + 1, j), nid(i + 1, j + 1), nid(i, j + 1)], 1)
     jj = np.arange(n_theta)
-    lines = {"cylinder": np.stack([nid(0, jj + 1), nid(0, jj)], 1),
-             "farfield": np.stack([nid(n_r, jj), nid(n_r, jj + 1)], 1)}
+    lines = {
+        "cylinder": np.stack([nid(0, jj + 1), nid(0, jj)], 1),
+        "farfield": np.stack([nid(n_r, jj), nid(n_r, jj + 1)], 1),
+    }
     return extrude_2d(pts, quads=quads, boundary_lines=lines, dz=0.1)
 
 
 def solve(n_theta, n_r):
     mesh = o_grid(n_theta, n_r)
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.3, nondimensional=True),
-                       numerics=NumericsSettings(riemann="roe", limiter="none"),
-                       time=TimeSettings(cfl=5.0, cfl_max=1e3, cfl_ramp_iterations=30,
-                                         max_iterations=600, tolerance_orders=4.0),
-                       boundaries={"cylinder": "slip_wall", "farfield": "farfield"})
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.3, nondimensional=True),
+        numerics=NumericsSettings(riemann="roe", limiter="none"),
+        time=TimeSettings(
+            cfl=5.0, cfl_max=1e3, cfl_ramp_iterations=30, max_iterations=600, tolerance_orders=4.0
+        ),
+        boundaries={"cylinder": "slip_wall", "farfield": "farfield"},
+    )
     s = s.replace(reference=s.reference.replace(area=1.0 * 0.1, length=1.0))
     sol = FlowSolver(mesh, s)
     res = sol.solve_steady()
     assert res.converged, res.residual_drop_orders
     ent = sol.fields()["entropy"]
     vol = mesh.cell_volume
-    return math.sqrt(np.sum(ent ** 2 * vol) / vol.sum()), sol.coefficients()
+    return math.sqrt(np.sum(ent**2 * vol) / vol.sum()), sol.coefficients()
 
 
 def test_entropy_error_decreases_with_refinement():

@@ -54,7 +54,7 @@ def test_conservation_antisymmetry(name, rp):
     rng = np.random.default_rng(2)
     a, b = np.empty(5), np.empty(5)
     ws = random_states(rng, 200)
-    for wl, wr in zip(ws[:100], ws[100:]):
+    for wl, wr in zip(ws[:100], ws[100:], strict=True):
         n, vg = unit(rng), rng.normal()
         k(wl, wr, n, vg, rp, a)
         k(wr, wl, -n, -vg, rp, b)
@@ -73,7 +73,7 @@ def test_rotational_invariance(name, rp):
     rng = np.random.default_rng(3)
     a, b = np.empty(5), np.empty(5)
     ws = random_states(rng, 100)
-    for wl, wr in zip(ws[:50], ws[50:]):
+    for wl, wr in zip(ws[:50], ws[50:], strict=True):
         n, vg, q = unit(rng), rng.normal(), rotation(rng)
         k(wl, wr, n, vg, rp, a)
         wl2, wr2 = wl.copy(), wr.copy()
@@ -84,7 +84,9 @@ def test_rotational_invariance(name, rp):
         assert np.max(np.abs(q @ a[1:4] - b[1:4])) < TOL * 10
 
 
-@pytest.mark.parametrize("name", [n for n in riemann_solvers.names() if riemann_solvers.get(n).upwind])
+@pytest.mark.parametrize(
+    "name", [n for n in riemann_solvers.names() if riemann_solvers.get(n).upwind]
+)
 def test_supersonic_upwinding(name, rp):
     """Flow supersonic from left to right (relative to the moving face): F = F(w_L)."""
     k = riemann_solvers.get(name).kernel
@@ -101,8 +103,9 @@ def test_supersonic_upwinding(name, rp):
         assert np.max(np.abs(out - ref)) < TOL * np.max(np.abs(ref))
 
 
-@pytest.mark.parametrize("name", [n for n in riemann_solvers.names()
-                                  if riemann_solvers.get(n).exact_contact])
+@pytest.mark.parametrize(
+    "name", [n for n in riemann_solvers.names() if riemann_solvers.get(n).exact_contact]
+)
 def test_stationary_contact_is_exact(name, rp):
     """A contact at rest (density jump, equal p, zero normal velocity) gives zero mass flux
     and the pressure flux p n exactly (no numerical diffusion of the contact)."""

@@ -10,8 +10,15 @@ O(1e-3..1) change of the state, far above round-off.
 import numpy as np
 import pytest
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
-from fsi_core.cfd import limiters, riemann_solvers
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+    limiters,
+    riemann_solvers,
+)
 from fsi_core.mesh import box, rectangle
 
 # Round-off level for O(1) states after a few residual evaluations/steps on
@@ -21,10 +28,14 @@ MACHINE_ZERO = 1e-12
 
 
 def _settings(mesh, **time):
-    fs = FreeStreamSettings(mach=0.6, alpha_deg=20.0, beta_deg=10.0 if mesh.ndim == 3 else 0.0,
-                            nondimensional=True)
-    return dict(freestream=fs, boundaries={p.name: "farfield" for p in mesh.patches
-                                           if not p.is_empty}, **time)
+    fs = FreeStreamSettings(
+        mach=0.6, alpha_deg=20.0, beta_deg=10.0 if mesh.ndim == 3 else 0.0, nondimensional=True
+    )
+    return dict(
+        freestream=fs,
+        boundaries={p.name: "farfield" for p in mesh.patches if not p.is_empty},
+        **time,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +51,9 @@ def tri_rect():
 @pytest.mark.parametrize("riemann", riemann_solvers.names())
 @pytest.mark.parametrize("limiter", limiters.names())
 def test_residual_is_machine_zero_on_irregular_mesh(tet_box, riemann, limiter):
-    s = SolverSettings(numerics=NumericsSettings(riemann=riemann, limiter=limiter, order=2),
-                       **_settings(tet_box))
+    s = SolverSettings(
+        numerics=NumericsSettings(riemann=riemann, limiter=limiter, order=2), **_settings(tet_box)
+    )
     sol = FlowSolver(tet_box, s)
     res = sol.disc.residual(sol.u)
     scale = np.abs(sol.disc.flux).max()
@@ -75,8 +87,12 @@ def test_uniform_flow_stays_uniform_on_moving_mesh(mesh_name, request):
     """Dual time stepping, BDF1 start then BDF2 (one variable-step BDF2 step too)."""
     mesh = request.getfixturevalue(mesh_name)
     x0 = mesh.nodes_ref.copy()
-    s = SolverSettings(**_settings(mesh, time=TimeSettings(mode="unsteady", dt=0.05,
-                                                           inner_iterations=3, min_inner_iterations=3)))
+    s = SolverSettings(
+        **_settings(
+            mesh,
+            time=TimeSettings(mode="unsteady", dt=0.05, inner_iterations=3, min_inner_iterations=3),
+        )
+    )
     sol = FlowSolver(mesh, s)
     u0 = sol.u.copy()
     t = 0.0
@@ -101,8 +117,9 @@ def test_gcl_violation_is_detected(tet_box):
     """Control: grid speeds from the BDF1 formula in a BDF2 step break uniformity,
     so the test above can fail."""
     x0 = tet_box.nodes_ref.copy()
-    s = SolverSettings(**_settings(tet_box, time=TimeSettings(mode="unsteady", dt=0.05,
-                                                              inner_iterations=3)))
+    s = SolverSettings(
+        **_settings(tet_box, time=TimeSettings(mode="unsteady", dt=0.05, inner_iterations=3))
+    )
     sol = FlowSolver(tet_box, s)
     u0 = sol.u.copy()
     try:
@@ -116,6 +133,7 @@ def test_gcl_violation_is_detected(tet_box):
 
 def test_2d_mesh_must_move_in_plane(tri_rect):
     from fsi_core.config import ConfigError
+
     s = SolverSettings(**_settings(tri_rect, time=TimeSettings(mode="unsteady", dt=0.05)))
     sol = FlowSolver(tri_rect, s)
     x = tri_rect.nodes.copy()
@@ -130,12 +148,14 @@ def test_noslip_walls_moving_with_the_flow_keep_it_uniform(mesh_name, request):
     velocity: the wall velocity (BDF derivative of the face centres, normal part from the
     swept volumes) equals the fluid velocity, so there is no shear and the flow stays uniform."""
     from fsi_core.cfd import GasSettings
+
     mesh = request.getfixturevalue(mesh_name)
     x0 = mesh.nodes_ref.copy()
     wall = mesh.patches[0].name
-    s = SolverSettings(gas=GasSettings(viscosity="constant", mu=0.05),
-                       **_settings(mesh, time=TimeSettings(mode="unsteady", dt=0.05,
-                                                           inner_iterations=3)))
+    s = SolverSettings(
+        gas=GasSettings(viscosity="constant", mu=0.05),
+        **_settings(mesh, time=TimeSettings(mode="unsteady", dt=0.05, inner_iterations=3)),
+    )
     s = s.replace(boundaries={**s.boundaries, wall: "wall"})
     sol = FlowSolver(mesh, s)
     v = sol.freestream.velocity.copy()
@@ -147,7 +167,7 @@ def test_noslip_walls_moving_with_the_flow_keep_it_uniform(mesh_name, request):
             sol.step(0.05, nodes_next=x0 + (n + 1) * 0.05 * v)
             assert np.abs(sol.u - u0).max() < MACHINE_ZERO
         g = next(g for g in sol.disc.groups if g.name == wall)
-        vw = sol.disc.vwall[g.start - mesh.n_interior:g.stop - mesh.n_interior]
+        vw = sol.disc.vwall[g.start - mesh.n_interior : g.stop - mesh.n_interior]
         assert np.abs(vw - v).max() < 1e-12
         # control: a wall at rest under the same moving flow feels shear
         sol.disc.vwall[:] = 0.0

@@ -6,19 +6,28 @@ import meshio
 import numpy as np
 import pytest
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, OutputSettings, SolverSettings, TimeSettings
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    OutputSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.cfd.outputs import SnapshotWriter, write_surface
 from fsi_core.config import ConfigError
 from fsi_core.mesh import box, rectangle
 
 
 def _solver(tmp_path, **out):
-    mesh = rectangle(6, 4, cell="tri", names={"xmin": "far", "xmax": "far", "ymax": "far",
-                                              "ymin": "plate"})
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, alpha_deg=10.0, nondimensional=True),
-                       time=TimeSettings(mode="unsteady", dt=0.1, inner_iterations=3),
-                       boundaries={"far": "farfield", "plate": "slip_wall"},
-                       output=OutputSettings(directory=str(tmp_path), **out))
+    mesh = rectangle(
+        6, 4, cell="tri", names={"xmin": "far", "xmax": "far", "ymax": "far", "ymin": "plate"}
+    )
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, alpha_deg=10.0, nondimensional=True),
+        time=TimeSettings(mode="unsteady", dt=0.1, inner_iterations=3),
+        boundaries={"far": "farfield", "plate": "slip_wall"},
+        output=OutputSettings(directory=str(tmp_path), **out),
+    )
     return FlowSolver(mesh, s)
 
 
@@ -72,10 +81,24 @@ def test_surface_output_and_loads(tmp_path):
 def test_uniform_pressure_gives_zero_force_on_closed_body():
     """A closed body in uniform pressure feels no net force (sum of S n = 0), and the
     coefficients use the wind axes: a pure +y force at alpha = 90 deg is drag."""
-    mesh = box(3, 3, 3, cell="tet", names={"xmin": "body", "xmax": "body", "ymin": "body",
-                                           "ymax": "body", "zmin": "body", "zmax": "body"})
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, alpha_deg=90.0, nondimensional=True),
-                       boundaries={"body": "slip_wall"})
+    mesh = box(
+        3,
+        3,
+        3,
+        cell="tet",
+        names={
+            "xmin": "body",
+            "xmax": "body",
+            "ymin": "body",
+            "ymax": "body",
+            "zmin": "body",
+            "zmax": "body",
+        },
+    )
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, alpha_deg=90.0, nondimensional=True),
+        boundaries={"body": "slip_wall"},
+    )
     sol = FlowSolver(mesh, s)
     sol.set_primitive([1.0, 0.0, 0.0, 0.0, 2.0])
     sol.disc.residual(sol.u)

@@ -17,21 +17,24 @@ def mesh(request):
 
 
 def _solver(mesh, limiter="none"):
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       numerics=NumericsSettings(limiter=limiter),
-                       boundaries={p.name: "farfield" for p in mesh.patches if not p.is_empty})
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        numerics=NumericsSettings(limiter=limiter),
+        boundaries={p.name: "farfield" for p in mesh.patches if not p.is_empty},
+    )
     return FlowSolver(mesh, s)
 
 
 def test_lsq_gradient_exact_for_linear_fields(mesh):
     sol = _solver(mesh)
     d = sol.disc
-    g = np.array([[0.1, -0.2, 0.3], [1.0, 0.5, -0.5], [-0.3, 0.2, 0.7], [0.0, 0.0, 0.0],
-                  [0.4, -0.1, 0.2]])
+    g = np.array(
+        [[0.1, -0.2, 0.3], [1.0, 0.5, -0.5], [-0.3, 0.2, 0.7], [0.0, 0.0, 0.0], [0.4, -0.1, 0.2]]
+    )
     if mesh.ndim == 2:
         g[:, 2] = 0.0
     w = 1.0 + mesh.cell_centroid @ g.T
-    wb = 1.0 + mesh.face_centre[mesh.n_interior:] @ g.T   # linear boundary values
+    wb = 1.0 + mesh.face_centre[mesh.n_interior :] @ g.T  # linear boundary values
     d.wb[:] = wb
     d.gradients(w)
     assert np.abs(d.grad - g[None]).max() < TOL
@@ -46,7 +49,7 @@ def test_limiter_bounds_and_monotonicity(mesh, name):
     w = np.tile(sol.freestream.primitive(), (mesh.n_cells, 1))
     w *= 1.0 + 0.3 * rng.random((mesh.n_cells, 5))  # rough data: limiters must act
     d = sol.disc
-    d.wb[:] = w[mesh.face_left[mesh.n_interior:]]
+    d.wb[:] = w[mesh.face_left[mesh.n_interior :]]
     d.gradients_limited(w)
     assert np.all(d.phi >= 0.0) and np.all(d.phi <= 1.0)
     if name == "none":
@@ -67,7 +70,7 @@ def test_limiter_bounds_and_monotonicity(mesh, name):
     for f in range(m.n_faces):
         if d.face_use[f] == 0:
             continue
-        for c in ((m.face_left[f],) if f >= m.n_interior else (m.face_left[f], m.face_right[f])):
+        for c in (m.face_left[f],) if f >= m.n_interior else (m.face_left[f], m.face_right[f]):
             rec = w[c] + d.phi[c] * (d.grad[c] @ (m.face_centre[f] - m.cell_centroid[c]))
             assert np.all(rec >= lo[c] - 1e-12) and np.all(rec <= hi[c] + 1e-12)
 
@@ -76,8 +79,10 @@ def test_fused_pass_equals_separate_passes(mesh):
     sol = _solver(mesh, "venkatakrishnan")
     d = sol.disc
     rng = np.random.default_rng(6)
-    w = np.tile(sol.freestream.primitive(), (mesh.n_cells, 1)) * (1 + 0.1 * rng.random((mesh.n_cells, 5)))
-    d.wb[:] = w[mesh.face_left[mesh.n_interior:]]
+    w = np.tile(sol.freestream.primitive(), (mesh.n_cells, 1)) * (
+        1 + 0.1 * rng.random((mesh.n_cells, 5))
+    )
+    d.wb[:] = w[mesh.face_left[mesh.n_interior :]]
     d.gradients_limited(w)
     g1, p1 = d.grad.copy(), d.phi.copy()
     d.gradients(w)

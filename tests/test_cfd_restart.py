@@ -3,21 +3,37 @@
 import numpy as np
 import pytest
 
-from fsi_core.cfd import (DivergenceError, FlowSolver, FreeStreamSettings, NumericsSettings,
-                          OutputSettings, SolverSettings, TimeSettings)
+from fsi_core.cfd import (
+    DivergenceError,
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    OutputSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.config import ConfigError
 from fsi_core.mesh import box, channel, rectangle
 
 
 def _mesh():
-    return rectangle(8, 6, cell="tri", perturb=0.2, seed=7,
-                     names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"})
+    return rectangle(
+        8,
+        6,
+        cell="tri",
+        perturb=0.2,
+        seed=7,
+        names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"},
+    )
 
 
 def _settings(**kw):
-    return SolverSettings(freestream=FreeStreamSettings(mach=0.4, alpha_deg=5.0, nondimensional=True),
-                          time=TimeSettings(mode="unsteady", dt=0.1, inner_iterations=6),
-                          boundaries={"far": "farfield", "wall": "slip_wall"}, **kw)
+    return SolverSettings(
+        freestream=FreeStreamSettings(mach=0.4, alpha_deg=5.0, nondimensional=True),
+        time=TimeSettings(mode="unsteady", dt=0.1, inner_iterations=6),
+        boundaries={"far": "farfield", "wall": "slip_wall"},
+        **kw,
+    )
 
 
 def _nodes(mesh, t):
@@ -50,7 +66,7 @@ def test_unsteady_moving_restart_is_bit_identical(tmp_path):
     assert c.step_count == 3
     _run(c, mesh_c, 3)
     assert c.time == a.time and c.step_count == a.step_count
-    assert np.array_equal(c.u, a.u)          # bit-identical, not just close
+    assert np.array_equal(c.u, a.u)  # bit-identical, not just close
     assert np.array_equal(mesh_c.nodes, mesh_a.nodes)
     assert np.array_equal(c.wall_loads(["wall"]).traction, loads_a)
     assert c.history["inner_iterations"] == a.history["inner_iterations"]
@@ -58,9 +74,11 @@ def test_unsteady_moving_restart_is_bit_identical(tmp_path):
 
 
 def test_steady_restart_is_bit_identical(tmp_path):
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       time=TimeSettings(cfl=2.0, cfl_max=50.0, cfl_ramp_iterations=10),
-                       boundaries={"far": "farfield", "wall": "slip_wall"})
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        time=TimeSettings(cfl=2.0, cfl_max=50.0, cfl_ramp_iterations=10),
+        boundaries={"far": "farfield", "wall": "slip_wall"},
+    )
     m1 = _mesh()
     m1.update_geometry(_nodes(m1, 0.5))  # a bump on the wall
     a = FlowSolver(m1, s)
@@ -83,11 +101,20 @@ def test_checkpoint_refuses_other_mesh_or_settings(tmp_path):
     a = FlowSolver(m, _settings())
     p = a.save_checkpoint(tmp_path / "a.npz")
     with pytest.raises(ConfigError, match="mesh hash"):
-        FlowSolver(rectangle(9, 6, cell="tri", names={"xmin": "far", "xmax": "far", "ymin": "wall",
-                                                      "ymax": "far"}), _settings()).load_checkpoint(p)
-    other = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                           time=TimeSettings(mode="unsteady", dt=0.1),
-                           boundaries={"far": "farfield", "wall": "slip_wall"})
+        FlowSolver(
+            rectangle(
+                9,
+                6,
+                cell="tri",
+                names={"xmin": "far", "xmax": "far", "ymin": "wall", "ymax": "far"},
+            ),
+            _settings(),
+        ).load_checkpoint(p)
+    other = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        time=TimeSettings(mode="unsteady", dt=0.1),
+        boundaries={"far": "farfield", "wall": "slip_wall"},
+    )
     with pytest.raises(ConfigError, match="different settings"):
         FlowSolver(_mesh(), other).load_checkpoint(p)
     with pytest.raises(ConfigError, match="does not exist"):
@@ -98,11 +125,13 @@ def test_divergence_stops_with_classified_error_and_saved_state(tmp_path):
     """Explicit RK3 far above its stability limit blows up; the run ends with a
     DivergenceError naming step and cell, and the last good state is saved."""
     mesh = channel(40)
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       numerics=NumericsSettings(limiter="none"),
-                       time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=20.0),
-                       boundaries={"left": "slip_wall", "right": "slip_wall", "wall": "slip_wall"},
-                       output=OutputSettings(directory=str(tmp_path)))
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        numerics=NumericsSettings(limiter="none"),
+        time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=20.0),
+        boundaries={"left": "slip_wall", "right": "slip_wall", "wall": "slip_wall"},
+        output=OutputSettings(directory=str(tmp_path)),
+    )
     sol = FlowSolver(mesh, s)
     x = mesh.cell_centroid[:, 0]
     sol.set_primitive(np.where(x[:, None] < 0.5, [1.0, 0, 0, 0, 1.0], [0.125, 0, 0, 0, 0.1]))
@@ -121,10 +150,12 @@ def test_divergence_stops_with_classified_error_and_saved_state(tmp_path):
 
 def test_inverted_mesh_motion_is_refused(tmp_path):
     mesh = box(3, 3, 3, cell="tet")
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       time=TimeSettings(mode="unsteady", dt=0.1),
-                       boundaries={p.name: "farfield" for p in mesh.patches},
-                       output=OutputSettings(directory=str(tmp_path)))
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        time=TimeSettings(mode="unsteady", dt=0.1),
+        boundaries={p.name: "farfield" for p in mesh.patches},
+        output=OutputSettings(directory=str(tmp_path)),
+    )
     sol = FlowSolver(mesh, s)
     x = mesh.nodes.copy()
     inner = np.setdiff1d(np.arange(mesh.n_nodes), mesh.boundary_nodes())

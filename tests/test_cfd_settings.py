@@ -5,9 +5,19 @@ import math
 import numpy as np
 import pytest
 
-from fsi_core.cfd import (FlowSolver, FreeStream, FreeStreamSettings, GasModel, GasSettings,
-                          NumericsSettings, SolverSettings, TimeSettings, flow_direction,
-                          lift_direction, side_direction)
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStream,
+    FreeStreamSettings,
+    GasModel,
+    GasSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+    flow_direction,
+    lift_direction,
+    side_direction,
+)
 from fsi_core.config import ConfigError
 from fsi_core.mesh import rectangle
 
@@ -23,7 +33,9 @@ def test_free_stream_from_flight_condition():
     assert fs.q_dyn == pytest.approx(700.0, rel=1e-12)
     assert fs.mach == pytest.approx(0.5, rel=1e-12)
     assert fs.temperature == pytest.approx(218.6, rel=1e-12)
-    assert np.allclose(fs.velocity / fs.speed, [math.cos(math.radians(20)), math.sin(math.radians(20)), 0])
+    assert np.allclose(
+        fs.velocity / fs.speed, [math.cos(math.radians(20)), math.sin(math.radians(20)), 0]
+    )
 
 
 def test_wind_axes_are_orthonormal_and_follow_the_convention():
@@ -36,13 +48,16 @@ def test_wind_axes_are_orthonormal_and_follow_the_convention():
     assert np.allclose(flow_direction(0.0, 90.0), [0, 0, 1], atol=1e-15)
 
 
-@pytest.mark.parametrize("kw,match", [
-    (dict(mach=-0.5, q_dyn=700, temperature=220), "mach"),
-    (dict(mach=0.5, q_dyn=float("nan"), temperature=220), "q_dyn"),
-    (dict(mach=0.5, q_dyn=700, temperature=0.0), "temperature"),
-    (dict(mach=0.5, q_dyn=700, temperature=220, alpha_deg=200.0), "alpha_deg"),
-    (dict(mach=0.5, temperature=220), "q_dyn"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        (dict(mach=-0.5, q_dyn=700, temperature=220), "mach"),
+        (dict(mach=0.5, q_dyn=float("nan"), temperature=220), "q_dyn"),
+        (dict(mach=0.5, q_dyn=700, temperature=0.0), "temperature"),
+        (dict(mach=0.5, q_dyn=700, temperature=220, alpha_deg=200.0), "alpha_deg"),
+        (dict(mach=0.5, temperature=220), "q_dyn"),
+    ],
+)
 def test_free_stream_settings_refuse_bad_values(kw, match):
     with pytest.raises(ConfigError, match=match):
         FreeStreamSettings(**kw)
@@ -94,16 +109,20 @@ fairing = "wall"
 def test_solver_refuses_unmapped_or_unknown_patches():
     mesh = rectangle(3, 3)
     with pytest.raises(ConfigError, match="no boundary kind for patch 'xmax'"):
-        FlowSolver(mesh, SolverSettings(boundaries={"xmin": "farfield", "ymin": "farfield",
-                                                    "ymax": "farfield"}))
+        FlowSolver(
+            mesh,
+            SolverSettings(boundaries={"xmin": "farfield", "ymin": "farfield", "ymax": "farfield"}),
+        )
     with pytest.raises(ConfigError, match="'inlet' is not in the mesh"):
         FlowSolver(mesh, SolverSettings(boundaries={"inlet": "farfield"}))
 
 
 def test_reynolds_number_sets_the_viscosity():
-    s = SolverSettings(gas=GasSettings(viscosity="sutherland", reynolds=1e5),
-                       freestream=FreeStreamSettings(mach=0.5, q_dyn=700.0, temperature=218.6),
-                       boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")})
+    s = SolverSettings(
+        gas=GasSettings(viscosity="sutherland", reynolds=1e5),
+        freestream=FreeStreamSettings(mach=0.5, q_dyn=700.0, temperature=218.6),
+        boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")},
+    )
     sol = FlowSolver(rectangle(2, 2), s)
     fs = sol.freestream
     mu = float(sol.disc.viscosity(fs.temperature))
@@ -111,4 +130,5 @@ def test_reynolds_number_sets_the_viscosity():
     # Sutherland's law: mu(2 T) / mu(T) = 2^1.5 (T + S) / (2 T + S)
     t = 300.0
     assert float(sol.disc.viscosity(2 * t) / sol.disc.viscosity(t)) == pytest.approx(
-        2 ** 1.5 * (t + 110.4) / (2 * t + 110.4), rel=1e-12)
+        2**1.5 * (t + 110.4) / (2 * t + 110.4), rel=1e-12
+    )

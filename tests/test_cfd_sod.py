@@ -7,7 +7,13 @@ x = 0.5, t = 0.2, on the quasi-1-D channel mesh (slip walls top/bottom).
 import numpy as np
 import pytest
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.cfd.exact import riemann_sample, riemann_star
 from fsi_core.mesh import channel
 
@@ -34,13 +40,24 @@ def test_exact_solution_shock_position_and_plateaus():
 
 def _sod(n, riemann, scheme="rk3"):
     mesh = channel(n)
-    time = (TimeSettings(mode="unsteady", scheme="rk3", dt=0.01, cfl=0.8) if scheme == "rk3" else
-            TimeSettings(mode="unsteady", scheme="dual_time", dt=0.25 / n, inner_iterations=30,
-                         inner_orders=3.0, pseudo_cfl=50.0))
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       numerics=NumericsSettings(riemann=riemann, limiter="venkatakrishnan"),
-                       time=time, boundaries={"left": "slip_wall", "right": "slip_wall",
-                                              "wall": "slip_wall"})
+    time = (
+        TimeSettings(mode="unsteady", scheme="rk3", dt=0.01, cfl=0.8)
+        if scheme == "rk3"
+        else TimeSettings(
+            mode="unsteady",
+            scheme="dual_time",
+            dt=0.25 / n,
+            inner_iterations=30,
+            inner_orders=3.0,
+            pseudo_cfl=50.0,
+        )
+    )
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        numerics=NumericsSettings(riemann=riemann, limiter="venkatakrishnan"),
+        time=time,
+        boundaries={"left": "slip_wall", "right": "slip_wall", "wall": "slip_wall"},
+    )
     sol = FlowSolver(mesh, s)
     x = mesh.cell_centroid[:, 0]
     sol.set_primitive(np.where(x[:, None] < 0.5, [1.0, 0, 0, 0, 1.0], [0.125, 0, 0, 0, 0.1]))

@@ -23,15 +23,30 @@ GRAD = np.array([[0.3, -0.7, 0.2], [0.5, 0.1, -0.4], [-0.2, 0.6, 0.25]])  # d u_
 
 @pytest.fixture(scope="module")
 def mesh():
-    return box(6, 6, 6, cell="tet", perturb=0.2, seed=11,
-               names={"ymin": "wall", "xmin": "far", "xmax": "far", "ymax": "far", "zmin": "far",
-                      "zmax": "far"})
+    return box(
+        6,
+        6,
+        6,
+        cell="tet",
+        perturb=0.2,
+        seed=11,
+        names={
+            "ymin": "wall",
+            "xmin": "far",
+            "xmax": "far",
+            "ymax": "far",
+            "zmin": "far",
+            "zmax": "far",
+        },
+    )
 
 
 def _solver(mesh, viscosity):
-    s = SolverSettings(gas=GasSettings(viscosity=viscosity, mu=MU, prandtl=PR, gas_constant=1.0),
-                       freestream=FreeStreamSettings(mach=0.3, nondimensional=True),
-                       boundaries={"far": "farfield", "wall": "wall"})
+    s = SolverSettings(
+        gas=GasSettings(viscosity=viscosity, mu=MU, prandtl=PR, gas_constant=1.0),
+        freestream=FreeStreamSettings(mach=0.3, nondimensional=True),
+        boundaries={"far": "farfield", "wall": "wall"},
+    )
     return FlowSolver(mesh, s)
 
 
@@ -97,7 +112,7 @@ def test_noslip_wall_shear_exact_for_linear_profile(mesh):
     """u = G (x - x_w) with u = 0 on the wall plane y = 0: wall traction tau . n exact."""
     g = GRAD.copy()
     g[:, 0] = 0.0
-    g[:, 2] = 0.0   # u depends on y only, so it vanishes on the whole wall y = 0
+    g[:, 2] = 0.0  # u depends on y only, so it vanishes on the whole wall y = 0
     x = mesh.cell_centroid
     w = np.zeros((mesh.n_cells, 5))
     w[:, 0] = 1.0
@@ -114,5 +129,7 @@ def test_noslip_wall_shear_exact_for_linear_profile(mesh):
     assert np.abs(loads.shear[sel] - n @ tau.T).max() < TOL
     # traction on the wall = (p - p_inf) n - tau . n
     p_inf = sol.freestream.pressure
-    assert np.abs(loads.traction[sel] - ((loads.pressure[sel] - p_inf)[:, None] * n
-                                         - n @ tau.T)).max() < TOL
+    assert (
+        np.abs(loads.traction[sel] - ((loads.pressure[sel] - p_inf)[:, None] * n - n @ tau.T)).max()
+        < TOL
+    )

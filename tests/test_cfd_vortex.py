@@ -10,7 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.cfd.exact import isentropic_vortex
 from fsi_core.mesh import rectangle
 
@@ -18,10 +24,12 @@ from fsi_core.mesh import rectangle
 def vortex_error(n, riemann, limiter, t_end=0.5):
     mesh = rectangle(n, n, lengths=(10.0, 10.0), origin=(-5.0, -5.0), cell="tri")
     # free stream rho = u = 1 with p = 1 (Shu's units): M = 1/sqrt(gamma)
-    s = SolverSettings(freestream=FreeStreamSettings(mach=1.0 / math.sqrt(1.4), nondimensional=True),
-                       numerics=NumericsSettings(riemann=riemann, limiter=limiter),
-                       time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=0.8),
-                       boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")})
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=1.0 / math.sqrt(1.4), nondimensional=True),
+        numerics=NumericsSettings(riemann=riemann, limiter=limiter),
+        time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=0.8),
+        boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")},
+    )
     sol = FlowSolver(mesh, s)
     x, y = mesh.cell_centroid[:, 0], mesh.cell_centroid[:, 1]
     sol.set_primitive(isentropic_vortex(x, y, 0.0, centre=(-0.5, 0.0)))
@@ -31,10 +39,13 @@ def vortex_error(n, riemann, limiter, t_end=0.5):
     return math.sqrt(np.sum((sol.primitive()[:, 0] - exact[:, 0]) ** 2 * vol) / vol.sum())
 
 
-@pytest.mark.parametrize("riemann,limiter", [
-    ("roe", "none"),
-    pytest.param("hllc", "venkatakrishnan", marks=pytest.mark.slow),
-])
+@pytest.mark.parametrize(
+    "riemann,limiter",
+    [
+        ("roe", "none"),
+        pytest.param("hllc", "venkatakrishnan", marks=pytest.mark.slow),
+    ],
+)
 def test_vortex_observed_order_is_two(riemann, limiter):
     errs = [vortex_error(n, riemann, limiter) for n in (16, 32, 64)]
     orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
@@ -45,17 +56,21 @@ def test_vortex_observed_order_is_two(riemann, limiter):
 
 def test_first_order_scheme_is_first_order():
     """Control: order = 1 gives about first order (so the test above can fail)."""
+
     def err(n):
         mesh = rectangle(n, n, lengths=(10.0, 10.0), origin=(-5.0, -5.0), cell="tri")
-        s = SolverSettings(freestream=FreeStreamSettings(mach=1.0 / math.sqrt(1.4), nondimensional=True),
-                           numerics=NumericsSettings(order=1),
-                           time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=0.8),
-                           boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")})
+        s = SolverSettings(
+            freestream=FreeStreamSettings(mach=1.0 / math.sqrt(1.4), nondimensional=True),
+            numerics=NumericsSettings(order=1),
+            time=TimeSettings(mode="unsteady", scheme="rk3", dt=1.0, cfl=0.8),
+            boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")},
+        )
         sol = FlowSolver(mesh, s)
         x, y = mesh.cell_centroid[:, 0], mesh.cell_centroid[:, 1]
         sol.set_primitive(isentropic_vortex(x, y, 0.0, centre=(-0.5, 0.0)))
         sol.advance_to(0.5)
         ex = isentropic_vortex(x, y, 0.5, centre=(-0.5, 0.0))
         return np.sqrt(np.mean((sol.primitive()[:, 0] - ex[:, 0]) ** 2))
+
     e1, e2 = err(16), err(32)
     assert math.log2(e1 / e2) < 1.3

@@ -20,12 +20,37 @@ from .flux import riemann_solvers
 from .gas import FreeStream, GasModel, flow_direction, lift_direction, side_direction
 from .reconstruction import limiters
 from .residual import Discretization
-from .settings import (FreeStreamSettings, GasSettings, NumericsSettings, OutputSettings,
-                       ReferenceSettings, SolverSettings, TimeSettings)
+from .settings import (
+    FreeStreamSettings,
+    GasSettings,
+    NumericsSettings,
+    OutputSettings,
+    ReferenceSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from .solver import FlowSolver, SteadyResult, StepResult, WallLoads
 
-__all__ = ["FlowSolver", "SteadyResult", "StepResult", "WallLoads", "Discretization",
-           "DivergenceError", "GasModel", "FreeStream", "flow_direction", "lift_direction",
-           "side_direction", "SolverSettings", "GasSettings", "FreeStreamSettings",
-           "NumericsSettings", "TimeSettings", "ReferenceSettings", "OutputSettings",
-           "riemann_solvers", "limiters", "boundary_kinds"]
+__all__ = [
+    "FlowSolver",
+    "SteadyResult",
+    "StepResult",
+    "WallLoads",
+    "Discretization",
+    "DivergenceError",
+    "GasModel",
+    "FreeStream",
+    "flow_direction",
+    "lift_direction",
+    "side_direction",
+    "SolverSettings",
+    "GasSettings",
+    "FreeStreamSettings",
+    "NumericsSettings",
+    "TimeSettings",
+    "ReferenceSettings",
+    "OutputSettings",
+    "riemann_solvers",
+    "limiters",
+    "boundary_kinds",
+]

@@ -44,10 +44,12 @@ def riemann_star(left, right, gamma: float = 1.4, tol: float = 1e-14, max_iter: 
     cl = math.sqrt(gamma * pl / rl)
     cr = math.sqrt(gamma * pr / rr)
     if 2.0 * (cl + cr) / (gamma - 1.0) <= ur - ul:
-        raise ValueError("the initial data generate a vacuum (pressure positivity condition violated)")
+        raise ValueError(
+            "the initial data generate a vacuum (pressure positivity condition violated)"
+        )
     # two-rarefaction initial guess (Toro eq. 4.46), never below a small positive value
     z = (gamma - 1.0) / (2.0 * gamma)
-    p = ((cl + cr - 0.5 * (gamma - 1.0) * (ur - ul)) / (cl / pl ** z + cr / pr ** z)) ** (1.0 / z)
+    p = ((cl + cr - 0.5 * (gamma - 1.0) * (ur - ul)) / (cl / pl**z + cr / pr**z)) ** (1.0 / z)
     p = max(p, 1e-12 * min(pl, pr))
     for _ in range(max_iter):
         fl, dfl = _f_k(p, rl, pl, cl, gamma)
@@ -82,8 +84,9 @@ def riemann_sample(left, right, xi, gamma: float = 1.4):
     for idx, s in np.ndenumerate(xi):
         if s <= us:  # left of the contact
             if ps > pl:  # left shock
-                sl = ul - cl * math.sqrt((gamma + 1.0) / (2.0 * gamma) * ps / pl
-                                         + (gamma - 1.0) / (2.0 * gamma))
+                sl = ul - cl * math.sqrt(
+                    (gamma + 1.0) / (2.0 * gamma) * ps / pl + (gamma - 1.0) / (2.0 * gamma)
+                )
                 if s <= sl:
                     r_, u_, p_ = rl, ul, pl
                 else:
@@ -105,8 +108,9 @@ def riemann_sample(left, right, xi, gamma: float = 1.4):
                     p_ = pl * (c / cl) ** (2.0 * gamma / (gamma - 1.0))
         else:  # right of the contact
             if ps > pr:  # right shock
-                sr = ur + cr * math.sqrt((gamma + 1.0) / (2.0 * gamma) * ps / pr
-                                         + (gamma - 1.0) / (2.0 * gamma))
+                sr = ur + cr * math.sqrt(
+                    (gamma + 1.0) / (2.0 * gamma) * ps / pr + (gamma - 1.0) / (2.0 * gamma)
+                )
                 if s >= sr:
                     r_, u_, p_ = rr, ur, pr
                 else:
@@ -130,9 +134,19 @@ def riemann_sample(left, right, xi, gamma: float = 1.4):
     return rho, u, p
 
 
-def isentropic_vortex(x, y, t=0.0, *, strength: float = 5.0, centre=(0.0, 0.0),
-                      velocity=(1.0, 0.0), gamma: float = 1.4, rho_inf: float = 1.0,
-                      p_inf: float = 1.0, period=None):
+def isentropic_vortex(
+    x,
+    y,
+    t=0.0,
+    *,
+    strength: float = 5.0,
+    centre=(0.0, 0.0),
+    velocity=(1.0, 0.0),
+    gamma: float = 1.4,
+    rho_inf: float = 1.0,
+    p_inf: float = 1.0,
+    period=None,
+):
     """Primitive state ``(rho, u, v, w, p)`` of the isentropic vortex at time ``t``.
 
     With ``r^2 = (x - x_c(t))^2 + (y - y_c(t))^2`` (Shu 1998, eq. 3.3-3.5, in
@@ -157,7 +171,7 @@ def isentropic_vortex(x, y, t=0.0, *, strength: float = 5.0, centre=(0.0, 0.0),
     e = np.exp(0.5 * (1.0 - r2))
     b = strength / (2.0 * math.pi)
     t_inf = p_inf / rho_inf
-    temp = t_inf - (gamma - 1.0) * strength ** 2 / (8.0 * gamma * math.pi ** 2) * np.exp(1.0 - r2)
+    temp = t_inf - (gamma - 1.0) * strength**2 / (8.0 * gamma * math.pi**2) * np.exp(1.0 - r2)
     rho = rho_inf * (temp / t_inf) ** (1.0 / (gamma - 1.0))
     out = np.empty(x.shape + (5,))
     out[..., 0] = rho

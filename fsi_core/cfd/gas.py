@@ -26,8 +26,15 @@ import numpy as np
 
 from ..config import ConfigError
 
-__all__ = ["GasModel", "FreeStream", "flow_direction", "lift_direction", "side_direction",
-           "prim_to_cons", "cons_to_prim"]
+__all__ = [
+    "GasModel",
+    "FreeStream",
+    "flow_direction",
+    "lift_direction",
+    "side_direction",
+    "prim_to_cons",
+    "cons_to_prim",
+]
 
 
 @dataclass(frozen=True)
@@ -114,8 +121,15 @@ class FreeStream:
 
     # -- constructors --------------------------------------------------------------
     @classmethod
-    def from_flight(cls, gas: GasModel, mach: float, q_dyn: float, temperature: float,
-                    alpha_deg: float = 0.0, beta_deg: float = 0.0) -> "FreeStream":
+    def from_flight(
+        cls,
+        gas: GasModel,
+        mach: float,
+        q_dyn: float,
+        temperature: float,
+        alpha_deg: float = 0.0,
+        beta_deg: float = 0.0,
+    ) -> "FreeStream":
         """Free stream from Mach, dynamic pressure [Pa], static temperature [K] and angles.
 
         ``p = 2 q / (gamma M^2)``, ``rho = p / (R T)``, ``V = M sqrt(gamma R T)``.
@@ -131,9 +145,15 @@ class FreeStream:
         return cls(gas, rho, speed * flow_direction(alpha_deg, beta_deg), p, alpha_deg, beta_deg)
 
     @classmethod
-    def nondimensional(cls, gas: GasModel, mach: float, alpha_deg: float = 0.0,
-                       beta_deg: float = 0.0, density: float = 1.0, speed: float = 1.0
-                       ) -> "FreeStream":
+    def nondimensional(
+        cls,
+        gas: GasModel,
+        mach: float,
+        alpha_deg: float = 0.0,
+        beta_deg: float = 0.0,
+        density: float = 1.0,
+        speed: float = 1.0,
+    ) -> "FreeStream":
         """Non-dimensional free stream with given density and speed (default 1 and 1).
 
         The pressure follows from the Mach number: ``p = rho V^2 / (gamma M^2)``.
@@ -144,7 +164,9 @@ class FreeStream:
         _check_angle("alpha_deg", alpha_deg, 180.0)
         _check_angle("beta_deg", beta_deg, 90.0)
         p = density * speed * speed / (gas.gamma * mach * mach)
-        return cls(gas, density, speed * flow_direction(alpha_deg, beta_deg), p, alpha_deg, beta_deg)
+        return cls(
+            gas, density, speed * flow_direction(alpha_deg, beta_deg), p, alpha_deg, beta_deg
+        )
 
     # -- derived quantities -----------------------------------------------------------
     @property
@@ -165,7 +187,7 @@ class FreeStream:
 
     @property
     def q_dyn(self) -> float:
-        return 0.5 * self.density * self.speed ** 2
+        return 0.5 * self.density * self.speed**2
 
     @property
     def direction(self) -> np.ndarray:
@@ -181,21 +203,38 @@ class FreeStream:
 
     def reference(self, length: float = 1.0, area: float = 1.0) -> dict:
         """Reference quantities in the run-record layout (interfaces.md)."""
-        return {"q_dyn": self.q_dyn, "velocity": self.speed, "density": self.density,
-                "pressure": self.pressure, "temperature": self.temperature, "mach": self.mach,
-                "length": float(length), "area": float(area)}
+        return {
+            "q_dyn": self.q_dyn,
+            "velocity": self.speed,
+            "density": self.density,
+            "pressure": self.pressure,
+            "temperature": self.temperature,
+            "mach": self.mach,
+            "length": float(length),
+            "area": float(area),
+        }
 
 
 def _check_pos(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(v) or v <= 0:
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, (int, float, np.floating, np.integer))
+        or not math.isfinite(v)
+        or v <= 0
+    ):
         raise ConfigError(f"FreeStream.{name} = {v!r}: must be a finite number > 0")
 
 
 def _check_angle(name, v, bound):
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(v) or abs(v) > bound:
-        raise ConfigError(f"FreeStream.{name} = {v!r}: must be a finite angle in [-{bound}, {bound}] deg")
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, (int, float, np.floating, np.integer))
+        or not math.isfinite(v)
+        or abs(v) > bound
+    ):
+        raise ConfigError(
+            f"FreeStream.{name} = {v!r}: must be a finite angle in [-{bound}, {bound}] deg"
+        )
 
 
 def prim_to_cons(w: np.ndarray, gamma: float) -> np.ndarray:

@@ -43,8 +43,23 @@ def cons_to_prim(u, gamma, w):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def interior_flux(riemann, n_interior, face_left, face_right, face_normal, face_area,
-                  face_centre, cell_centroid, vgn, w, grad, phi, order, rp, flux):
+def interior_flux(
+    riemann,
+    n_interior,
+    face_left,
+    face_right,
+    face_normal,
+    face_area,
+    face_centre,
+    cell_centroid,
+    vgn,
+    w,
+    grad,
+    phi,
+    order,
+    rp,
+    flux,
+):
     """Pass 1, interior faces: ``flux[f] = F(W_L, W_R; n, vg) S`` with MUSCL states."""
     if n_interior == 0:
         return
@@ -117,8 +132,9 @@ def _temperature_gradient(i, w, grad, r_gas, k):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def viscous_interior(n_interior, face_left, face_right, face_normal, face_area, cell_centroid,
-                     w, grad, vp, flux):
+def viscous_interior(
+    n_interior, face_left, face_right, face_normal, face_area, cell_centroid, w, grad, vp, flux
+):
     """Subtract the viscous flux ``(0, tau.n, u.tau.n + k dT/dn) S`` on interior faces.
 
     Face gradients: average of the cell gradients corrected along the
@@ -158,9 +174,18 @@ def viscous_interior(n_interior, face_left, face_right, face_normal, face_area, 
                 g20, g21, g22 = ga0, ga1, ga2
         ta = w[a, 4] / (w[a, 0] * r_gas)
         tb = w[b, 4] / (w[b, 0] * r_gas)
-        gt0 = 0.5 * (_temperature_gradient(a, w, grad, r_gas, 0) + _temperature_gradient(b, w, grad, r_gas, 0))
-        gt1 = 0.5 * (_temperature_gradient(a, w, grad, r_gas, 1) + _temperature_gradient(b, w, grad, r_gas, 1))
-        gt2 = 0.5 * (_temperature_gradient(a, w, grad, r_gas, 2) + _temperature_gradient(b, w, grad, r_gas, 2))
+        gt0 = 0.5 * (
+            _temperature_gradient(a, w, grad, r_gas, 0)
+            + _temperature_gradient(b, w, grad, r_gas, 0)
+        )
+        gt1 = 0.5 * (
+            _temperature_gradient(a, w, grad, r_gas, 1)
+            + _temperature_gradient(b, w, grad, r_gas, 1)
+        )
+        gt2 = 0.5 * (
+            _temperature_gradient(a, w, grad, r_gas, 2)
+            + _temperature_gradient(b, w, grad, r_gas, 2)
+        )
         corr = (tb - ta) / dl - (gt0 * t0 + gt1 * t1 + gt2 * t2)
         gt0 += corr * t0
         gt1 += corr * t1
@@ -177,12 +202,28 @@ def viscous_interior(n_interior, face_left, face_right, face_normal, face_area, 
         flux[f, 1] -= tn0 * s
         flux[f, 2] -= tn1 * s
         flux[f, 3] -= tn2 * s
-        flux[f, 4] -= (uf0 * tn0 + uf1 * tn1 + uf2 * tn2 + kc * (gt0 * nx + gt1 * ny + gt2 * nz)) * s
+        flux[f, 4] -= (
+            uf0 * tn0 + uf1 * tn1 + uf2 * tn2 + kc * (gt0 * nx + gt1 * ny + gt2 * nz)
+        ) * s
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def viscous_wall(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
-                 cell_centroid, w, grad, vwall, vp, flux, shear):
+def viscous_wall(
+    start,
+    stop,
+    n_interior,
+    face_left,
+    face_normal,
+    face_area,
+    face_centre,
+    cell_centroid,
+    w,
+    grad,
+    vwall,
+    vp,
+    flux,
+    shear,
+):
     """No-slip adiabatic wall: subtract ``(0, tau.n, u_w.tau.n) S`` (no heat flux).
 
     The wall gradient uses the same correction along ``d = x_f - x_i`` with the
@@ -237,7 +278,8 @@ def viscous_wall(start, stop, n_interior, face_left, face_normal, face_area, fac
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _precond_radius(q, c, ur):
-    """Spectral radius of the Weiss-Smith preconditioned system, ``|q|(1-a) + sqrt(a^2 q^2 + Ur^2)``.
+    """Spectral radius of the Weiss-Smith preconditioned system,
+    ``|q|(1-a) + sqrt(a^2 q^2 + Ur^2)``.
 
     ``a = (1 - Ur^2/c^2)/2`` (Weiss & Smith 1995, eq. 16 for an ideal gas); equals
     ``|q| + c`` for ``Ur = c``.
@@ -248,9 +290,24 @@ def _precond_radius(q, c, ur):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def face_spectral_radius(n_interior, face_left, face_right, face_normal, face_area,
-                         cell_centroid, face_centre, face_use, vgn, w, ur, gamma, nu_fac, vp,
-                         lam_split, lam_dt):
+def face_spectral_radius(
+    n_interior,
+    face_left,
+    face_right,
+    face_normal,
+    face_area,
+    cell_centroid,
+    face_centre,
+    face_use,
+    vgn,
+    w,
+    ur,
+    gamma,
+    nu_fac,
+    vp,
+    lam_split,
+    lam_dt,
+):
     """Per face: ``lam_split = (|q| + c + 2 nu*/|d.n|) S`` (LU-SGS splitting) and the
     pseudo-time radius ``lam_dt`` (preconditioned when ``ur`` < c).
 
@@ -269,20 +326,26 @@ def face_spectral_radius(n_interior, face_left, face_right, face_normal, face_ar
         if f < n_interior:
             b = face_right[f]
             rho = 0.5 * (w[a, 0] + w[b, 0])
-            un = 0.5 * ((w[a, 1] + w[b, 1]) * nx + (w[a, 2] + w[b, 2]) * ny + (w[a, 3] + w[b, 3]) * nz)
+            un = 0.5 * (
+                (w[a, 1] + w[b, 1]) * nx + (w[a, 2] + w[b, 2]) * ny + (w[a, 3] + w[b, 3]) * nz
+            )
             p = 0.5 * (w[a, 4] + w[b, 4])
             u_r = 0.5 * (ur[a] + ur[b])
-            dn = abs((cell_centroid[b, 0] - cell_centroid[a, 0]) * nx
-                     + (cell_centroid[b, 1] - cell_centroid[a, 1]) * ny
-                     + (cell_centroid[b, 2] - cell_centroid[a, 2]) * nz)
+            dn = abs(
+                (cell_centroid[b, 0] - cell_centroid[a, 0]) * nx
+                + (cell_centroid[b, 1] - cell_centroid[a, 1]) * ny
+                + (cell_centroid[b, 2] - cell_centroid[a, 2]) * nz
+            )
         else:
             rho = w[a, 0]
             un = w[a, 1] * nx + w[a, 2] * ny + w[a, 3] * nz
             p = w[a, 4]
             u_r = ur[a]
-            dn = 2.0 * abs((face_centre[f, 0] - cell_centroid[a, 0]) * nx
-                           + (face_centre[f, 1] - cell_centroid[a, 1]) * ny
-                           + (face_centre[f, 2] - cell_centroid[a, 2]) * nz)
+            dn = 2.0 * abs(
+                (face_centre[f, 0] - cell_centroid[a, 0]) * nx
+                + (face_centre[f, 1] - cell_centroid[a, 1]) * ny
+                + (face_centre[f, 2] - cell_centroid[a, 2]) * nz
+            )
         c = math.sqrt(gamma * p / rho)
         q = un - vgn[f]
         lv = 0.0
@@ -337,3 +400,17 @@ def dual_time_residual(res, u, un, unm1, vol, vol_n, vol_nm1, a0, a1, a2, dt, ou
         vc = a2 * vol_nm1[i] / dt
         for v in range(5):
             out[i, v] = res[i, v] + va * u[i, v] + vb * un[i, v] + vc * unm1[i, v]
+
+
+@njit(cache=True, error_model="numpy")
+def scaled_rms(res, vol, scale):
+    """``sqrt(mean_i sum_v (res_iv / (V_i scale_v))^2)``; serial, so the value (which
+    steers the inner iterations) does not depend on the thread count."""
+    acc = 0.0
+    inv = 1.0 / scale
+    for i in range(res.shape[0]):
+        iv = 1.0 / vol[i]
+        for v in range(5):
+            z = res[i, v] * iv * inv[v]
+            acc += z * z
+    return math.sqrt(acc / res.shape[0])

@@ -61,18 +61,24 @@ class SnapshotWriter:
             self._xdmf.__enter__()
             self._xdmf.write_points_cells(m.points, m.cells)
         elif not np.array_equal(solver.mesh.nodes, self._nodes0):
-            raise ConfigError("SnapshotWriter(format='xdmf'): the mesh moved; XDMF time series "
-                              "store one geometry, use format='vtu' for moving meshes")
+            raise ConfigError(
+                "SnapshotWriter(format='xdmf'): the mesh moved; XDMF time series "
+                "store one geometry, use format='vtu' for moving meshes"
+            )
         m = solver.to_meshio()
         self._xdmf.write_data(t, cell_data=m.cell_data)
         return self.directory / f"{self.name}.xdmf"
 
     def _write_pvd(self) -> None:
-        lines = ['<?xml version="1.0"?>',
-                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-                 "  <Collection>"]
+        lines = [
+            '<?xml version="1.0"?>',
+            '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+            "  <Collection>",
+        ]
         for t, f in self._entries:
-            lines.append(f'    <DataSet timestep="{t:.12g}" group="" part="0" file={quoteattr(f)}/>')
+            lines.append(
+                f'    <DataSet timestep="{t:.12g}" group="" part="0" file={quoteattr(f)}/>'
+            )
         lines += ["  </Collection>", "</VTKFile>", ""]
         tmp = self.directory / f"{self.name}.pvd.tmp"
         tmp.write_text("\n".join(lines))
@@ -107,8 +113,9 @@ def write_surface(solver, path, patch_names=None) -> Path:
     tr[loads.faces] = loads.traction
     sh = np.zeros((nf, 3))
     sh[loads.faces] = loads.shear
-    m = patches_to_meshio(solver.mesh, names, face_data={"pressure": p, "cp": cp, "traction": tr,
-                                                          "shear": sh})
+    m = patches_to_meshio(
+        solver.mesh, names, face_data={"pressure": p, "cp": cp, "traction": tr, "shear": sh}
+    )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     m.write(path)

@@ -89,9 +89,17 @@ class Discretization:
         self.face_use = np.ones(nf, dtype=np.int8)
         for g in self.groups:
             if g.kind.name == "empty":
-                self.face_use[g.start:g.stop] = 0
-        # empty faces never carry flux and their states are never read: skip their kernels
+                self.face_use[g.start : g.stop] = 0
+        # empty faces never carry flux and their states are never read: skip their kernels,
+        # and drop them from the cell->face table used by every cell loop of the solver
+        # (2 of the 5-6 faces of each cell of a 2-D mesh)
         self.active_groups = [g for g in self.groups if g.kind.name != "empty"]
+        keep = self.face_use[mesh.cell_face_idx] != 0
+        self.cf_idx = np.ascontiguousarray(mesh.cell_face_idx[keep])
+        self.cf_sign = np.ascontiguousarray(mesh.cell_face_sign[keep])
+        counts = np.add.reduceat(keep.astype(np.int64), mesh.cell_face_ptr[:-1]) if nc else []
+        self.cf_ptr = np.zeros(nc + 1, dtype=np.int64)
+        np.cumsum(counts, out=self.cf_ptr[1:])
         # work arrays
         self.w = np.zeros((nc, 5))
         self.wb = np.zeros((self.n_boundary, 5))
@@ -99,16 +107,18 @@ class Discretization:
         self.phi = np.ones((nc, 5))
         self.flux = np.zeros((nf, 5))  # empty faces keep their zero flux
         self.res = np.zeros((nc, 5))
-        self.vgn = np.zeros(nf)                       # normal grid speed per face (ALE)
-        self.vwall = np.zeros((self.n_boundary, 3))   # wall velocity per boundary face
-        self.shear = np.zeros((self.n_boundary, 3))   # viscous traction tau.n (walls)
-        self.lsq = np.zeros((mesh.cell_face_idx.shape[0], 3))
+        self.vgn = np.zeros(nf)  # normal grid speed per face (ALE)
+        self.vwall = np.zeros((self.n_boundary, 3))  # wall velocity per boundary face
+        self.shear = np.zeros((self.n_boundary, 3))  # viscous traction tau.n (walls)
+        self.lsq = np.zeros((self.cf_idx.shape[0], 3))
         self.h = np.zeros(nc)
         self.eps2_cell = np.zeros(nc)
         self.limiter_frozen = False
         # Venkatakrishnan scales: free-stream density, speed, pressure
         v_ref = max(freestream.speed, freestream.sound_speed)
-        self.eps2_var = np.array([freestream.density, v_ref, v_ref, v_ref, freestream.pressure]) ** 2
+        self.eps2_var = (
+            np.array([freestream.density, v_ref, v_ref, v_ref, freestream.pressure]) ** 2
+        )
         self.update_geometry()
 
     # ------------------------------------------------------------------ set-up
@@ -128,8 +138,9 @@ class Discretization:
                 mu0 = mu_target / ((t / tr) ** 1.5 * (tr + s) / (t + s))
             else:
                 mu0 = mu_target
-        return np.array([float(law), mu0, gas.sutherland_t_ref, gas.sutherland_s,
-                         gas.gas_constant, cp_pr])
+        return np.array(
+            [float(law), mu0, gas.sutherland_t_ref, gas.sutherland_s, gas.gas_constant, cp_pr]
+        )
 
     def viscosity(self, temperature):
         """Dynamic viscosity at ``temperature`` (array), per the configured law."""
@@ -147,39 +158,61 @@ class Discretization:
         names = [p.name for p in self.mesh.patches]
         unknown = sorted(set(mapping) - set(names))
         if unknown:
-            raise ConfigError(f"SolverSettings.boundaries: patch {unknown[0]!r} is not in the mesh; "
-                              f"mesh patches are {names}")
+            raise ConfigError(
+                f"SolverSettings.boundaries: patch {unknown[0]!r} is not in the mesh; "
+                f"mesh patches are {names}"
+            )
         for p in self.mesh.patches:
             if getattr(p, "is_empty", False):
                 kind_name = "empty"
                 if mapping.get(p.name, "empty") != "empty":
-                    raise ConfigError(f"SolverSettings.boundaries.{p.name} = {mapping[p.name]!r}: "
-                                      "this patch is a 2-D front/back patch and must be 'empty'")
+                    raise ConfigError(
+                        f"SolverSettings.boundaries.{p.name} = {mapping[p.name]!r}: "
+                        "this patch is a 2-D front/back patch and must be 'empty'"
+                    )
             elif p.name in mapping:
                 kind_name = mapping[p.name]
             else:
-                raise ConfigError(f"SolverSettings.boundaries: no boundary kind for patch {p.name!r}; "
-                                  f"give one of {boundary_kinds.names()}")
+                raise ConfigError(
+                    f"SolverSettings.boundaries: no boundary kind for patch {p.name!r}; "
+                    f"give one of {boundary_kinds.names()}"
+                )
             if kind_name == "wall" and not self.viscous:
                 kind_name = "slip_wall"  # an inviscid run has no no-slip condition
             if kind_name == "empty" and self.mesh.ndim != 2:
-                raise ConfigError(f"SolverSettings.boundaries.{p.name} = 'empty': only 2-D meshes "
-                                  "(ndim == 2) have empty patches")
+                raise ConfigError(
+                    f"SolverSettings.boundaries.{p.name} = 'empty': only 2-D meshes "
+                    "(ndim == 2) have empty patches"
+                )
             if p.is_baffle and not boundary_kinds.get(kind_name).is_wall:
-                raise ConfigError(f"SolverSettings.boundaries.{p.name} = {kind_name!r}: a baffle "
-                                  "patch must be a wall ('wall' or 'slip_wall')")
-            groups.append(BoundaryGroup(p.name, boundary_kinds.get(kind_name), p.start, p.stop,
-                                        p.is_baffle))
+                raise ConfigError(
+                    f"SolverSettings.boundaries.{p.name} = {kind_name!r}: a baffle "
+                    "patch must be a wall ('wall' or 'slip_wall')"
+                )
+            groups.append(
+                BoundaryGroup(p.name, boundary_kinds.get(kind_name), p.start, p.stop, p.is_baffle)
+            )
         return groups
 
     def update_geometry(self) -> None:
         """Refresh the geometry-derived arrays from the current ``mesh`` geometry."""
         m = self.mesh
-        RK.lsq_coefficients(m.cell_face_ptr, m.cell_face_idx, m.face_left, m.face_right,
-                            m.n_interior, self.face_use, m.face_centre, m.cell_centroid, m.ndim,
-                            float(self.settings.numerics.lsq_weight_power), self.lsq)
-        RK.cell_length_scale(m.cell_face_ptr, m.cell_face_idx, self.face_use, m.face_area,
-                             m.cell_volume, m.ndim, self.h)
+        RK.lsq_coefficients(
+            self.cf_ptr,
+            self.cf_idx,
+            m.face_left,
+            m.face_right,
+            m.n_interior,
+            self.face_use,
+            m.face_centre,
+            m.cell_centroid,
+            m.ndim,
+            float(self.settings.numerics.lsq_weight_power),
+            self.lsq,
+        )
+        RK.cell_length_scale(
+            self.cf_ptr, self.cf_idx, self.face_use, m.face_area, m.cell_volume, m.ndim, self.h
+        )
         kk = self.settings.numerics.venkat_k
         self.eps2_cell[:] = (kk * self.h / self.settings.reference.length) ** 3
 
@@ -192,30 +225,79 @@ class Discretization:
     def boundary_states(self, w: np.ndarray) -> None:
         m = self.mesh
         for g in self.active_groups:
-            g.kind.state_kernel(g.start, g.stop, m.n_interior, m.face_left, m.face_normal, self.vgn,
-                                self.vwall, w, self.winf, self.gamma, self.wb)
+            g.kind.state_kernel(
+                g.start,
+                g.stop,
+                m.n_interior,
+                m.face_left,
+                m.face_normal,
+                self.vgn,
+                self.vwall,
+                w,
+                self.winf,
+                self.gamma,
+                self.wb,
+            )
 
     def gradients(self, w: np.ndarray) -> None:
         m = self.mesh
-        RK.lsq_gradient(m.cell_face_ptr, m.cell_face_idx, m.face_left, m.face_right, m.n_interior,
-                        self.lsq, w, self.wb, self.grad)
+        RK.lsq_gradient(
+            self.cf_ptr,
+            self.cf_idx,
+            m.face_left,
+            m.face_right,
+            m.n_interior,
+            self.lsq,
+            w,
+            self.wb,
+            self.grad,
+        )
 
     def gradients_limited(self, w: np.ndarray) -> None:
         """Gradients and limiter in one fused pass (same result as gradients + limit)."""
         m = self.mesh
-        RK.gradient_and_limiter(self.limiter_code, m.cell_face_ptr, m.cell_face_idx, m.face_left,
-                                m.face_right, m.n_interior, self.face_use, m.face_centre,
-                                m.cell_centroid, self.lsq, w, self.wb, self.grad, self.eps2_cell,
-                                self.eps2_var, self.phi)
+        RK.gradient_and_limiter(
+            self.limiter_code,
+            self.cf_ptr,
+            self.cf_idx,
+            m.face_left,
+            m.face_right,
+            m.n_interior,
+            self.face_use,
+            m.face_centre,
+            m.cell_centroid,
+            self.lsq,
+            w,
+            self.wb,
+            self.grad,
+            self.eps2_cell,
+            self.eps2_var,
+            self.phi,
+        )
 
     def limit(self, w: np.ndarray) -> None:
         m = self.mesh
-        RK.limiter(self.limiter_code, m.cell_face_ptr, m.cell_face_idx, m.face_left, m.face_right,
-                   m.n_interior, self.face_use, m.face_centre, m.cell_centroid, w, self.wb,
-                   self.grad, self.eps2_cell, self.eps2_var, self.phi)
+        RK.limiter(
+            self.limiter_code,
+            self.cf_ptr,
+            self.cf_idx,
+            m.face_left,
+            m.face_right,
+            m.n_interior,
+            self.face_use,
+            m.face_centre,
+            m.cell_centroid,
+            w,
+            self.wb,
+            self.grad,
+            self.eps2_cell,
+            self.eps2_var,
+            self.phi,
+        )
 
-    def residual(self, u: np.ndarray, out: np.ndarray | None = None, *, order: int | None = None
-                 ) -> np.ndarray:
+    def residual(
+        self, u: np.ndarray, out: np.ndarray | None = None, *, order: int | None = None
+    ) -> np.ndarray:
         """Net flux out of every cell, ``R(U)`` (n_cells, 5); also leaves ``w``, ``grad``,
         ``phi``, ``wb``, ``flux`` and (viscous walls) ``shear`` up to date."""
         m = self.mesh
@@ -227,32 +309,101 @@ class Discretization:
             self.gradients_limited(w)
         elif order == 2 or self.viscous:
             self.gradients(w)
-        K.interior_flux(self.riemann_code, m.n_interior, m.face_left, m.face_right, m.face_normal,
-                        m.face_area, m.face_centre, m.cell_centroid, self.vgn, w, self.grad,
-                        self.phi, order, self.rp, self.flux)
+        K.interior_flux(
+            self.riemann_code,
+            m.n_interior,
+            m.face_left,
+            m.face_right,
+            m.face_normal,
+            m.face_area,
+            m.face_centre,
+            m.cell_centroid,
+            self.vgn,
+            w,
+            self.grad,
+            self.phi,
+            order,
+            self.rp,
+            self.flux,
+        )
         for g in self.active_groups:
-            g.kind.flux_kernel(g.start, g.stop, m.n_interior, m.face_left, m.face_normal,
-                               m.face_area, m.face_centre, m.cell_centroid, self.vgn, w, self.grad,
-                               self.phi, order, self.wb, self.riemann_code, self.rp, self.flux)
+            g.kind.flux_kernel(
+                g.start,
+                g.stop,
+                m.n_interior,
+                m.face_left,
+                m.face_normal,
+                m.face_area,
+                m.face_centre,
+                m.cell_centroid,
+                self.vgn,
+                w,
+                self.grad,
+                self.phi,
+                order,
+                self.wb,
+                self.riemann_code,
+                self.rp,
+                self.flux,
+            )
         if self.viscous:
-            K.viscous_interior(m.n_interior, m.face_left, m.face_right, m.face_normal, m.face_area,
-                               m.cell_centroid, w, self.grad, self.vp, self.flux)
+            K.viscous_interior(
+                m.n_interior,
+                m.face_left,
+                m.face_right,
+                m.face_normal,
+                m.face_area,
+                m.cell_centroid,
+                w,
+                self.grad,
+                self.vp,
+                self.flux,
+            )
             for g in self.groups:
                 if g.kind.noslip:
-                    K.viscous_wall(g.start, g.stop, m.n_interior, m.face_left, m.face_normal,
-                                   m.face_area, m.face_centre, m.cell_centroid, w, self.grad,
-                                   self.vwall, self.vp, self.flux, self.shear)
-        K.gather(m.cell_face_ptr, m.cell_face_idx, m.cell_face_sign, self.flux, out)
+                    K.viscous_wall(
+                        g.start,
+                        g.stop,
+                        m.n_interior,
+                        m.face_left,
+                        m.face_normal,
+                        m.face_area,
+                        m.face_centre,
+                        m.cell_centroid,
+                        w,
+                        self.grad,
+                        self.vwall,
+                        self.vp,
+                        self.flux,
+                        self.shear,
+                    )
+        K.gather(self.cf_ptr, self.cf_idx, self.cf_sign, self.flux, out)
         return out
 
     # ------------------------------------------------------------------ radii
-    def spectral_radii(self, w: np.ndarray, ur: np.ndarray, lam_split: np.ndarray,
-                       lam_dt: np.ndarray) -> None:
+    def spectral_radii(
+        self, w: np.ndarray, ur: np.ndarray, lam_split: np.ndarray, lam_dt: np.ndarray
+    ) -> None:
         """Face spectral radii (times area) for the implicit split and the pseudo time step."""
         m = self.mesh
-        K.face_spectral_radius(m.n_interior, m.face_left, m.face_right, m.face_normal, m.face_area,
-                               m.cell_centroid, m.face_centre, self.face_use, self.vgn, w, ur,
-                               self.gamma, self.nu_fac, self.vp, lam_split, lam_dt)
+        K.face_spectral_radius(
+            m.n_interior,
+            m.face_left,
+            m.face_right,
+            m.face_normal,
+            m.face_area,
+            m.cell_centroid,
+            m.face_centre,
+            self.face_use,
+            self.vgn,
+            w,
+            ur,
+            self.gamma,
+            self.nu_fac,
+            self.vp,
+            lam_split,
+            lam_dt,
+        )
 
     def memory_bytes(self) -> int:
         """Bytes held by this object's arrays (work arrays + per-geometry data)."""

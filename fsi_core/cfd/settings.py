@@ -40,8 +40,15 @@ from .flux import riemann_solvers
 from .gas import FreeStream, GasModel
 from .reconstruction import limiters
 
-__all__ = ["GasSettings", "FreeStreamSettings", "NumericsSettings", "TimeSettings",
-           "ReferenceSettings", "OutputSettings", "SolverSettings"]
+__all__ = [
+    "GasSettings",
+    "FreeStreamSettings",
+    "NumericsSettings",
+    "TimeSettings",
+    "ReferenceSettings",
+    "OutputSettings",
+    "SolverSettings",
+]
 
 
 def _registered(registry):
@@ -49,6 +56,7 @@ def _registered(registry):
         if v not in registry:
             return f"unknown {registry.kind}; available: {registry.names()}"
         return None
+
     return check
 
 
@@ -65,8 +73,9 @@ class GasSettings(Config):
 
     gamma: float = field(default=1.4, metadata={"check": in_range(1.0, 3.0, lo_open=True)})
     gas_constant: float = field(default=287.058, metadata={"check": positive})
-    viscosity: str = field(default="inviscid",
-                           metadata={"check": one_of("inviscid", "constant", "sutherland")})
+    viscosity: str = field(
+        default="inviscid", metadata={"check": one_of("inviscid", "constant", "sutherland")}
+    )
     mu: float = field(default=1.716e-5, metadata={"check": positive})
     prandtl: float = field(default=0.72, metadata={"check": positive})
     sutherland_t_ref: float = field(default=273.15, metadata={"check": positive})
@@ -98,15 +107,19 @@ class FreeStreamSettings(Config):
     def check(self):
         if not self.nondimensional and (self.q_dyn is None or self.temperature is None):
             missing = "q_dyn" if self.q_dyn is None else "temperature"
-            raise ConfigError(f"FreeStreamSettings.{missing} = None: required for a dimensional "
-                              "free stream (or set nondimensional = true)")
+            raise ConfigError(
+                f"FreeStreamSettings.{missing} = None: required for a dimensional "
+                "free stream (or set nondimensional = true)"
+            )
 
     def state(self, gas: GasModel) -> FreeStream:
         if self.nondimensional:
-            return FreeStream.nondimensional(gas, self.mach, self.alpha_deg, self.beta_deg,
-                                             self.density, self.speed)
-        return FreeStream.from_flight(gas, self.mach, self.q_dyn, self.temperature,
-                                      self.alpha_deg, self.beta_deg)
+            return FreeStream.nondimensional(
+                gas, self.mach, self.alpha_deg, self.beta_deg, self.density, self.speed
+            )
+        return FreeStream.from_flight(
+            gas, self.mach, self.q_dyn, self.temperature, self.alpha_deg, self.beta_deg
+        )
 
 
 @dataclass(frozen=True)
@@ -175,10 +188,14 @@ class TimeSettings(Config):
         if self.mode == "unsteady" and self.dt is None:
             raise ConfigError("TimeSettings.dt = None: an unsteady run needs a physical time step")
         if self.cfl_max < self.cfl:
-            raise ConfigError(f"TimeSettings.cfl_max = {self.cfl_max!r}: must be >= cfl = {self.cfl!r}")
+            raise ConfigError(
+                f"TimeSettings.cfl_max = {self.cfl_max!r}: must be >= cfl = {self.cfl!r}"
+            )
         if self.pseudo_cfl < self.pseudo_cfl_start:
-            raise ConfigError(f"TimeSettings.pseudo_cfl = {self.pseudo_cfl!r}: must be >= "
-                              f"pseudo_cfl_start = {self.pseudo_cfl_start!r}")
+            raise ConfigError(
+                f"TimeSettings.pseudo_cfl = {self.pseudo_cfl!r}: must be >= "
+                f"pseudo_cfl_start = {self.pseudo_cfl_start!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -211,8 +228,9 @@ class SolverSettings(Config):
     """
 
     gas: GasSettings = field(default_factory=GasSettings)
-    freestream: FreeStreamSettings = field(default_factory=lambda: FreeStreamSettings(
-        nondimensional=True))
+    freestream: FreeStreamSettings = field(
+        default_factory=lambda: FreeStreamSettings(nondimensional=True)
+    )
     numerics: NumericsSettings = field(default_factory=NumericsSettings)
     time: TimeSettings = field(default_factory=TimeSettings)
     boundaries: dict = field(default_factory=dict)
@@ -222,14 +240,20 @@ class SolverSettings(Config):
 
     def check(self):
         if not isinstance(self.boundaries, dict):
-            raise ConfigError(f"SolverSettings.boundaries = {self.boundaries!r}: expected a table "
-                              "patch name -> boundary kind")
+            raise ConfigError(
+                f"SolverSettings.boundaries = {self.boundaries!r}: expected a table "
+                "patch name -> boundary kind"
+            )
         for name, kind in self.boundaries.items():
             if not isinstance(name, str) or not isinstance(kind, str):
                 raise ConfigError(f"SolverSettings.boundaries.{name} = {kind!r}: expected a string")
             if kind not in boundary_kinds:
-                raise ConfigError(f"SolverSettings.boundaries.{name} = {kind!r}: unknown boundary "
-                                  f"kind; available: {boundary_kinds.names()}")
+                raise ConfigError(
+                    f"SolverSettings.boundaries.{name} = {kind!r}: unknown boundary "
+                    f"kind; available: {boundary_kinds.names()}"
+                )
         if self.time.mode == "unsteady" and self.time.scheme == "rk3" and self.time.preconditioning:
-            raise ConfigError("TimeSettings.preconditioning = True: only applies to the implicit "
-                              "(dual-time or steady) inner iterations, not to scheme = 'rk3'")
+            raise ConfigError(
+                "TimeSettings.preconditioning = True: only applies to the implicit "
+                "(dual-time or steady) inner iterations, not to scheme = 'rk3'"
+            )

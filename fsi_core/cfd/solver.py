@@ -89,13 +89,13 @@ class WallLoads:
     pressure, ``shear`` the viscous part ``tau . n`` (0 on slip walls).
     """
 
-    faces: np.ndarray        # (nf,) face ids
-    pressure: np.ndarray     # (nf,)
-    traction: np.ndarray     # (nf, 3)
-    shear: np.ndarray        # (nf, 3)
-    area_vec: np.ndarray     # (nf, 3)
-    area: np.ndarray         # (nf,)
-    centre: np.ndarray       # (nf, 3)
+    faces: np.ndarray  # (nf,) face ids
+    pressure: np.ndarray  # (nf,)
+    traction: np.ndarray  # (nf, 3)
+    shear: np.ndarray  # (nf, 3)
+    area_vec: np.ndarray  # (nf, 3)
+    area: np.ndarray  # (nf,)
+    centre: np.ndarray  # (nf, 3)
     p_ref: float
 
 
@@ -125,7 +125,9 @@ class FlowSolver:
         if isinstance(settings, dict):
             settings = SolverSettings.from_dict(settings)
         if not isinstance(settings, SolverSettings):
-            raise ConfigError(f"settings: expected SolverSettings or dict, got {type(settings).__name__}")
+            raise ConfigError(
+                f"settings: expected SolverSettings or dict, got {type(settings).__name__}"
+            )
         self.mesh = mesh
         self.settings = settings
         self.gas = settings.gas.model()
@@ -140,21 +142,28 @@ class FlowSolver:
         self.vol_nm1 = mesh.cell_volume.copy()
         self.swept_n = np.zeros(nf)
         self.swept_np1 = np.zeros(nf)
-        self.xc_n = mesh.face_centre[mesh.n_interior:].copy()
+        self.xc_n = mesh.face_centre[mesh.n_interior :].copy()
         self.xc_nm1 = self.xc_n.copy()
         self.time = 0.0
         self.step_count = 0
         self.dt_prev: float | None = None
-        self.iteration = 0      # steady iterations done
-        self.history: dict[str, list] = {"iteration": [], "residual": [], "cfl": [],
-                                         "step": [], "time": [], "inner_iterations": [],
-                                         "inner_drop": []}
+        self.iteration = 0  # steady iterations done
+        self.history: dict[str, list] = {
+            "iteration": [],
+            "residual": [],
+            "cfl": [],
+            "step": [],
+            "time": [],
+            "inner_iterations": [],
+            "inner_drop": [],
+        }
         self._cfl_scale = 1.0
         self.last_good: dict | None = None
         # implicit work arrays
         self.rstar = np.zeros((nc, 5))
         self.du = np.zeros((nc, 5))
         self.du_prev = np.zeros((nc, 5))
+        self.fc = np.zeros((nc, 3, 5))  # cell flux tensor for the SGS sweeps
         self.lam_split = np.zeros(nf)
         self.lam_dt = np.zeros(nf)
         self.lam_sum = np.zeros(nc)
@@ -166,10 +175,19 @@ class FlowSolver:
         nb_ = max(1, min(settings.time.sgs_blocks, nc))
         self.block_ptr = np.linspace(0, nc, nb_ + 1).astype(np.int64)
         fs = self.freestream
-        h_inf = fs.pressure * self.gas.gamma / ((self.gas.gamma - 1.0) * fs.density) + 0.5 * fs.speed ** 2
+        h_inf = (
+            fs.pressure * self.gas.gamma / ((self.gas.gamma - 1.0) * fs.density) + 0.5 * fs.speed**2
+        )
         v_ref = max(fs.speed, fs.sound_speed)
-        self._res_scale = np.array([fs.density, fs.density * v_ref, fs.density * v_ref,
-                                    fs.density * v_ref, fs.density * v_ref * h_inf])
+        self._res_scale = np.array(
+            [
+                fs.density,
+                fs.density * v_ref,
+                fs.density * v_ref,
+                fs.density * v_ref,
+                fs.density * v_ref * h_inf,
+            ]
+        )
         self._moving = False
         self._u_good = self.u.copy()
         self._nodes_at_n = None
@@ -193,6 +211,7 @@ class FlowSolver:
         """Set the state from primitive values ``(rho, u, v, w, p)`` per cell (or one row)."""
         w = np.broadcast_to(np.asarray(w, dtype=float), (self.mesh.n_cells, 5))
         from .gas import prim_to_cons
+
         self.u[:] = prim_to_cons(np.ascontiguousarray(w), self.gas.gamma)
         self.u_n[:] = self.u
         self.u_nm1[:] = self.u
@@ -205,9 +224,7 @@ class FlowSolver:
     # ------------------------------------------------------------------ norms/checks
     def _norm(self, r: np.ndarray) -> float:
         """Scaled RMS residual ``sqrt(sum_v mean_i (r_iv / (V_i s_v))^2)``."""
-        vol = self.mesh.cell_volume
-        z = r / vol[:, None] / self._res_scale[None, :]
-        return float(np.sqrt(np.mean(np.sum(z * z, axis=1))))
+        return float(K.scaled_rms(r, self.mesh.cell_volume, self._res_scale))
 
     def _divergence(self, reason, cell, iteration, payload):
         path = None
@@ -218,15 +235,23 @@ class FlowSolver:
             d.mkdir(parents=True, exist_ok=True)
             path = str(d / f"diverged_step{self.step_count:06d}.npz")
             _write_checkpoint(path, payload)
-        where = (f"step {self.step_count} (t = {self.time:.6g}), inner iteration {iteration}"
-                 if self.settings.time.mode == "unsteady" else f"steady iteration {self.iteration}")
+        where = (
+            f"step {self.step_count} (t = {self.time:.6g}), inner iteration {iteration}"
+            if self.settings.time.mode == "unsteady"
+            else f"steady iteration {self.iteration}"
+        )
         x = self.mesh.cell_centroid[cell]
         raise DivergenceError(
             f"flow solution diverged ({reason}) in cell {cell} at x = ({x[0]:.4g}, {x[1]:.4g}, "
             f"{x[2]:.4g}), {where}; last good state "
             + (f"saved to {path}" if path else "kept in solver.last_good"),
             step=self.step_count if self.settings.time.mode == "unsteady" else self.iteration,
-            iteration=iteration, cell=int(cell), reason=reason, time=self.time, checkpoint=path)
+            iteration=iteration,
+            cell=int(cell),
+            reason=reason,
+            time=self.time,
+            checkpoint=path,
+        )
 
     def _check(self, r: np.ndarray, norm: float, iteration: int, payload_fn) -> None:
         w = self.disc.w
@@ -247,8 +272,20 @@ class FlowSolver:
         r = self.disc.residual(self.u)
         if bdf is not None:
             a0, a1, a2, dt = bdf
-            K.dual_time_residual(r, self.u, self.u_n, self.u_nm1, self.mesh.cell_volume,
-                                 self.vol_n, self.vol_nm1, a0, a1, a2, dt, self.rstar)
+            K.dual_time_residual(
+                r,
+                self.u,
+                self.u_n,
+                self.u_nm1,
+                self.mesh.cell_volume,
+                self.vol_n,
+                self.vol_nm1,
+                a0,
+                a1,
+                a2,
+                dt,
+                self.rstar,
+            )
             return self._norm(self.rstar)
         np.copyto(self.rstar, r)
         return self._norm(r)
@@ -263,27 +300,71 @@ class FlowSolver:
             u_unst = 0.0
             if bdf is not None:
                 u_unst = self.settings.reference.length / (math.pi * bdf[3])
-            K.reference_velocity(w, d.h, d.gamma, d.vp, d.nu_fac,
-                                 ts.precond_k * self.freestream.speed, u_unst, self.ur)
+            K.reference_velocity(
+                w,
+                d.h,
+                d.gamma,
+                d.vp,
+                d.nu_fac,
+                ts.precond_k * self.freestream.speed,
+                u_unst,
+                self.ur,
+            )
         else:
             self.ur[:] = np.inf
         d.spectral_radii(w, self.ur, self.lam_split, self.lam_dt)
-        K.cell_sum(m.cell_face_ptr, m.cell_face_idx, self.lam_split, self.lam_sum)
-        K.cell_sum(m.cell_face_ptr, m.cell_face_idx, self.lam_dt, self.dt_sum)
+        K.cell_sum(d.cf_ptr, d.cf_idx, self.lam_split, self.lam_sum)
+        K.cell_sum(d.cf_ptr, d.cf_idx, self.lam_dt, self.dt_sum)
         np.divide(cfl * m.cell_volume, self.dt_sum, out=self.dtau)
         a0_dt = 0.0 if bdf is None else bdf[0] / bdf[3]
-        IK.diagonal(m.cell_volume, self.dtau, self.lam_sum, a0_dt, self.u, self.ur, d.gamma,
-                    d.r_gas, bool(ts.preconditioning), self.alpha, self.beta)
-        IK.sgs_sweeps(ts.sgs_sweeps, self.block_ptr, m.cell_face_ptr, m.cell_face_idx,
-                      m.cell_face_sign, m.face_left, m.face_right, m.n_interior, m.face_normal,
-                      m.face_area, d.vgn, self.lam_split, self.u, self.rstar, self.alpha,
-                      self.beta, d.gamma, self.du, self.du_prev)
+        IK.diagonal(
+            m.cell_volume,
+            self.dtau,
+            self.lam_sum,
+            a0_dt,
+            self.u,
+            self.ur,
+            d.gamma,
+            d.r_gas,
+            bool(ts.preconditioning),
+            self.alpha,
+            self.beta,
+        )
+        IK.cell_flux_tensor(self.u, d.gamma, self.fc)
+        IK.sgs_sweeps(
+            ts.sgs_sweeps,
+            self.block_ptr,
+            d.cf_ptr,
+            d.cf_idx,
+            d.cf_sign,
+            m.face_left,
+            m.face_right,
+            m.n_interior,
+            m.face_normal,
+            m.face_area,
+            d.vgn,
+            self.lam_split,
+            self.u,
+            self.fc,
+            self.rstar,
+            self.alpha,
+            self.beta,
+            d.gamma,
+            self.du,
+            self.du_prev,
+        )
         return IK.apply_update(self.u, self.du, d.gamma, 0.2, 1.0)
 
     # ------------------------------------------------------------------ steady
     @_with_threads
-    def solve_steady(self, max_iterations: int | None = None, tolerance_orders: float | None = None,
-                     *, callback=None, show_progress: bool | None = None) -> SteadyResult:
+    def solve_steady(
+        self,
+        max_iterations: int | None = None,
+        tolerance_orders: float | None = None,
+        *,
+        callback=None,
+        show_progress: bool | None = None,
+    ) -> SteadyResult:
         """Converge a steady flow with local time stepping and LU-SGS.
 
         The CFL number ramps geometrically from ``time.cfl`` to ``time.cfl_max``
@@ -341,7 +422,9 @@ class FlowSolver:
         self.dt_prev = None
         self._outputs_due(final=True)
         wall = _time.perf_counter() - t0
-        log.info("steady: %d iterations, residual drop %.2f orders, %.1f s", self.iteration, drop, wall)
+        log.info(
+            "steady: %d iterations, residual drop %.2f orders, %.1f s", self.iteration, drop, wall
+        )
         return SteadyResult(converged, self.iteration, drop, wall, res_list)
 
     # ------------------------------------------------------------------ unsteady
@@ -357,7 +440,9 @@ class FlowSolver:
         if nodes_next is not None:
             nodes_next = np.ascontiguousarray(nodes_next, dtype=np.float64)
             if nodes_next.shape != m.nodes.shape:
-                raise ConfigError(f"nodes_next: expected shape {m.nodes.shape}, got {nodes_next.shape}")
+                raise ConfigError(
+                    f"nodes_next: expected shape {m.nodes.shape}, got {nodes_next.shape}"
+                )
             if m.ndim == 2 and m.extrude_pairs is not None:
                 a, b = m.extrude_pairs[:, 0], m.extrude_pairs[:, 1]
                 moved_z = np.abs(nodes_next[:, 2] - m.nodes[:, 2]).max()
@@ -366,7 +451,8 @@ class FlowSolver:
                     raise ConfigError(
                         f"nodes_next: a 2-D mesh must move in the x-y plane with front and back "
                         f"nodes together (max z motion {moved_z:.3g}, max front/back offset "
-                        f"{skew:.3g})")
+                        f"{skew:.3g})"
+                    )
             bad = m.invalid_cells(nodes_next)
             if bad.size:
                 self._divergence("inverted_cells", int(bad[0]), -1, self._payload_start_of_step())
@@ -408,7 +494,9 @@ class FlowSolver:
             raise ConfigError(f"dt = {dt!r}: a physical time step must be a finite number > 0")
         if ts.scheme == "rk3" and ts.mode == "unsteady":
             if nodes_next is not None:
-                raise ConfigError("TimeSettings.scheme = 'rk3': moving meshes need scheme = 'dual_time'")
+                raise ConfigError(
+                    "TimeSettings.scheme = 'rk3': moving meshes need scheme = 'dual_time'"
+                )
             return self._step_rk3(dt)
         t0 = _time.perf_counter()
         a0, a1, a2 = self._bdf_coefficients(dt)
@@ -431,7 +519,7 @@ class FlowSolver:
                 break
             if k == kmax:
                 break
-            cfl = min(ts.pseudo_cfl, ts.pseudo_cfl_start * 2.0 ** k)
+            cfl = min(ts.pseudo_cfl, ts.pseudo_cfl_start * 2.0**k)
             self._inner_update(cfl, bdf)
         self._shift_levels(dt)
         wall = _time.perf_counter() - t0
@@ -441,8 +529,13 @@ class FlowSolver:
         self.history["inner_drop"].append(drop)
         self._outputs_due()
         if not converged:
-            log.debug("step %d: inner residual dropped %.2f orders in %d iterations (target %.1f)",
-                      self.step_count, drop, k, ts.inner_orders)
+            log.debug(
+                "step %d: inner residual dropped %.2f orders in %d iterations (target %.1f)",
+                self.step_count,
+                drop,
+                k,
+                ts.inner_orders,
+            )
         return StepResult(self.step_count, self.time, k, drop, converged, wall)
 
     def _shift_levels(self, dt: float) -> None:
@@ -453,7 +546,7 @@ class FlowSolver:
         np.copyto(self.vol_n, m.cell_volume)
         self.swept_n, self.swept_np1 = self.swept_np1, self.swept_n
         self.xc_nm1, self.xc_n = self.xc_n, self.xc_nm1
-        np.copyto(self.xc_n, m.face_centre[m.n_interior:])
+        np.copyto(self.xc_n, m.face_centre[m.n_interior :])
         self.dt_prev = dt
         self.time += dt
         self.step_count += 1
@@ -466,7 +559,7 @@ class FlowSolver:
         d.primitives(self.u)
         self.ur[:] = np.inf
         d.spectral_radii(d.w, self.ur, self.lam_split, self.lam_dt)
-        K.cell_sum(self.mesh.cell_face_ptr, self.mesh.cell_face_idx, self.lam_dt, self.dt_sum)
+        K.cell_sum(d.cf_ptr, d.cf_idx, self.lam_dt, self.dt_sum)
         return float(np.min(self.mesh.cell_volume / self.dt_sum))
 
     def _step_rk3(self, dt_max: float) -> StepResult:
@@ -498,8 +591,11 @@ class FlowSolver:
         """Step until ``t_end`` (the last step is shortened to land on it exactly)."""
         out = []
         ts = self.settings.time
-        bar = progress(total=None, desc="unsteady",
-                       disable=None if show_progress is None else not show_progress)
+        bar = progress(
+            total=None,
+            desc="unsteady",
+            disable=None if show_progress is None else not show_progress,
+        )
         while self.time < t_end * (1.0 - 1e-14):
             dt = min(ts.dt, t_end - self.time)
             out.append(self.step(dt))
@@ -534,13 +630,21 @@ class FlowSolver:
         b = faces - m.n_interior
         area = m.face_area[faces]
         nrm = m.face_normal[faces]
-        force = d.flux[faces, 1:4] / area[:, None]   # p_w n - tau.n
+        force = d.flux[faces, 1:4] / area[:, None]  # p_w n - tau.n
         shear = d.shear[b].copy()
         pressure = np.sum((force + shear) * nrm, axis=1)
         p_ref = self.freestream.pressure if gauge else 0.0
         traction = force - p_ref * nrm
-        return WallLoads(faces, pressure, traction, shear, m.face_area_vec[faces].copy(), area.copy(),
-                         m.face_centre[faces].copy(), p_ref)
+        return WallLoads(
+            faces,
+            pressure,
+            traction,
+            shear,
+            m.face_area_vec[faces].copy(),
+            area.copy(),
+            m.face_centre[faces].copy(),
+            p_ref,
+        )
 
     def forces(self, patch_names=None) -> tuple[np.ndarray, np.ndarray]:
         """Integrated force and moment (about ``reference.point``) on wall patches."""
@@ -559,10 +663,18 @@ class FlowSolver:
         cf = force / qs
         cm = moment / (qs * ref.length)
         a, b = fs.alpha_deg, fs.beta_deg
-        return {"cd": float(cf @ flow_direction(a, b)), "cl": float(cf @ lift_direction(a, b)),
-                "cs": float(cf @ side_direction(a, b)), "cfx": float(cf[0]), "cfy": float(cf[1]),
-                "cfz": float(cf[2]), "cmx": float(cm[0]), "cmy": float(cm[1]), "cmz": float(cm[2]),
-                "cm": float(cm[2])}
+        return {
+            "cd": float(cf @ flow_direction(a, b)),
+            "cl": float(cf @ lift_direction(a, b)),
+            "cs": float(cf @ side_direction(a, b)),
+            "cfx": float(cf[0]),
+            "cfy": float(cf[1]),
+            "cfz": float(cf[2]),
+            "cmx": float(cm[0]),
+            "cmy": float(cm[1]),
+            "cmz": float(cm[2]),
+            "cm": float(cm[2]),
+        }
 
     def surface_cp(self, patch_names=None) -> tuple[np.ndarray, np.ndarray]:
         """Face centres and pressure coefficient ``(p - p_inf) / q_inf`` on wall patches."""
@@ -578,8 +690,14 @@ class FlowSolver:
         c = np.sqrt(g * w[:, 4] / w[:, 0])
         fs = self.freestream
         s = (w[:, 4] / fs.pressure) / (w[:, 0] / fs.density) ** g - 1.0
-        return {"density": w[:, 0].copy(), "velocity": w[:, 1:4].copy(), "pressure": w[:, 4].copy(),
-                "temperature": t, "mach": np.linalg.norm(w[:, 1:4], axis=1) / c, "entropy": s}
+        return {
+            "density": w[:, 0].copy(),
+            "velocity": w[:, 1:4].copy(),
+            "pressure": w[:, 4].copy(),
+            "temperature": t,
+            "mach": np.linalg.norm(w[:, 1:4], axis=1) / c,
+            "entropy": s,
+        }
 
     def to_meshio(self):
         """The mesh with the current fields as a ``meshio.Mesh``."""
@@ -596,6 +714,7 @@ class FlowSolver:
         """The :class:`~fsi_core.cfd.outputs.SnapshotWriter` of ``output.directory`` (lazy)."""
         if getattr(self, "_snapshots", None) is None:
             from .outputs import SnapshotWriter
+
             if self.settings.output.directory is None:
                 raise ConfigError("OutputSettings.directory = None: set it to write snapshots")
             self._snapshots = SnapshotWriter(self.settings.output.directory)
@@ -617,21 +736,39 @@ class FlowSolver:
         own = sum(v.nbytes for v in vars(self).values() if isinstance(v, np.ndarray))
         mesh = sum(v.nbytes for v in vars(self.mesh).values() if isinstance(v, np.ndarray))
         disc = self.disc.memory_bytes()
-        return {"solver": own, "discretization": disc, "mesh": mesh, "total": own + disc + mesh,
-                "per_cell": (own + disc + mesh) / self.mesh.n_cells}
+        return {
+            "solver": own,
+            "discretization": disc,
+            "mesh": mesh,
+            "total": own + disc + mesh,
+            "per_cell": (own + disc + mesh) / self.mesh.n_cells,
+        }
 
     # ------------------------------------------------------------------ checkpoints
     def _payload(self, u, nodes) -> dict:
         return {
-            "u": u.copy(), "u_n": self.u_n.copy(), "u_nm1": self.u_nm1.copy(),
-            "vol_n": self.vol_n.copy(), "vol_nm1": self.vol_nm1.copy(),
-            "swept_n": self.swept_n.copy(), "xc_n": self.xc_n.copy(), "xc_nm1": self.xc_nm1.copy(),
-            "nodes": np.array(nodes, copy=True), "phi": self.disc.phi.copy(),
-            "scalars": {"time": self.time, "step_count": self.step_count, "dt_prev": self.dt_prev,
-                        "iteration": self.iteration, "cfl_scale": self._cfl_scale,
-                        "moving": self._moving, "limiter_frozen": self.disc.limiter_frozen},
+            "u": u.copy(),
+            "u_n": self.u_n.copy(),
+            "u_nm1": self.u_nm1.copy(),
+            "vol_n": self.vol_n.copy(),
+            "vol_nm1": self.vol_nm1.copy(),
+            "swept_n": self.swept_n.copy(),
+            "xc_n": self.xc_n.copy(),
+            "xc_nm1": self.xc_nm1.copy(),
+            "nodes": np.array(nodes, copy=True),
+            "phi": self.disc.phi.copy(),
+            "scalars": {
+                "time": self.time,
+                "step_count": self.step_count,
+                "dt_prev": self.dt_prev,
+                "iteration": self.iteration,
+                "cfl_scale": self._cfl_scale,
+                "moving": self._moving,
+                "limiter_frozen": self.disc.limiter_frozen,
+            },
             "history": {k: list(v) for k, v in self.history.items()},
-            "settings": self.settings.to_dict(), "mesh_hash": self.mesh.hash(),
+            "settings": self.settings.to_dict(),
+            "mesh_hash": self.mesh.hash(),
             "code_version": code_version(),
         }
 
@@ -658,14 +795,21 @@ class FlowSolver:
         """
         data = _read_checkpoint(path)
         if data["mesh_hash"] != self.mesh.hash():
-            raise ConfigError(f"checkpoint {str(path)!r}: mesh hash {data['mesh_hash']} does not match "
-                              f"this mesh ({self.mesh.hash()})")
+            raise ConfigError(
+                f"checkpoint {str(path)!r}: mesh hash {data['mesh_hash']} does not match "
+                f"this mesh ({self.mesh.hash()})"
+            )
         if strict and data["settings"] != self.settings.to_dict():
             mine = self.settings.to_dict()
-            diff = sorted(k for k in set(mine) | set(data["settings"])
-                          if mine.get(k) != data["settings"].get(k))
-            raise ConfigError(f"checkpoint {str(path)!r}: written with different settings "
-                              f"(sections {diff}); pass strict=False to load anyway")
+            diff = sorted(
+                k
+                for k in set(mine) | set(data["settings"])
+                if mine.get(k) != data["settings"].get(k)
+            )
+            raise ConfigError(
+                f"checkpoint {str(path)!r}: written with different settings "
+                f"(sections {diff}); pass strict=False to load anyway"
+            )
         m = self.mesh
         m.update_geometry(data["nodes"])
         self.disc.update_geometry()
@@ -690,8 +834,13 @@ def _write_checkpoint(path, payload: dict) -> None:
     meta = {k: payload[k] for k in ("scalars", "history", "settings", "mesh_hash", "code_version")}
     arrays = {k: v for k, v in payload.items() if isinstance(v, np.ndarray)}
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, format=np.array(CHECKPOINT_FORMAT), version=np.array(CHECKPOINT_VERSION),
-             meta=np.array(json.dumps(meta)), **arrays)
+    np.savez(
+        tmp,
+        format=np.array(CHECKPOINT_FORMAT),
+        version=np.array(CHECKPOINT_VERSION),
+        meta=np.array(json.dumps(meta)),
+        **arrays,
+    )
     tmp.replace(path)
 
 
@@ -701,7 +850,9 @@ def _read_checkpoint(path) -> dict:
             if str(z["format"]) != CHECKPOINT_FORMAT:
                 raise ConfigError(f"checkpoint {str(path)!r}: not a {CHECKPOINT_FORMAT} file")
             if int(z["version"]) != CHECKPOINT_VERSION:
-                raise ConfigError(f"checkpoint {str(path)!r}: unsupported version {int(z['version'])}")
+                raise ConfigError(
+                    f"checkpoint {str(path)!r}: unsupported version {int(z['version'])}"
+                )
             data = {k: z[k] for k in z.files if k not in ("format", "version", "meta")}
             data.update(json.loads(str(z["meta"])))
     except FileNotFoundError:

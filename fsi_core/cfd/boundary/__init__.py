@@ -42,18 +42,51 @@ class BoundaryKind:
 
 
 boundary_kinds = Registry("boundary kind")
-boundary_kinds.add("farfield", BoundaryKind(
-    "farfield", _k.FARFIELD, _k.state_farfield, _k.flux_farfield, False, False,
-    "characteristic far field (Riemann invariants)"))
-boundary_kinds.add("slip_wall", BoundaryKind(
-    "slip_wall", _k.SLIP_WALL, _k.state_slip, _k.flux_wall, True, False,
-    "inviscid (slip) wall"))
-boundary_kinds.add("wall", BoundaryKind(
-    "wall", _k.NOSLIP_WALL, _k.state_noslip, _k.flux_wall, True, True,
-    "no-slip adiabatic wall moving with the grid"))
-boundary_kinds.add("symmetry", BoundaryKind(
-    "symmetry", _k.SYMMETRY, _k.state_slip, _k.flux_wall, False, False,
-    "symmetry plane"))
-boundary_kinds.add("empty", BoundaryKind(
-    "empty", _k.EMPTY, _k.state_copy, _k.flux_zero, False, False,
-    "2-D front/back faces (no flux)"))
+boundary_kinds.add(
+    "farfield",
+    BoundaryKind(
+        "farfield",
+        _k.FARFIELD,
+        _k.state_farfield,
+        _k.flux_farfield,
+        False,
+        False,
+        "characteristic far field (Riemann invariants)",
+    ),
+)
+boundary_kinds.add(
+    "slip_wall",
+    BoundaryKind(
+        "slip_wall", _k.SLIP_WALL, _k.state_slip, _k.flux_wall, True, False, "inviscid (slip) wall"
+    ),
+)
+boundary_kinds.add(
+    "wall",
+    BoundaryKind(
+        "wall",
+        _k.NOSLIP_WALL,
+        _k.state_noslip,
+        _k.flux_wall,
+        True,
+        True,
+        "no-slip adiabatic wall moving with the grid",
+    ),
+)
+boundary_kinds.add(
+    "symmetry",
+    BoundaryKind(
+        "symmetry", _k.SYMMETRY, _k.state_slip, _k.flux_wall, False, False, "symmetry plane"
+    ),
+)
+boundary_kinds.add(
+    "empty",
+    BoundaryKind(
+        "empty",
+        _k.EMPTY,
+        _k.state_copy,
+        _k.flux_zero,
+        False,
+        False,
+        "2-D front/back faces (no flux)",
+    ),
+)

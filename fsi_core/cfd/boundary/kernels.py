@@ -61,8 +61,9 @@ def reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, out)
             out[v] = w[i, v]
         return
     for v in range(5):
-        out[v] = w[i, v] + phi[i, v] * (grad[i, v, 0] * dx + grad[i, v, 1] * dy
-                                        + grad[i, v, 2] * dz)
+        out[v] = w[i, v] + phi[i, v] * (
+            grad[i, v, 0] * dx + grad[i, v, 1] * dy + grad[i, v, 2] * dz
+        )
     if out[0] <= 0.0 or out[4] <= 0.0:
         for v in range(5):
             out[v] = w[i, v]
@@ -90,8 +91,7 @@ def wall_pressure(rho, p, q, gamma):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf,
-                   gamma, wb):
+def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma, wb):
     """Characteristic far-field state (module docstring)."""
     gm1 = gamma - 1.0
     for f in prange(start, stop):
@@ -116,11 +116,11 @@ def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, 
         qb = 0.5 * (rp_ + rm_)
         cb = 0.25 * gm1 * (rp_ - rm_)
         if qb < 0.0:  # inflow: entropy and tangential velocity from the free stream
-            s = po / ro ** gamma
+            s = po / ro**gamma
             unr = uo * nx + vo * ny + wo * nz
             ut0, ut1, ut2 = uo - unr * nx, vo - unr * ny, wo - unr * nz
         else:
-            s = pi / ri ** gamma
+            s = pi / ri**gamma
             unr = ui * nx + vi * ny + wi * nz
             ut0, ut1, ut2 = ui - unr * nx, vi - unr * ny, wi - unr * nz
         rb = (cb * cb / (gamma * s)) ** (1.0 / gm1)
@@ -148,8 +148,7 @@ def state_slip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, w
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def state_noslip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma,
-                 wb):
+def state_noslip(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, winf, gamma, wb):
     """No-slip adiabatic wall: wall velocity, interior density and pressure (so T_w = T_i)."""
     for f in prange(start, stop):
         i = face_left[f]
@@ -177,8 +176,25 @@ def state_copy(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, w
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def flux_farfield(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
-                  cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
+def flux_farfield(
+    start,
+    stop,
+    n_interior,
+    face_left,
+    face_normal,
+    face_area,
+    face_centre,
+    cell_centroid,
+    vgn,
+    w,
+    grad,
+    phi,
+    order,
+    wb,
+    riemann,
+    rp,
+    flux,
+):
     """Riemann flux between the reconstructed interior state and the far-field state."""
     n_chunks = min(stop - start, 64)
     if n_chunks <= 0:
@@ -207,8 +223,25 @@ def flux_farfield(start, stop, n_interior, face_left, face_normal, face_area, fa
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def flux_wall(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
-              cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
+def flux_wall(
+    start,
+    stop,
+    n_interior,
+    face_left,
+    face_normal,
+    face_area,
+    face_centre,
+    cell_centroid,
+    vgn,
+    w,
+    grad,
+    phi,
+    order,
+    wb,
+    riemann,
+    rp,
+    flux,
+):
     """Wall flux ``(0, p_w n, p_w vg) S`` with the mirror-state wall pressure."""
     gamma = rp[0]
     n_chunks = min(stop - start, 64)
@@ -234,8 +267,25 @@ def flux_wall(start, stop, n_interior, face_left, face_normal, face_area, face_c
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def flux_zero(start, stop, n_interior, face_left, face_normal, face_area, face_centre,
-              cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
+def flux_zero(
+    start,
+    stop,
+    n_interior,
+    face_left,
+    face_normal,
+    face_area,
+    face_centre,
+    cell_centroid,
+    vgn,
+    w,
+    grad,
+    phi,
+    order,
+    wb,
+    riemann,
+    rp,
+    flux,
+):
     """Empty faces carry no flux."""
     for f in prange(start, stop):
         for v in range(5):

@@ -29,23 +29,41 @@ class RiemannSolver:
     kernel: Callable
     code: int
     description: str
-    upwind: bool = True          # returns F(W_L) exactly for supersonic flow L -> R
-    exact_contact: bool = True   # resolves a stationary contact exactly (zero mass flux)
+    upwind: bool = True  # returns F(W_L) exactly for supersonic flow L -> R
+    exact_contact: bool = True  # resolves a stationary contact exactly (zero mass flux)
 
 
 riemann_solvers = Registry("Riemann solver")
 
-riemann_solvers.add("roe", RiemannSolver(
-    "roe", _k.roe, _k.ROE, "Roe flux-difference splitting with Harten entropy fix"))
-riemann_solvers.add("roe_lm", RiemannSolver(
-    "roe_lm", _k.roe_lm, _k.ROE_LM, "low-Mach Roe (Rieper 2011), for M << 1 flows"))
-riemann_solvers.add("hllc", RiemannSolver(
-    "hllc", _k.hllc, _k.HLLC, "HLLC (Toro, Spruce & Speares 1994), Einfeldt wave speeds"))
-riemann_solvers.add("ausm_up", RiemannSolver(
-    "ausm_up", _k.ausm_up, _k.AUSM_UP, "AUSM+-up for all speeds (Liou 2006)"))
-riemann_solvers.add("rusanov", RiemannSolver(
-    "rusanov", _k.rusanov, _k.RUSANOV, "Rusanov / local Lax-Friedrichs",
-    upwind=False, exact_contact=False))
+riemann_solvers.add(
+    "roe",
+    RiemannSolver("roe", _k.roe, _k.ROE, "Roe flux-difference splitting with Harten entropy fix"),
+)
+riemann_solvers.add(
+    "roe_lm",
+    RiemannSolver("roe_lm", _k.roe_lm, _k.ROE_LM, "low-Mach Roe (Rieper 2011), for M << 1 flows"),
+)
+riemann_solvers.add(
+    "hllc",
+    RiemannSolver(
+        "hllc", _k.hllc, _k.HLLC, "HLLC (Toro, Spruce & Speares 1994), Einfeldt wave speeds"
+    ),
+)
+riemann_solvers.add(
+    "ausm_up",
+    RiemannSolver("ausm_up", _k.ausm_up, _k.AUSM_UP, "AUSM+-up for all speeds (Liou 2006)"),
+)
+riemann_solvers.add(
+    "rusanov",
+    RiemannSolver(
+        "rusanov",
+        _k.rusanov,
+        _k.RUSANOV,
+        "Rusanov / local Lax-Friedrichs",
+        upwind=False,
+        exact_contact=False,
+    ),
+)
 
 
 def riemann_params(gamma: float, entropy_fix: float = 0.1, cutoff_mach: float = 0.1) -> np.ndarray:

@@ -113,10 +113,12 @@ def _roe(wl, wr, n, vg, rp, out, lowmach):
     dw = wr_ - wl_
     if lowmach:
         # local Mach number relative to the moving face (velocity magnitude)
-        ml = math.sqrt((ul - vg * nx) ** 2 + (vl - vg * ny) ** 2 + (wl_ - vg * nz) ** 2
-                       ) / math.sqrt(g * pl / rl)
-        mr = math.sqrt((ur - vg * nx) ** 2 + (vr - vg * ny) ** 2 + (wr_ - vg * nz) ** 2
-                       ) / math.sqrt(g * pr / rr)
+        ml = math.sqrt(
+            (ul - vg * nx) ** 2 + (vl - vg * ny) ** 2 + (wl_ - vg * nz) ** 2
+        ) / math.sqrt(g * pl / rl)
+        mr = math.sqrt(
+            (ur - vg * nx) ** 2 + (vr - vg * ny) ** 2 + (wr_ - vg * nz) ** 2
+        ) / math.sqrt(g * pr / rr)
         z = min(1.0, max(ml, mr))
         dun_a = z * dun
     else:
@@ -143,8 +145,11 @@ def _roe(wl, wr, n, vg, rp, out, lowmach):
     d1 = l1 * a1 * (u - c * nx) + l2 * (a2 * u + rho * dut) + l5 * a5 * (u + c * nx)
     d2 = l1 * a1 * (v - c * ny) + l2 * (a2 * v + rho * dvt) + l5 * a5 * (v + c * ny)
     d3 = l1 * a1 * (w - c * nz) + l2 * (a2 * w + rho * dwt) + l5 * a5 * (w + c * nz)
-    d4 = (l1 * a1 * (h - c * un) + l2 * (a2 * k + rho * (u * dut + v * dvt + w * dwt))
-          + l5 * a5 * (h + c * un))
+    d4 = (
+        l1 * a1 * (h - c * un)
+        + l2 * (a2 * k + rho * (u * dut + v * dvt + w * dwt))
+        + l5 * a5 * (h + c * un)
+    )
     # central part
     ql = unl - vg
     qr = unr - vg
@@ -201,8 +206,9 @@ def hllc(wl, wr, n, vg, rp, out):
         ale_flux(wr, n, vg, g, out)
         return
     # contact speed (Toro 2009 eq. 10.37), relative to the face
-    s_m = ((pr - pl + rl * ql * (s_l - ql) - rr * qr * (s_r - qr))
-           / (rl * (s_l - ql) - rr * (s_r - qr)))
+    s_m = (pr - pl + rl * ql * (s_l - ql) - rr * qr * (s_r - qr)) / (
+        rl * (s_l - ql) - rr * (s_r - qr)
+    )
     if s_m >= 0.0:
         rk, uk, vk, wk, pk, qk, ek, sk = rl, ul, vl, wl_, pl, ql, el, s_l
         ale_flux(wl, n, vg, g, out)

@@ -80,25 +80,79 @@ def _apply_dinv(u, i, alpha, beta, gamma, r):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma, fa, fb, r):
-    """``r -= 0.5 (S dF_j . n_ij - lambda dU_j)`` for neighbour ``j`` across face ``f``."""
+def _offdiag(j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r):
+    """``r -= 0.5 (S dF_j . n_ij - lambda dU_j)`` for neighbour ``j`` across face ``f``.
+
+    ``F(U_j) . n`` comes from the precomputed cell flux tensor ``fc`` (one flux
+    evaluation per cell instead of one per visit of a face).
+    """
     nx = sgn * face_normal[f, 0]
     ny = sgn * face_normal[f, 1]
     nz = sgn * face_normal[f, 2]
     vg = sgn * vgn[f]
-    _ale_flux_cons(u[j, 0] + du[j, 0], u[j, 1] + du[j, 1], u[j, 2] + du[j, 2],
-                   u[j, 3] + du[j, 3], u[j, 4] + du[j, 4], nx, ny, nz, vg, gamma, fa)
-    _ale_flux_cons(u[j, 0], u[j, 1], u[j, 2], u[j, 3], u[j, 4], nx, ny, nz, vg, gamma, fb)
+    _ale_flux_cons(
+        u[j, 0] + du[j, 0],
+        u[j, 1] + du[j, 1],
+        u[j, 2] + du[j, 2],
+        u[j, 3] + du[j, 3],
+        u[j, 4] + du[j, 4],
+        nx,
+        ny,
+        nz,
+        vg,
+        gamma,
+        fa,
+    )
     s = face_area[f]
     lf = lam[f]
     for v in range(5):
-        r[v] -= 0.5 * (s * (fa[v] - fb[v]) - lf * du[j, v])
+        fb = fc[j, 0, v] * nx + fc[j, 1, v] * ny + fc[j, 2, v] * nz - vg * u[j, v]
+        r[v] -= 0.5 * (s * (fa[v] - fb) - lf * du[j, v])
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign, face_left,
-               face_right, n_interior, face_normal, face_area, vgn, lam, u, rstar, alpha, beta,
-               gamma, du, du_prev):
+def cell_flux_tensor(u, gamma, fc):
+    """Physical (static-grid) Euler flux tensor per cell: ``fc[i, k, :] = F_k(U_i)``."""
+    for i in prange(u.shape[0]):
+        rho = u[i, 0]
+        a = u[i, 1] / rho
+        b = u[i, 2] / rho
+        c = u[i, 3] / rho
+        p = (gamma - 1.0) * (u[i, 4] - 0.5 * rho * (a * a + b * b + c * c))
+        vel = (a, b, c)
+        for k in range(3):
+            q = vel[k]
+            fc[i, k, 0] = u[i, 0] * q
+            fc[i, k, 1] = u[i, 1] * q
+            fc[i, k, 2] = u[i, 2] * q
+            fc[i, k, 3] = u[i, 3] * q
+            fc[i, k, 4] = (u[i, 4] + p) * q
+            fc[i, k, 1 + k] += p
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def sgs_sweeps(
+    n_sweeps,
+    block_ptr,
+    cell_face_ptr,
+    cell_face_idx,
+    cell_face_sign,
+    face_left,
+    face_right,
+    n_interior,
+    face_normal,
+    face_area,
+    vgn,
+    lam,
+    u,
+    fc,
+    rstar,
+    alpha,
+    beta,
+    gamma,
+    du,
+    du_prev,
+):
     """Solve ``(D + L + U) dU = -R*`` approximately; sweep 1 is exactly LU-SGS.
 
     ``du`` is overwritten with the update; ``du_prev`` is workspace (n_cells, 5).
@@ -119,7 +173,6 @@ def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign
             hi = block_ptr[bk + 1]
             r = u[0].copy()  # per-block scratch
             fa = u[0].copy()
-            fb = u[0].copy()
             # forward sweep
             for i in range(lo, hi):
                 for v in range(5):
@@ -133,11 +186,25 @@ def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign
                     if lo <= j < hi:
                         if sweep == 0 and j > i:
                             continue  # still zero in the first sweep
-                        _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma,
-                                 fa, fb, r)
+                        _offdiag(
+                            j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                        )
                     elif sweep > 0:
-                        _offdiag(j, f, sgn, u, du_prev, face_normal, face_area, vgn, lam,
-                                 gamma, fa, fb, r)
+                        _offdiag(
+                            j,
+                            f,
+                            sgn,
+                            u,
+                            du_prev,
+                            fc,
+                            face_normal,
+                            face_area,
+                            vgn,
+                            lam,
+                            gamma,
+                            fa,
+                            r,
+                        )
                 _apply_dinv(u, i, alpha, beta, gamma, r)
                 for v in range(5):
                     du[i, v] = r[v]
@@ -154,8 +221,9 @@ def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign
                         sgn = cell_face_sign[k]
                         j = face_right[f] if sgn > 0.0 else face_left[f]
                         if i < j < hi:
-                            _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma,
-                                     fa, fb, r)
+                            _offdiag(
+                                j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                            )
                     _apply_dinv(u, i, alpha, beta, gamma, r)
                     for v in range(5):
                         du[i, v] += r[v]
@@ -170,11 +238,25 @@ def sgs_sweeps(n_sweeps, block_ptr, cell_face_ptr, cell_face_idx, cell_face_sign
                         sgn = cell_face_sign[k]
                         j = face_right[f] if sgn > 0.0 else face_left[f]
                         if lo <= j < hi:
-                            _offdiag(j, f, sgn, u, du, face_normal, face_area, vgn, lam, gamma,
-                                     fa, fb, r)
+                            _offdiag(
+                                j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                            )
                         else:
-                            _offdiag(j, f, sgn, u, du_prev, face_normal, face_area, vgn, lam,
-                                     gamma, fa, fb, r)
+                            _offdiag(
+                                j,
+                                f,
+                                sgn,
+                                u,
+                                du_prev,
+                                fc,
+                                face_normal,
+                                face_area,
+                                vgn,
+                                lam,
+                                gamma,
+                                fa,
+                                r,
+                            )
                     _apply_dinv(u, i, alpha, beta, gamma, r)
                     for v in range(5):
                         du[i, v] = r[v]

@@ -28,7 +28,15 @@ class Limiter:
 
 limiters = Registry("limiter")
 limiters.add("none", Limiter("none", _k.NONE, "unlimited (smooth flows)"))
-limiters.add("barth_jespersen", Limiter("barth_jespersen", _k.BARTH_JESPERSEN,
-                                        "Barth & Jespersen (1989) min-max limiter"))
-limiters.add("venkatakrishnan", Limiter("venkatakrishnan", _k.VENKATAKRISHNAN,
-                                        "Venkatakrishnan (1995) smooth limiter, eps^2 = (K h)^3"))
+limiters.add(
+    "barth_jespersen",
+    Limiter("barth_jespersen", _k.BARTH_JESPERSEN, "Barth & Jespersen (1989) min-max limiter"),
+)
+limiters.add(
+    "venkatakrishnan",
+    Limiter(
+        "venkatakrishnan",
+        _k.VENKATAKRISHNAN,
+        "Venkatakrishnan (1995) smooth limiter, eps^2 = (K h)^3",
+    ),
+)

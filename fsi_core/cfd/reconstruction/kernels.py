@@ -34,8 +34,19 @@ VENKATAKRISHNAN = 2
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def lsq_coefficients(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior,
-                     face_use, face_centre, cell_centroid, ndim, weight_power, coef):
+def lsq_coefficients(
+    cell_face_ptr,
+    cell_face_idx,
+    face_left,
+    face_right,
+    n_interior,
+    face_use,
+    face_centre,
+    cell_centroid,
+    ndim,
+    weight_power,
+    coef,
+):
     """Least-squares gradient coefficients ``coef[k] = M_i^-1 w d`` per cell->face entry ``k``.
 
     ``face_use[f] == 0`` excludes a face (e.g. empty faces); its coefficient is 0.
@@ -125,8 +136,9 @@ def lsq_coefficients(cell_face_ptr, cell_face_idx, face_left, face_right, n_inte
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def lsq_gradient(cell_face_ptr, cell_face_idx, face_left, face_right, n_interior, coef,
-                 w, wb, grad):
+def lsq_gradient(
+    cell_face_ptr, cell_face_idx, face_left, face_right, n_interior, coef, w, wb, grad
+):
     """``grad[i, v, :] = sum_k coef[k] (W_nb[v] - W_i[v])``; boundary neighbours from ``wb``.
 
     ``wb`` holds the boundary-face states, row ``f - n_interior``.
@@ -170,8 +182,23 @@ def _limit_face(kind, dm, dp, eps2):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interior, face_use,
-            face_centre, cell_centroid, w, wb, grad, eps2_cell, eps2_var, phi):
+def limiter(
+    kind,
+    cell_face_ptr,
+    cell_face_idx,
+    face_left,
+    face_right,
+    n_interior,
+    face_use,
+    face_centre,
+    cell_centroid,
+    w,
+    wb,
+    grad,
+    eps2_cell,
+    eps2_var,
+    phi,
+):
     """Slope limiter ``phi[i, v]`` (see module docstring); ``kind`` is a limiter code.
 
     ``eps2 = eps2_cell[i] * eps2_var[v]`` is Venkatakrishnan's smoothness
@@ -253,9 +280,24 @@ def _phi_var(kind, i, v, grad, dx, dy, dz, wmax, wmin, wi, eps2, p):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def gradient_and_limiter(kind, cell_face_ptr, cell_face_idx, face_left, face_right, n_interior,
-                         face_use, face_centre, cell_centroid, coef, w, wb, grad, eps2_cell,
-                         eps2_var, phi):
+def gradient_and_limiter(
+    kind,
+    cell_face_ptr,
+    cell_face_idx,
+    face_left,
+    face_right,
+    n_interior,
+    face_use,
+    face_centre,
+    cell_centroid,
+    coef,
+    w,
+    wb,
+    grad,
+    eps2_cell,
+    eps2_var,
+    phi,
+):
     """Fused :func:`lsq_gradient` + :func:`limiter`: one gather of the neighbour states
     serves both the gradient and the neighbour extrema (same results, less memory traffic).
     The five variables are unrolled into scalars so that the per-face limiter values of

@@ -17,9 +17,9 @@ periods, mean Cd over the same periods, Cl amplitude = mean over periods of
 
 Runs (``--only`` picks some):
 
-* ``peer``   -- the peer's 36k mesh (``cylinder_2d()`` defaults), dt 0.04, t = 150: the
+* ``peer``   -- the peer's 36k mesh (``cylinder_2d()`` defaults), dt 0.05, t = 150: the
   headline numbers and ``wall_s_per_convective_time``;
-* ``grid``   -- coarse / medium / peer mesh at dt 0.04 (grid sensitivity);
+* ``grid``   -- coarse / medium / peer mesh at dt 0.05 (grid sensitivity);
 * ``domain`` -- coarse mesh in domains of half, default and double size;
 * ``dt``     -- coarse mesh at dt 0.1, 0.05, 0.025.
 

@@ -676,6 +676,12 @@ class FlowSolver:
             "cm": float(cm[2]),
         }
 
+    def reference(self) -> dict:
+        """Reference quantities in the run-record layout (interfaces.md): ``q_dyn``,
+        ``velocity``, ``density``, ``pressure``, ``temperature``, ``mach``, ``length``, ``area``."""
+        ref = self.settings.reference
+        return self.freestream.reference(ref.length, ref.area)
+
     def surface_cp(self, patch_names=None) -> tuple[np.ndarray, np.ndarray]:
         """Face centres and pressure coefficient ``(p - p_inf) / q_inf`` on wall patches."""
         wl = self.wall_loads(patch_names)

@@ -16,7 +16,10 @@ grid); then
   a segment, constant for one point; outside the hull the nearest training
   condition), ``"rbf"`` (thin-plate-spline radial basis function with a linear
   polynomial, :class:`scipy.interpolate.RBFInterpolator`, which reproduces
-  linear fields exactly and extrapolates linearly) and ``"nearest"``.
+  linear fields exactly and extrapolates linearly), ``"quintic"``
+  (polyharmonic spline r^5 with a quadratic polynomial: smoother, exact for
+  quadratic fields; both splines are scale-free, with no shape parameter to
+  tune) and ``"nearest"``.
 
 Outside the hull a ROM extrapolates; :func:`check_trusted` warns
 (:class:`ExtrapolationWarning`) or raises (:class:`ExtrapolationError`).
@@ -189,22 +192,43 @@ def _nearest_weights(hull: ConditionHull, p: np.ndarray) -> np.ndarray:
     return w
 
 
-@condition_interpolators.register("rbf")
-def _rbf_weights(hull: ConditionHull, p: np.ndarray) -> np.ndarray:
+def _polyharmonic_weights(
+    hull: ConditionHull, p: np.ndarray, kernel: str, degree: int
+) -> np.ndarray:
     from scipy.interpolate import RBFInterpolator
 
     nc = hull.points.shape[0]
     if hull.dim == 0:
         return np.ones((p.shape[0], 1))
     if hull.dim == 1:
-        # Thin-plate splines on collinear points are ill-posed in 2-D; use the line parameter.
-        x = (hull._u - hull._origin) @ hull._dir
-        xq = (hull.to_unit(p) - hull._origin) @ hull._dir
-        rbf = RBFInterpolator(x[:, None], np.eye(nc), kernel="thin_plate_spline", degree=1)
-        return rbf(xq[:, None])
-    # The interpolant is linear in the data: interpolating the identity gives the weights.
-    rbf = RBFInterpolator(hull._u, np.eye(nc), kernel="thin_plate_spline", degree=1)
-    return rbf(hull.to_unit(p))
+        # radial functions of collinear points are ill-posed in 2-D: use the line parameter
+        x = ((hull._u - hull._origin) @ hull._dir)[:, None]
+        xq = ((hull.to_unit(p) - hull._origin) @ hull._dir)[:, None]
+    else:
+        x, xq = hull._u, hull.to_unit(p)
+    # the polynomial part needs as many points as it has terms; else lower its degree
+    n_terms = {0: 1, 1: 1 + x.shape[1], 2: (x.shape[1] + 1) * (x.shape[1] + 2) // 2}
+    while degree > 1 and nc < n_terms[degree] + 1:
+        degree -= 1
+        kernel = "thin_plate_spline" if x.shape[1] == 2 else "cubic"
+    # the interpolant is linear in the data: interpolating the identity gives the weights
+    return RBFInterpolator(x, np.eye(nc), kernel=kernel, degree=degree)(xq)
+
+
+@condition_interpolators.register("rbf")
+def _rbf_weights(hull: ConditionHull, p: np.ndarray) -> np.ndarray:
+    """Thin-plate spline (minimum bending energy) with a linear polynomial."""
+    return _polyharmonic_weights(hull, p, "thin_plate_spline", 1)
+
+
+@condition_interpolators.register("quintic")
+def _quintic_weights(hull: ConditionHull, p: np.ndarray) -> np.ndarray:
+    """Polyharmonic spline r^5 with a quadratic polynomial (smoother; scale-free).
+
+    Exact for quadratic fields; needs 7 conditions in 2-D (4 on a line),
+    else it falls back to the thin-plate spline.
+    """
+    return _polyharmonic_weights(hull, p, "quintic", 2)
 
 
 def interpolation_weights(

@@ -33,8 +33,9 @@ pole, common to all conditions so that the kernels can be interpolated, is
 chosen from ``pole_grid`` by the summed normalised GCV score.
 
 Parametric use: the coefficients identified at the training conditions are
-interpolated over (Mach, alpha) with :mod:`rom.hull` (thin-plate RBF by
-default, or Delaunay-linear);
+interpolated over (Mach, alpha) with :mod:`rom.hull` (Delaunay-linear,
+thin-plate or quintic polyharmonic spline; by default the one with the least
+leave-one-condition-out error, ``interpolation_cv_``);
 because the model is linear in its coefficients this is the same as blending
 the neighbouring conditions' predictions.
 
@@ -61,8 +62,9 @@ from .basis import (
     make_basis,
     steady_state_gain,
 )
-from .hull import condition_interpolators, interpolation_weights
+from .hull import ConditionHull, condition_interpolators, interpolation_weights
 from .kernels import filter_sequence
+from .metrics import nrmse
 from .scaling import AeroSequence, group_by_condition
 
 __all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv"]
@@ -72,6 +74,8 @@ __all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv"]
 DEFAULT_POLE_GRID = (0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
 #: Default relative ridge penalties: lambda = r N on unit-variance features.
 DEFAULT_RIDGE_GRID = tuple(np.logspace(-10, 1, 23))
+#: Interpolators tried by ``interpolation="auto"`` (scale-free: nothing to tune).
+AUTO_INTERPOLATORS = ("linear", "rbf", "quintic")
 #: Candidate scales g of the second-order block (its penalty is lambda / g^2):
 #: the quadratic kernels are smaller and harder to pin down than the linear ones.
 QUADRATIC_PENALTY_SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
@@ -184,11 +188,10 @@ class VolterraGAF(GAFModel):
     bootstrap_blocks : int
         Blocks per run when a condition has fewer than three runs.
     interpolation : str
-        Key of :data:`rom.hull.condition_interpolators`: "rbf" (default;
-        thin-plate spline with a linear term: on the synthetic validation
-        grid its held-out delta error was 0.0054 against 0.0074 for
-        "linear"), "linear" (Delaunay barycentric: no overshoot, nearest
-        condition outside the hull) or "nearest".
+        ``"auto"`` (default): chosen among :data:`AUTO_INTERPOLATORS` by
+        leave-one-condition-out cross-validation (``interpolation_cv_``);
+        or a key of :data:`rom.hull.condition_interpolators` ("linear",
+        "rbf", "quintic", "nearest").
     random_state : int
         Seed of the bootstrap.
     extrapolation : str
@@ -211,7 +214,7 @@ class VolterraGAF(GAFModel):
         ridge_grid=None,
         n_bootstrap=0,
         bootstrap_blocks=4,
-        interpolation="rbf",
+        interpolation="auto",
         random_state=0,
         extrapolation="warn",
     ):
@@ -260,8 +263,8 @@ class VolterraGAF(GAFModel):
             isinstance(self.bootstrap_blocks, (int, np.integer)) and self.bootstrap_blocks >= 2
         ):
             bad("bootstrap_blocks", "must be an integer >= 2")
-        if self.interpolation not in condition_interpolators:
-            bad("interpolation", f"must be one of {condition_interpolators.names()}")
+        if self.interpolation != "auto" and self.interpolation not in condition_interpolators:
+            bad("interpolation", f"must be 'auto' or one of {condition_interpolators.names()}")
         return grid, rg
 
     # -- features -------------------------------------------------------------------
@@ -370,6 +373,44 @@ class VolterraGAF(GAFModel):
         self.ridge_penalty_ = rel
         self.gcv_score_ = float(score / sum(sq.n_samples for sq in seqs))
         self.n_features_ = P
+        self.interpolation_cv_ = self._interpolation_cv(seqs, feats, groups)
+        if self.interpolation == "auto":
+            cv = {k: v for k, v in self.interpolation_cv_.items() if np.isfinite(v)}
+            self.interpolation_ = min(cv, key=cv.get) if cv else "rbf"
+        else:
+            self.interpolation_ = self.interpolation
+
+    def _interpolation_cv(self, seqs, feats, groups) -> dict:
+        """Leave-one-condition-out error of each candidate interpolator.
+
+        For every training condition inside the hull of the others, its
+        kernels are predicted from the other conditions' kernels and used on
+        its own training runs; the score is the mean GAF NRMSE there (the
+        static part included). NaN when no condition can be left out.
+        """
+        conds = self.conditions_
+        inner = []
+        for c in range(conds.shape[0]):
+            rest = np.delete(conds, c, axis=0)
+            if rest.shape[0] >= 2 and ConditionHull(rest).contains(
+                conds[c, 0], conds[c, 1], tol=1e-6
+            ):
+                inner.append(c)
+        methods = AUTO_INTERPOLATORS if self.interpolation == "auto" else (self.interpolation,)
+        out = {}
+        for meth in methods:
+            errs = []
+            for c in inner:
+                keep = np.delete(np.arange(conds.shape[0]), c)
+                h = ConditionHull(conds[keep])
+                w = interpolation_weights(h, conds[c, 0], conds[c, 1], meth)[0]
+                coef = np.tensordot(w, self.coef_[0, keep], axes=(0, 0))
+                icpt = w @ self.intercept_[0, keep]
+                for i in groups[c]:
+                    pred = icpt + feats[i] @ coef.T
+                    errs.append(float(nrmse(pred, seqs[i].coeff).mean()))
+            out[meth] = float(np.mean(errs)) if errs else float("nan")
+        return out
 
     def _bootstrap_units(self, lengths):
         """Row-index units for resampling: whole runs (>= 3 runs) or contiguous blocks."""
@@ -392,7 +433,7 @@ class VolterraGAF(GAFModel):
 
     def coefficients_at(self, mach, alpha_deg):
         """Interpolated coefficients at B conditions: (K, B, m, P) and intercepts (K, B, m)."""
-        w = interpolation_weights(self.hull_, mach, alpha_deg, self.interpolation)  # (B, n_cond)
+        w = interpolation_weights(self.hull_, mach, alpha_deg, self.interpolation_)  # (B, n_cond)
         return (
             np.einsum("bc,kcmp->kbmp", w, self.coef_),
             np.einsum("bc,kcm->kbm", w, self.intercept_),
@@ -458,7 +499,13 @@ class VolterraGAF(GAFModel):
 
     # -- files ------------------------------------------------------------------------------
     def _get_state(self):
-        meta = {"pole": self.pole_, "gcv_score": self.gcv_score_, "n_features": self.n_features_}
+        meta = {
+            "pole": self.pole_,
+            "gcv_score": self.gcv_score_,
+            "n_features": self.n_features_,
+            "interpolation": self.interpolation_,
+            "interpolation_cv": self.interpolation_cv_,
+        }
         return meta, {
             "coef": self.coef_,
             "intercept": self.intercept_,
@@ -470,6 +517,11 @@ class VolterraGAF(GAFModel):
         self.pole_ = None if meta["pole"] is None else float(meta["pole"])
         self.gcv_score_ = float(meta["gcv_score"])
         self.n_features_ = int(meta["n_features"])
+        self.interpolation_ = str(meta["interpolation"])
+        self.interpolation_cv_ = {
+            k: float(v) if v is not None else float("nan")
+            for k, v in meta["interpolation_cv"].items()
+        }
         self.coef_ = arrays["coef"]
         self.intercept_ = arrays["intercept"]
         self.ridge_penalty_ = arrays["ridge_penalty"]
@@ -548,7 +600,7 @@ class QuasiSteadyGAF(VolterraGAF):
     bootstrap_blocks = 4
     random_state = 0
 
-    def __init__(self, ridge_grid=None, interpolation="rbf", extrapolation="warn"):
+    def __init__(self, ridge_grid=None, interpolation="auto", extrapolation="warn"):
         self.ridge_grid = ridge_grid
         self.interpolation = interpolation
         self.extrapolation = extrapolation

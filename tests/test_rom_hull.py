@@ -43,7 +43,7 @@ def test_weights_reproduce_training_values(method):
     np.testing.assert_allclose(w, np.eye(GRID.shape[0]), atol=EXACT)
 
 
-@pytest.mark.parametrize("method", ["linear", "rbf"])
+@pytest.mark.parametrize("method", ["linear", "rbf", "quintic"])
 def test_weights_are_exact_for_affine_fields_inside(method):
     h = ConditionHull(GRID)
     rng = np.random.default_rng(0)
@@ -51,6 +51,25 @@ def test_weights_are_exact_for_affine_fields_inside(method):
     w = interpolation_weights(h, q[:, 0], q[:, 1], method)
     np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=EXACT)
     np.testing.assert_allclose(w @ _affine(GRID), _affine(q), atol=EXACT)
+
+
+def test_quintic_is_exact_for_quadratic_fields():
+    h = ConditionHull(GRID)
+    rng = np.random.default_rng(1)
+    q = np.column_stack([rng.uniform(0.3, 0.8, 30), rng.uniform(0.0, 90.0, 30)])
+
+    def quad(p):
+        return 1.0 + p[:, 0] ** 2 - 3e-4 * p[:, 1] ** 2 + 0.02 * p[:, 0] * p[:, 1]
+
+    w = interpolation_weights(h, q[:, 0], q[:, 1], "quintic")
+    np.testing.assert_allclose(w @ quad(GRID), quad(q), atol=EXACT)
+    # too few conditions for the quadratic part: it falls back to the thin-plate spline
+    small = ConditionHull(GRID[[0, 2, 6, 8, 4]])
+    np.testing.assert_allclose(
+        interpolation_weights(small, [0.5], [30.0], "quintic"),
+        interpolation_weights(small, [0.5], [30.0], "rbf"),
+        atol=EXACT,
+    )
 
 
 def test_linear_outside_is_nearest_and_rbf_extrapolates_affinely():

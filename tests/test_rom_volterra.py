@@ -173,6 +173,16 @@ def test_bootstrap_sigma_grows_with_the_noise():
     assert np.all(clean.predict_coefficients(rec, return_std=True)[1] == 0.0)
 
 
+def test_interpolator_is_chosen_by_leave_one_condition_out():
+    rom = T.tiny_model("volterra")
+    cv = rom.interpolation_cv_
+    assert set(cv) == {"linear", "rbf", "quintic"}
+    finite = {k: v for k, v in cv.items() if np.isfinite(v)}
+    assert rom.interpolation_ == min(finite, key=finite.get)
+    fixed = T.tiny_model("volterra", interpolation="linear")
+    assert fixed.interpolation_ == "linear" and set(fixed.interpolation_cv_) == {"linear"}
+
+
 def test_quasi_steady_has_no_memory_or_quadratic_terms():
     qs = QuasiSteadyGAF().fit(list(T.training_records()[:2]))
     assert qs.feature_names() == [f"eta[{j}]" for j in range(4)] + [f"eta'[{j}]" for j in range(4)]

@@ -242,7 +242,7 @@ def main(argv=None):
         main_res = None
         if "peer" in only or "grid" in only:
             res, hist_main = run_case(
-                "peer", "peer", dt=0.04, t_end=150.0, riemann=args.riemann, resume=args.resume
+                "peer", "peer", dt=0.05, t_end=150.0, riemann=args.riemann, resume=args.resume
             )
             runs["peer"] = main_res = res
         if "grid" in only:
@@ -250,7 +250,7 @@ def main(argv=None):
                 runs[f"grid_{mname}"], _ = run_case(
                     f"grid_{mname}",
                     mname,
-                    dt=0.04,
+                    dt=0.05,
                     t_end=150.0,
                     riemann=args.riemann,
                     resume=args.resume,

@@ -439,3 +439,4 @@ def modal_in_vacuo(config: dict) -> RunRecord:
 
 runners.add("modal_in_vacuo", "data.runners:modal_in_vacuo")
 runners.add("fairing", "fsi_core.coupling.fairing:run")
+runners.add("coupled", "fsi_core.coupling.run:run_case")

@@ -166,6 +166,22 @@ def test_incremental_mode():
     assert np.abs(x - xl).max() > 1e-4
 
 
+def test_incremental_state_restore_repeats_a_step():
+    # A strongly coupled step is re-done from its start state: restoring the
+    # deformer's state must make the repeated step bit-identical.
+    m = box(4, 4, 3, cell="tet", perturb=0.1)
+    d = SpringDeformer(m, ["zmin"], config=SpringConfig(rtol=RTOL, mode="incremental"))
+    d.set_modes(_bump(m.nodes[d.surface_nodes], amp=1.0)[None])
+    d.deform([0.05])
+    start = d.state()
+    first = d.deform([0.1]).copy()
+    d.deform([0.2])  # wander off
+    d.set_state(start)
+    np.testing.assert_array_equal(d.deform([0.1]), first)
+    with pytest.raises(ConfigError, match="state nodes"):
+        d.set_state((np.zeros((3, 3)), start[1]))
+
+
 def test_bad_inputs_refused():
     m = box(2, 2, 2)
     with pytest.raises(ConfigError, match="not a patch"):

@@ -245,15 +245,11 @@ class CFDPartner:
         d = self.deformer
         if d is None or d.config.mode == "modal":
             return None
-        # ADAPTER: the incremental deformer keeps its current nodes and surface
-        # displacement privately; a public state()/set_state() is requested.
-        return (d._x.copy(), d._surface_disp.copy())
+        return d.state()
 
     def _set_deformer_state(self, st) -> None:
-        if st is None:
-            return
-        self.deformer._x = st[0].copy()
-        self.deformer._surface_disp = st[1].copy()
+        if st is not None:
+            self.deformer.set_state(st)
 
     def snapshot(self):
         """In-memory start-of-step state (flow, mesh, deformer)."""

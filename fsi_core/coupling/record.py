@@ -25,7 +25,10 @@ velocity and generalized aerodynamic force (Eq. 9), ``monitor_displacement``
 
 ``status`` is one of :data:`STATUSES`. A run that ends because the structure
 diverged far enough to invert a mesh cell has status ``"mesh_inverted"`` and is
-a *divergent result*, not a failure; ``"diverged"`` means the flow solution
+a *divergent result*, not a failure; a run stopped by the configured
+displacement-amplitude limit (``run.max_displacement``) is the same kind of
+result and has the same status, with ``summary["stop"] = "amplitude_limit"``
+(``"mesh_inverted"`` when a cell actually inverted) telling the two apart; ``"diverged"`` means the flow solution
 itself blew up (NaN / negative pressure); ``"failed"`` is any other error.
 """
 

@@ -47,7 +47,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator, cg
 
-from fsi_core.config import Config, ConfigError, in_range, one_of, positive
+from fsi_core.config import Config, ConfigError, check_array, in_range, one_of, positive
 from fsi_core.registry import Registry
 
 from . import kernels
@@ -474,6 +474,23 @@ class SpringDeformer:
     def nodes(self) -> np.ndarray:
         """Node positions after the last accepted deformation."""
         return self._x
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copy of the deformer's mutable state: current nodes and imposed surface displacement.
+
+        Only the incremental mode carries state between calls (the modal mode is a
+        pure function of q); :meth:`set_state` puts a copy back, e.g. when a strongly
+        coupled step is re-done from its start.
+        """
+        return self._x.copy(), self._surface_disp.copy()
+
+    def set_state(self, state) -> None:
+        """Restore a :meth:`state` copy."""
+        x, disp = state
+        x = check_array("state nodes", x, shape=self._x.shape)
+        disp = check_array("state surface displacement", disp, shape=self._surface_disp.shape)
+        self._x = x.copy()
+        self._surface_disp = disp.copy()
 
     def reset(self) -> None:
         """Back to the reference positions."""

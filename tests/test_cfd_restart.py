@@ -58,12 +58,16 @@ def test_unsteady_moving_restart_is_bit_identical(tmp_path):
     mesh_b = _mesh()
     b = FlowSolver(mesh_b, _settings())
     _run(b, mesh_b, 3)
+    loads_b = b.wall_loads(["wall"]).traction.copy()
     path = b.save_checkpoint(tmp_path / "ck.npz")
     del b
     mesh_c = _mesh()
     c = FlowSolver(mesh_c, _settings())
     c.load_checkpoint(path)
     assert c.step_count == 3
+    # the loads at the restart time are those of the original run (the coupling loop
+    # computes the generalized forces from them before the next step)
+    assert np.array_equal(c.wall_loads(["wall"]).traction, loads_b)
     _run(c, mesh_c, 3)
     assert c.time == a.time and c.step_count == a.step_count
     assert np.array_equal(c.u, a.u)  # bit-identical, not just close

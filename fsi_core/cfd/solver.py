@@ -191,6 +191,7 @@ class FlowSolver:
         self._moving = False
         self._u_good = self.u.copy()
         self._nodes_at_n = None
+        self._flux_valid = False  # disc.flux belongs to the current state
         if settings.threads > 0:
             self.threads = min(settings.threads, numba.config.NUMBA_NUM_THREADS)
         else:
@@ -216,6 +217,7 @@ class FlowSolver:
         self.u_n[:] = self.u
         self.u_nm1[:] = self.u
         self._u_good[:] = self.u
+        self._flux_valid = False
 
     def primitive(self) -> np.ndarray:
         """Current primitive state ``(rho, u, v, w, p)``, (n_cells, 5)."""
@@ -270,6 +272,7 @@ class FlowSolver:
     def _inner_residual(self, bdf) -> float:
         """Residual (steady) or dual-time residual R* at the current state; returns the norm."""
         r = self.disc.residual(self.u)
+        self._flux_valid = True
         if bdf is not None:
             a0, a1, a2, dt = bdf
             K.dual_time_residual(
@@ -353,6 +356,7 @@ class FlowSolver:
             self.du,
             self.du_prev,
         )
+        self._flux_valid = False
         return IK.apply_update(self.u, self.du, d.gamma, 0.2, 1.0)
 
     # ------------------------------------------------------------------ steady
@@ -578,6 +582,7 @@ class FlowSolver:
         u1 = u0 - dt * rhs(u0)
         u2 = 0.75 * u0 + 0.25 * (u1 - dt * rhs(u1))
         self.u[:] = u0 / 3.0 + 2.0 / 3.0 * (u2 - dt * rhs(u2))
+        self._flux_valid = False
         self._shift_levels(dt)
         wall = _time.perf_counter() - t0
         self.history["step"].append(self.step_count)
@@ -616,6 +621,10 @@ class FlowSolver:
         """
         m = self.mesh
         d = self.disc
+        if not self._flux_valid:
+            with self._threads():
+                d.residual(self.u)
+            self._flux_valid = True
         names = self.wall_patches() if patch_names is None else list(patch_names)
         groups = {g.name: g for g in d.groups}
         ids = []
@@ -763,6 +772,8 @@ class FlowSolver:
             "xc_nm1": self.xc_nm1.copy(),
             "nodes": np.array(nodes, copy=True),
             "phi": self.disc.phi.copy(),
+            "vgn": self.disc.vgn.copy(),
+            "vwall": self.disc.vwall.copy(),
             "scalars": {
                 "time": self.time,
                 "step_count": self.step_count,
@@ -831,8 +842,10 @@ class FlowSolver:
         self._moving = sc["moving"]
         self.disc.limiter_frozen = sc["limiter_frozen"]
         self.history = {k: list(v) for k, v in data["history"].items()}
-        self.disc.vgn[:] = 0.0
-        self.disc.vwall[:] = 0.0
+        # grid speeds of the last step: the loads at the restart time are then identical
+        np.copyto(self.disc.vgn, data["vgn"])
+        np.copyto(self.disc.vwall, data["vwall"])
+        self._flux_valid = False
 
 
 def _write_checkpoint(path, payload: dict) -> None:

@@ -18,6 +18,7 @@ from .boundary import boundary_kinds
 from .errors import DivergenceError
 from .flux import riemann_solvers
 from .gas import FreeStream, GasModel, flow_direction, lift_direction, side_direction
+from .outputs import SnapshotWriter, write_surface
 from .reconstruction import limiters
 from .residual import Discretization
 from .settings import (
@@ -50,6 +51,8 @@ __all__ = [
     "TimeSettings",
     "ReferenceSettings",
     "OutputSettings",
+    "SnapshotWriter",
+    "write_surface",
     "riemann_solvers",
     "limiters",
     "boundary_kinds",

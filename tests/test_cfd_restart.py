@@ -168,3 +168,18 @@ def test_inverted_mesh_motion_is_refused(tmp_path):
         sol.step(nodes_next=x)
     assert info.value.reason == "inverted_cells"
     assert np.array_equal(np.load(info.value.checkpoint)["nodes"], mesh.nodes_ref)
+
+
+def test_results_do_not_depend_on_the_thread_count():
+    """Fixed SGS blocks and serial reductions: 1 and 2 threads give identical states."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("needs 2 numba threads")
+    out = []
+    for th in (1, 2):
+        mesh = _mesh()
+        sol = FlowSolver(mesh, _settings(threads=th))
+        _run(sol, mesh, 3)
+        out.append(sol.u.copy())
+    assert np.array_equal(out[0], out[1])

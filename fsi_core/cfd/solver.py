@@ -29,6 +29,7 @@ import functools
 import json
 import logging
 import math
+import os
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -192,15 +193,33 @@ class FlowSolver:
         self._u_good = self.u.copy()
         self._nodes_at_n = None
         self._flux_valid = False  # disc.flux belongs to the current state
-        if settings.threads > 0:
-            self.threads = min(settings.threads, numba.config.NUMBA_NUM_THREADS)
-        else:
-            self.threads = 1 if nc < AUTO_THREAD_CELLS else numba.config.NUMBA_NUM_THREADS
+        self.threads = self._thread_count()
+
+    def _thread_count(self) -> int:
+        """Numba threads for this solver (``settings.threads``, or automatic).
+
+        Automatic: one thread below ``AUTO_THREAD_CELLS`` cells or when the machine
+        is oversubscribed (1-minute load average above 1.5 x the cores; waking
+        threads that then wait for a core costs more than they gain), all threads
+        otherwise. The results do not depend on the thread count (fixed SGS blocks,
+        serial reductions), so the choice only changes the speed.
+        """
+        n_max = numba.config.NUMBA_NUM_THREADS
+        if self.settings.threads > 0:
+            return min(self.settings.threads, n_max)
+        if self.mesh.n_cells < AUTO_THREAD_CELLS:
+            return 1
+        try:
+            busy = os.getloadavg()[0] > 1.5 * (os.cpu_count() or 1)
+        except OSError:
+            busy = False
+        return 1 if busy else n_max
 
     @contextlib.contextmanager
     def _threads(self):
         """Run numba kernels with this solver's thread count, restoring the caller's."""
         old = numba.get_num_threads()
+        self.threads = self._thread_count()
         numba.set_num_threads(self.threads)
         try:
             yield

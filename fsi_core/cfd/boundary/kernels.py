@@ -24,9 +24,11 @@ Far field: characteristic (Riemann-invariant) state normal to the face
     R+ = q_i + 2 c_i/(g-1),  R- = q_inf - 2 c_inf/(g-1)
     q_b = (R+ + R-)/2,       c_b = (g-1)(R+ - R-)/4
 
-entropy and tangential velocity from the free stream on inflow (``q_b < 0``)
-and from the interior on outflow; supersonic in/outflow take the full free
-stream / interior state. The flux is then the Riemann flux between the
+entropy and tangential velocity from the free stream on inflow and from the
+interior on outflow, inflow meaning ``q_inf < 0`` (the free-stream normal
+velocity, fixed during the iterations of a step, so a boundary tangent to the
+flow cannot switch branch between iterations); supersonic in/outflow (by the
+interior normal Mach number) take the full free stream / interior state. The flux is then the Riemann flux between the
 reconstructed interior state and this boundary state.
 
 Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
@@ -115,7 +117,10 @@ def state_farfield(start, stop, n_interior, face_left, face_normal, vgn, vwall, 
         rm_ = qo - 2.0 * co / gm1
         qb = 0.5 * (rp_ + rm_)
         cb = 0.25 * gm1 * (rp_ - rm_)
-        if qb < 0.0:  # inflow: entropy and tangential velocity from the free stream
+        # inflow/outflow by the free-stream normal velocity: it does not change during the
+        # iterations, so a boundary tangent to the flow (q ~ 0) cannot flip between the two
+        # branches from one iteration to the next (a limit cycle that stalls convergence)
+        if qo < 0.0:  # inflow: entropy and tangential velocity from the free stream
             s = po / ro**gamma
             unr = uo * nx + vo * ny + wo * nz
             ut0, ut1, ut2 = uo - unr * nx, vo - unr * ny, wo - unr * nz

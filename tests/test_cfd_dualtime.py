@@ -1,0 +1,88 @@
+"""Dual time stepping: observed temporal order of BDF2, inner convergence, and the
+steady -> unsteady hand-over of the coupled-run procedure."""
+
+import math
+
+import numpy as np
+
+from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
+from fsi_core.cfd.exact import isentropic_vortex
+from fsi_core.mesh import rectangle
+
+
+def _vortex_solver(time):
+    mesh = rectangle(16, 16, lengths=(10.0, 10.0), origin=(-5.0, -5.0), cell="tri", perturb=0.2)
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=1.0 / math.sqrt(1.4), nondimensional=True),
+        numerics=NumericsSettings(limiter="none"),
+        time=time,
+        boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")},
+    )
+    sol = FlowSolver(mesh, s)
+    x = mesh.cell_centroid
+    sol.set_primitive(isentropic_vortex(x[:, 0], x[:, 1], 0.0))
+    return sol
+
+
+def test_bdf2_observed_temporal_order():
+    """Temporal error of the same semi-discrete system (same mesh) against an RK3
+    solution at a 20x smaller step (its error, O(dt^3), is negligible): halving dt
+    must divide it by ~4. The first step is BDF1, whose O(dt^2) local error keeps the
+    global order 2. The inner residual is converged 5 orders so iteration errors
+    (~1e-5 relative) stay far below the temporal ones (~1e-2)."""
+    t_end = 0.6
+    ref = _vortex_solver(TimeSettings(mode="unsteady", scheme="rk3", dt=0.005, cfl=0.5))
+    ref.advance_to(t_end)
+    errs = []
+    for dt in (0.1, 0.05, 0.025):
+        sol = _vortex_solver(TimeSettings(mode="unsteady", dt=dt, inner_iterations=100,
+                                          inner_orders=5.0, min_inner_iterations=3,
+                                          pseudo_cfl=1e3))
+        res = [sol.step() for _ in range(round(t_end / dt))]
+        assert all(r.converged for r in res)
+        errs.append(np.linalg.norm(sol.u - ref.u))
+    orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
+    # observed 1.71 and 1.89 (pre-asymptotic at dt = 0.1, where the vortex crosses a cell
+    # in ~5 steps); a first-order scheme gives ~1
+    assert orders[1] > 1.8 and orders[0] > 1.55, (errs, orders)
+
+
+def test_inner_iterations_reach_two_orders_quickly():
+    """At acoustic CFL ~15 the implicit inner solver drops the residual 2 orders in a
+    modest number of iterations (observed 5-8; bound 15)."""
+    mesh = rectangle(24, 24, lengths=(10.0, 10.0), origin=(-5.0, -5.0), cell="tri", perturb=0.2)
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.3, nondimensional=True),
+        time=TimeSettings(mode="unsteady", dt=1.0, inner_iterations=40, inner_orders=2.0),
+        boundaries={k: "farfield" for k in ("xmin", "xmax", "ymin", "ymax")},
+    )
+    sol = FlowSolver(mesh, s)
+    fs = sol.freestream
+    x = mesh.cell_centroid
+    sol.set_primitive(isentropic_vortex(x[:, 0], x[:, 1], strength=2.0, velocity=fs.velocity[:2],
+                                        rho_inf=fs.density, p_inf=fs.pressure))
+    dt = 15.0 * sol.stable_time_step()
+    res = [sol.step(dt) for _ in range(4)]
+    assert all(r.converged and r.residual_drop_orders >= 2.0 for r in res)
+    assert max(r.inner_iterations for r in res) <= 15, [r.inner_iterations for r in res]
+
+
+def test_steady_state_hands_over_to_unsteady_steps():
+    """A converged steady flow is a fixed point of the unsteady scheme: after
+    solve_steady, BDF steps leave it (nearly) unchanged -- the time levels were reset."""
+    mesh = rectangle(12, 8, cell="tri", perturb=0.2,
+                     names={"xmin": "far", "xmax": "far", "ymax": "far", "ymin": "wall"})
+    x = mesh.nodes.copy()
+    x[:, 1] += 0.03 * np.sin(np.pi * x[:, 0]) * (1.0 - x[:, 1])  # a bump on the wall
+    mesh.update_geometry(x)
+    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+                       time=TimeSettings(cfl=5.0, cfl_max=200.0, tolerance_orders=9.0,
+                                         max_iterations=3000, dt=0.05),
+                       boundaries={"far": "farfield", "wall": "slip_wall"})
+    sol = FlowSolver(mesh, s)
+    assert sol.solve_steady().converged
+    u_steady = sol.u.copy()
+    for _ in range(3):
+        sol.step()
+    change = np.abs(sol.u - u_steady).max() / np.abs(u_steady).max()
+    assert change < 1e-6, change  # the steady residual was 9 orders down

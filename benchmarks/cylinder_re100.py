@@ -23,7 +23,8 @@ Runs (``--only`` picks some):
 * ``domain`` -- coarse mesh in domains of half, default and double size;
 * ``dt``     -- coarse mesh at dt 0.1, 0.05, 0.025.
 
-``--quick``: the coarse mesh only, dt 0.08, t = 90 (minutes, not hours). Long runs
+``--quick``: the coarse mesh, dt 0.08, t = 90, plus a short timing run on the peer's
+mesh (t = 0..12, timed over 6..12) for ``wall_s_per_convective_time``. Long runs
 checkpoint every 500 steps into ``$FSI_BENCH_CACHE``; ``--resume`` continues them.
 """
 
@@ -143,6 +144,7 @@ def run_case(
     domain=DOMAIN,
     n_periods=10,
     resume=False,
+    timing_from=None,
 ):
     t0 = time.perf_counter()
     mesh = cylinder_2d(**MESHES[mesh_name], domain=domain)
@@ -189,7 +191,12 @@ def run_case(
     res = analyse(hist["t"], hist["cd"], hist["cl"], n_periods)
     t = np.asarray(hist["t"])
     wall = np.asarray(hist["wall"])
-    win = (t >= res["t_window"][0]) & (t <= res["t_window"][1]) if res.get("t_window") else t > 0
+    if timing_from is not None:
+        win = t >= timing_from
+    elif res.get("t_window"):
+        win = (t >= res["t_window"][0]) & (t <= res["t_window"][1])
+    else:
+        win = t > 0
     res.update(
         {
             "label": label,
@@ -201,6 +208,7 @@ def run_case(
             "mach": mach,
             "riemann": riemann,
             "wall_s_per_convective_time": float(wall[win].sum() / (t[win][-1] - t[win][0] + dt)),
+            "timing_window": [float(t[win][0] - dt), float(t[win][-1])],
             "inner_iterations_mean": float(np.mean(hist["inner"][len(hist["inner"]) // 2 :])),
             "inner_iterations_max": int(np.max(hist["inner"][len(hist["inner"]) // 2 :])),
             "steps_per_convective_time": 1.0 / dt,
@@ -222,6 +230,11 @@ def main(argv=None):
     ap.add_argument("--only", default=None, help="comma list of peer,grid,domain,dt")
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--riemann", default="roe_lm")
+    ap.add_argument(
+        "--no-peer-timing",
+        action="store_true",
+        help="--quick without the short timing run on the peer's 36k mesh",
+    )
     args = ap.parse_args(argv)
     runs = {}
     hist_main = None
@@ -236,7 +249,22 @@ def main(argv=None):
             resume=args.resume,
         )
         runs["quick"] = res
-        main_res = res
+        main_res = dict(res)
+        if not args.no_peer_timing:
+            # the wall time per D/U on the peer's own mesh (OpenFOAM's 4.0 s), from a short
+            # run: t = 0..12, timed over t = 6..12 (after the impulsive start)
+            res_t, _ = run_case(
+                "peer_timing",
+                "peer",
+                dt=0.05,
+                t_end=12.0,
+                riemann=args.riemann,
+                resume=args.resume,
+                timing_from=6.0,
+            )
+            runs["peer_timing"] = res_t
+            main_res["wall_s_per_convective_time"] = res_t["wall_s_per_convective_time"]
+            main_res["label"] = "quick (St, Cd, Cl) + peer_timing (wall s per D/U)"
     else:
         only = set(args.only.split(",")) if args.only else {"peer", "grid", "domain", "dt"}
         main_res = None

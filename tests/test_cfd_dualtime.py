@@ -5,7 +5,13 @@ import math
 
 import numpy as np
 
-from fsi_core.cfd import FlowSolver, FreeStreamSettings, NumericsSettings, SolverSettings, TimeSettings
+from fsi_core.cfd import (
+    FlowSolver,
+    FreeStreamSettings,
+    NumericsSettings,
+    SolverSettings,
+    TimeSettings,
+)
 from fsi_core.cfd.exact import isentropic_vortex
 from fsi_core.mesh import rectangle
 
@@ -35,9 +41,16 @@ def test_bdf2_observed_temporal_order():
     ref.advance_to(t_end)
     errs = []
     for dt in (0.1, 0.05, 0.025):
-        sol = _vortex_solver(TimeSettings(mode="unsteady", dt=dt, inner_iterations=100,
-                                          inner_orders=5.0, min_inner_iterations=3,
-                                          pseudo_cfl=1e3))
+        sol = _vortex_solver(
+            TimeSettings(
+                mode="unsteady",
+                dt=dt,
+                inner_iterations=100,
+                inner_orders=5.0,
+                min_inner_iterations=3,
+                pseudo_cfl=1e3,
+            )
+        )
         res = [sol.step() for _ in range(round(t_end / dt))]
         assert all(r.converged for r in res)
         errs.append(np.linalg.norm(sol.u - ref.u))
@@ -59,8 +72,16 @@ def test_inner_iterations_reach_two_orders_quickly():
     sol = FlowSolver(mesh, s)
     fs = sol.freestream
     x = mesh.cell_centroid
-    sol.set_primitive(isentropic_vortex(x[:, 0], x[:, 1], strength=2.0, velocity=fs.velocity[:2],
-                                        rho_inf=fs.density, p_inf=fs.pressure))
+    sol.set_primitive(
+        isentropic_vortex(
+            x[:, 0],
+            x[:, 1],
+            strength=2.0,
+            velocity=fs.velocity[:2],
+            rho_inf=fs.density,
+            p_inf=fs.pressure,
+        )
+    )
     dt = 15.0 * sol.stable_time_step()
     res = [sol.step(dt) for _ in range(4)]
     assert all(r.converged and r.residual_drop_orders >= 2.0 for r in res)
@@ -70,15 +91,23 @@ def test_inner_iterations_reach_two_orders_quickly():
 def test_steady_state_hands_over_to_unsteady_steps():
     """A converged steady flow is a fixed point of the unsteady scheme: after
     solve_steady, BDF steps leave it (nearly) unchanged -- the time levels were reset."""
-    mesh = rectangle(12, 8, cell="tri", perturb=0.2,
-                     names={"xmin": "far", "xmax": "far", "ymax": "far", "ymin": "wall"})
+    mesh = rectangle(
+        12,
+        8,
+        cell="tri",
+        perturb=0.2,
+        names={"xmin": "far", "xmax": "far", "ymax": "far", "ymin": "wall"},
+    )
     x = mesh.nodes.copy()
     x[:, 1] += 0.03 * np.sin(np.pi * x[:, 0]) * (1.0 - x[:, 1])  # a bump on the wall
     mesh.update_geometry(x)
-    s = SolverSettings(freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
-                       time=TimeSettings(cfl=5.0, cfl_max=200.0, tolerance_orders=9.0,
-                                         max_iterations=3000, dt=0.05),
-                       boundaries={"far": "farfield", "wall": "slip_wall"})
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        time=TimeSettings(
+            cfl=5.0, cfl_max=200.0, tolerance_orders=9.0, max_iterations=3000, dt=0.05
+        ),
+        boundaries={"far": "farfield", "wall": "slip_wall"},
+    )
     sol = FlowSolver(mesh, s)
     assert sol.solve_steady().converged
     u_steady = sol.u.copy()

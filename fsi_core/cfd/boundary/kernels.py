@@ -28,8 +28,9 @@ entropy and tangential velocity from the free stream on inflow and from the
 interior on outflow, inflow meaning ``q_inf < 0`` (the free-stream normal
 velocity, fixed during the iterations of a step, so a boundary tangent to the
 flow cannot switch branch between iterations); supersonic in/outflow (by the
-interior normal Mach number) take the full free stream / interior state. The flux is then the Riemann flux between the
-reconstructed interior state and this boundary state.
+interior normal Mach number) take the full free stream / interior state. The
+flux is then the Riemann flux between the reconstructed interior state and this
+boundary state.
 
 Kernels use ``error_model="numpy"``: a division by zero gives inf/NaN (caught by the
 solver's divergence check) instead of a Python exception, which removes a branch

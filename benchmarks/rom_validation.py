@@ -6,7 +6,9 @@ quasi-steady baseline train on the forced-motion runs of the other conditions;
 the held-out forced-motion runs give the GAF NRMSE, the held-out free-response
 runs are replayed with each ROM (same structure, flight condition, release and
 judging window) for the delta error and class agreement; the speed-up is the
-full run's wall time over one ROM stability evaluation.
+full run's wall time over one ROM stability evaluation (and, as
+``speedup_batched``, over the per-condition time of a batched evaluation of
+64 conditions, as in a stability map or the planner).
 
 Writes ``benchmarks/results/rom_validation.json`` (top-level keys ``volterra``,
 ``neural``: ``gaf_nrmse``, ``delta_mae``, ``class_agreement``, ``speedup``,
@@ -287,6 +289,39 @@ def main(argv=None):
     q_map = float(max(set(free_q), key=free_q.count)) if free_q else 800.0
     map_s = _plots(name, results, held, records, models, synthetic, label, q_map=q_map, tau_map=1.0)
     payload = {fam: results[fam]["metrics"] for fam in ("volterra", "neural", "quasi_steady")}
+    # batched evaluation (as in a stability map or the planner): wall time per condition
+    free = [r for r in records if r.kind == "free_response"]
+    if free:
+        struct = modal_model_from_record(free[0])
+        conds = np.array(
+            [
+                [
+                    r.config["flight"]["mach"],
+                    r.config["flight"]["alpha_deg"],
+                    r.config["flight"]["q_dyn"],
+                ]
+                for r in free
+            ]
+        )
+        reps = max(1, 64 // conds.shape[0])
+        batch = np.repeat(conds, reps, axis=0)
+        temp = float(free[0].config["flight"].get("temperature", 220.0))
+        for fam in ("volterra", "neural", "quasi_steady"):
+            pred = ROMStabilityPredictor(
+                models[fam],
+                struct,
+                temperature=temp,
+                duration=float(free[0].histories["t"][-1]),
+                dt=float(np.diff(free[0].histories["t"][:2])[0]),
+            )
+            t0 = time.perf_counter()
+            pred.predict_delta(batch[:, 0], batch[:, 1], batch[:, 2], 1.0)
+            per = (time.perf_counter() - t0) / batch.shape[0]
+            r = payload[fam]
+            r["rom_eval_batched_s"] = per
+            r["speedup_batched"] = (
+                r["full_wall_s"] / per if np.isfinite(r["full_wall_s"]) else float("nan")
+            )
     payload.update(
         {
             "dataset": dataset,
@@ -309,13 +344,14 @@ def main(argv=None):
     )
     _say(
         f"{'family':<14}{'gaf_nrmse':>10}{'fluct.':>9}{'delta_mae':>11}{'class':>8}{'speedup':>10}"
-        f"{'train':>7}{'test':>6}{'fit s':>8}"
+        f"{'batched':>9}{'train':>7}{'test':>6}{'fit s':>8}"
     )
     for fam in ("volterra", "neural", "quasi_steady"):
         r = payload[fam]
         _say(
             f"{fam:<14}{r['gaf_nrmse']:>10.4f}{r['gaf_nrmse_fluctuating']:>9.4f}{r['delta_mae']:>11.4f}"
-            f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
+            f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}"
+            f"{r.get('speedup_batched', np.nan):>9.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
             f"{r['fit_s']:>8.1f}"
         )
     _say(f"wrote {path}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -72,18 +73,17 @@ def test_reference_spec_matches_the_study_plan():
         sys.path.remove(str(BENCH))
     from data.spec import load_spec
 
-    ref = fs.reference_spec()
-    cfgs = ref.expand()
-    ids = [run_id_for(c) for c in cfgs]
-    assert ids == load_spec(fs._reference_points()).run_ids()  # the TOML is the plan's list
-    kinds = [c["run"]["kind"] for c in cfgs]
+    with open(fs.REFERENCE_SPEC, "rb") as fh:
+        toml = tomllib.load(fh)
+    plan = fs._reference_points()
+    # the TOML is the plan's run list (same base, same points in the same order)
+    assert toml["base"] == plan["base"] and toml["points"] == plan["points"]
+    kinds = [p["kind"] for p in toml["points"]]
     assert kinds.count("forced_motion") == 13 and kinds.count("free_response") == 18
     # a reference free response is the same run (same id) as the map's point at its condition
     mp = fs.study_specs()["map"]
-    for c, rid in [
-        (c, i) for c, i in zip(cfgs, ids, strict=True) if c["run"]["kind"] == "free_response"
-    ][:2]:
-        point = {k: c["flight"][k] for k in ("mach", "alpha_deg", "q_dyn")}
-        assert point in mp["points"]
-        one = load_spec({**mp, "points": [point]}).run_ids()
-        assert one == [rid]
+    free = [p for p in toml["points"] if p["kind"] == "free_response"][0]
+    point = {k: free[k] for k in ("mach", "alpha_deg", "q_dyn")}
+    assert point in mp["points"]
+    ours = load_spec({**toml, "points": [free]}).run_ids()
+    assert ours == load_spec({**mp, "points": [point]}).run_ids()

@@ -49,10 +49,12 @@ Config (sections of the run record, interfaces.md)
 
 Run procedure (DESIGN.md)
 -------------------------
-1. converge the flow with the structure frozen: ``steady_iterations = 200``
-   implicit local-time-stepping iterations (stop at 3 orders), then
-   ``frozen_steps = 100`` unsteady steps (0.5 s, several flow-through times of
-   the body) so that the separated wake is developed before the release;
+1. converge the flow with the structure frozen: ``steady_iterations = 150``
+   implicit local-time-stepping iterations (stop at 3 orders; the separated
+   flow of this bluff body does not converge to a steady state, it reaches
+   ~2 orders), then ``frozen_steps = 60`` unsteady steps (0.3 s, 5-6 body
+   lengths of flow travel at Mach 0.6) so that the separated wake is
+   developed before the release;
 2. free response: release with a small generalized velocity, the same
    non-dimensional size for every mode and thickness,
    ``qdot0_i = eta0 omega_i L / s_i`` (``eta0 = release_eta = 1e-3``, i.e. a
@@ -523,9 +525,9 @@ def resolve_config(config: dict) -> dict:
         "kind": "free_response",
         "dt": 0.005,
         "n_steps": 1000,
-        "steady_iterations": 200,
+        "steady_iterations": 150,
         "steady_orders": 3.0,
-        "frozen_steps": 100,
+        "frozen_steps": 60,
         "max_displacement": 0.05 * geometry.total_length,
     }
     run_d = {**defaults, **run_d}

@@ -18,10 +18,10 @@ Size field (all lengths scale with the shell radius R, then with the preset's
                 h_edge    + g_body * d_edges(x),            free edges, base rim
                 h_wake (1 + t / L) + g_wake * max(0, r_wake(x) - R_wake) )   wake
 
-with ``h_surface = 0.27 R f``, ``h_edge = 0.6 h_surface`` (the separation
+with ``h_surface = 0.3 R f``, ``h_edge = 0.6 h_surface`` (the separation
 edges and the base rim, where the flow separates from the sharp shell edges),
-``h_wake = 2 h_surface``, far-field size ``h_far = 6 R`` and the gradings
-``g_body = 0.25``, ``g_wake = 0.3`` (size increase per metre of distance; they
+``h_wake = 2 h_surface``, far-field size ``h_far = 8 R`` and the gradings
+``g_body = g_wake = 0.35`` (size increase per metre of distance; they
 are *not* scaled by f, so a finer preset refines the inner region, as the
 paper's Table 3 refined mainly the inner sphere, while the far field keeps its
 grading).
@@ -32,7 +32,7 @@ The wake follows the flow, whose direction depends on the angle of attack and
 sideslip. The wake region is the fairing's axis swept downstream: the union of
 segments ``a_k + t d``, ``t in [0, L_wake]``, from points ``a_k`` spaced about
 R along the axis, with ``d`` the flow direction (interfaces.md:
-``d = (cos a cos b, sin a cos b, sin b)``) and ``L_wake = 3 L``; ``t`` and
+``d = (cos a cos b, sin a cos b, sin b)``) and ``L_wake = 2 L``; ``t`` and
 ``r_wake`` are the downstream and radial distances to the nearest segment
 (``gmsh`` MathEval field, evaluated in closed form). **The flow direction is a
 mesh parameter** (``wake_alpha_deg``, ``wake_beta_deg``): the fairing case sets
@@ -40,12 +40,16 @@ it to the run's angle of attack, so each angle of attack has its own mesh
 (cached). One mesh for several directions is made by listing several angles
 (the wake region is then the union; more cells).
 
-Presets (``size_factor``): ``tiny`` 2.2 (tests, a few thousand cells),
-``coarse`` 1.0 (the embedded default: a 5 s FSI run at dt = 0.005 s in minutes
-on 2 cores), ``medium`` 0.63 (about 4x the cells of coarse: the grid study on
-this machine), ``baseline`` 0.25 and ``fine`` 0.2 (for users with more cores;
-the paper's baseline had 1.88 M cells). Cell counts are printed by
-``python -m fsi_core.mesh.fairing --preset NAME``.
+Presets (``size_factor``): ``tiny`` 2.0 (tests, ~10 k cells), ``coarse`` 1.0
+(the embedded default, ~17 k cells, 718 shell triangles per side: a 5 s FSI
+run at dt = 0.005 s costs about 5 CPU-minutes, measured in
+``benchmarks/results/fairing_status.md``), ``medium`` 0.63 (about 3x the cells
+of coarse), ``baseline`` 0.25 and ``fine`` 0.2 (for users with more cores; the
+paper's baseline had 1.88 M cells). Cell counts are printed by ``python -m
+fsi_core.mesh.fairing --preset NAME``. The coarse sizes (0.45 m on the shell,
+12 m at the far field, grading 0.35) were chosen for cost: the quickstart
+re-verifies a plan with several full-solver runs within its 20-minute budget;
+``benchmarks/fairing_grid_study.py`` measures what that costs in accuracy.
 
 Determinism and caching
 -----------------------
@@ -101,7 +105,7 @@ BAFFLE = "fairing"
 FARFIELD = "farfield"
 
 #: Preset name -> size factor f (all near-field sizes are multiplied by f).
-PRESETS = {"tiny": 2.2, "coarse": 1.0, "medium": 0.63, "baseline": 0.25, "fine": 0.2}
+PRESETS = {"tiny": 2.0, "coarse": 1.0, "medium": 0.63, "baseline": 0.25, "fine": 0.2}
 
 
 @dataclass(frozen=True)
@@ -139,13 +143,13 @@ class FairingMeshSettings(Config):
     farfield_radius: float = field(default=50.0, metadata={"check": positive})
     wake_alpha_deg: tuple[float, ...] = (0.0,)
     wake_beta_deg: float = field(default=0.0, metadata={"check": in_range(-90.0, 90.0)})
-    surface_size: float = field(default=0.27, metadata={"check": positive})
+    surface_size: float = field(default=0.3, metadata={"check": positive})
     edge_ratio: float = field(default=0.6, metadata={"check": in_range(0.05, 1.0)})
     wake_ratio: float = field(default=2.0, metadata={"check": in_range(0.5, 20.0)})
-    farfield_size: float = field(default=6.0, metadata={"check": positive})
-    body_grading: float = field(default=0.25, metadata={"check": in_range(0.02, 1.0)})
-    wake_grading: float = field(default=0.3, metadata={"check": in_range(0.02, 1.0)})
-    wake_length: float = field(default=3.0, metadata={"check": in_range(0.0, 100.0)})
+    farfield_size: float = field(default=8.0, metadata={"check": positive})
+    body_grading: float = field(default=0.35, metadata={"check": in_range(0.02, 1.0)})
+    wake_grading: float = field(default=0.35, metadata={"check": in_range(0.02, 1.0)})
+    wake_length: float = field(default=2.0, metadata={"check": in_range(0.0, 100.0)})
     wake_radius: float = field(default=1.2, metadata={"check": positive})
     optimize: bool = True
     geometry: FairingGeometry = field(default_factory=FairingGeometry)

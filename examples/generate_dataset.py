@@ -26,8 +26,8 @@ Edit the spec (a copy of it) to change the grid; any config path of the
 from __future__ import annotations
 
 import argparse
-import os
 import copy
+import os
 import sys
 import time
 import tomllib

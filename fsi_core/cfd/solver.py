@@ -194,6 +194,7 @@ class FlowSolver:
         self._nodes_at_n = None
         self._flux_valid = False  # disc.flux belongs to the current state
         self.threads = self._thread_count()
+        self._set_precond_bounds(None)
 
     def _thread_count(self) -> int:
         """Numba threads for this solver (``settings.threads``, or automatic).
@@ -288,8 +289,17 @@ class FlowSolver:
         self._divergence(reason, int(cell), iteration, payload_fn())
 
     # ------------------------------------------------------------------ implicit iteration
+    def _set_precond_bounds(self, dt) -> None:
+        """Reference-velocity bounds of the preconditioned flux (``roe_precond``): ``K V_inf``
+        and, for dual time stepping, the unsteady bound ``L_ref / (pi dt)``
+        (Venkateswaran & Merkle 1999)."""
+        rp = self.disc.rp
+        rp[3] = self.settings.time.precond_k * self.freestream.speed
+        rp[4] = 0.0 if dt is None else self.settings.reference.length / (math.pi * dt)
+
     def _inner_residual(self, bdf) -> float:
         """Residual (steady) or dual-time residual R* at the current state; returns the norm."""
+        self._set_precond_bounds(None if bdf is None else bdf[3])
         r = self.disc.residual(self.u)
         self._flux_valid = True
         if bdf is not None:
@@ -592,6 +602,8 @@ class FlowSolver:
         vol = self.mesh.cell_volume[:, None]
         u0 = self.u.copy()  # allocation per step (3 stages), not per cell
         payload = self._payload_start_of_step
+
+        self._set_precond_bounds(None)
 
         def rhs(u):
             r = self.disc.residual(u)

@@ -44,6 +44,15 @@ riemann_solvers.add(
     RiemannSolver("roe_lm", _k.roe_lm, _k.ROE_LM, "low-Mach Roe (Rieper 2011), for M << 1 flows"),
 )
 riemann_solvers.add(
+    "roe_precond",
+    RiemannSolver(
+        "roe_precond",
+        _k.roe_precond,
+        _k.ROE_PRECOND,
+        "Roe with low-Mach preconditioned dissipation (Turkel / Weiss-Smith)",
+    ),
+)
+riemann_solvers.add(
     "hllc",
     RiemannSolver(
         "hllc", _k.hllc, _k.HLLC, "HLLC (Toro, Spruce & Speares 1994), Einfeldt wave speeds"
@@ -77,5 +86,8 @@ def riemann_params(gamma: float, entropy_fix: float = 0.1, cutoff_mach: float = 
         Harten entropy-fix fraction ``delta / (|q| + c)`` of the Roe solver.
     cutoff_mach : float
         Reference/cut-off Mach number ``M_co`` of AUSM+-up (typically the free-stream Mach).
+
+    ``rp[3]`` and ``rp[4]`` (the lower and unsteady bounds of the preconditioning
+    reference velocity used by ``roe_precond``) are set by the solver.
     """
-    return np.array([gamma, entropy_fix, cutoff_mach, 0.0], dtype=np.float64)
+    return np.array([gamma, entropy_fix, cutoff_mach, 0.0, 0.0], dtype=np.float64)

@@ -6,7 +6,9 @@ Every solver has the form ``solver(wl, wr, n, vg, rp, out)``:
 * ``n`` -- unit face normal (3,), pointing from left to right;
 * ``vg`` -- normal grid speed of the face (ALE), ``v_grid . n``;
 * ``rp`` -- parameter vector: ``rp[0] = gamma``, ``rp[1] =`` Harten entropy-fix
-  fraction (Roe), ``rp[2] =`` cut-off Mach number (AUSM+-up);
+  fraction (Roe), ``rp[2] =`` cut-off Mach number (AUSM+-up), ``rp[3] =`` lower
+  bound of the preconditioning reference velocity (e.g. ``K V_inf``), ``rp[4] =``
+  its unsteady bound ``L / (pi dt)`` (preconditioned Roe);
 * ``out`` -- (5,) flux per unit area, written.
 
 The ALE flux of a state through a face moving with normal speed ``vg`` is
@@ -34,6 +36,7 @@ HLLC = 1
 AUSM_UP = 2
 RUSANOV = 3
 ROE_LM = 4
+ROE_PRECOND = 5
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -155,6 +158,98 @@ def _roe(wl, wr, n, vg, rp, out, lowmach):
     qr = unr - vg
     el = pl / (g - 1.0) + 0.5 * rl * (ul * ul + vl * vl + wl_ * wl_)
     er = pr / (g - 1.0) + 0.5 * rr * (ur * ur + vr * vr + wr_ * wr_)
+    ml = rl * ql
+    mr = rr * qr
+    out[0] = 0.5 * (ml + mr - d0)
+    out[1] = 0.5 * (ml * ul + pl * nx + mr * ur + pr * nx - d1)
+    out[2] = 0.5 * (ml * vl + pl * ny + mr * vr + pr * ny - d2)
+    out[3] = 0.5 * (ml * wl_ + pl * nz + mr * wr_ + pr * nz - d3)
+    out[4] = 0.5 * (el * ql + pl * unl + er * qr + pr * unr - d4)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def roe_precond(wl, wr, n, vg, rp, out):
+    """Roe flux with low-Mach preconditioned dissipation (Turkel 1987; Weiss & Smith 1995).
+
+    ``F = (F_L + F_R)/2 - Gamma |Gamma^-1 A| dU / 2``. The preconditioner scales the
+    pressure time derivative by ``1/beta^2``, ``beta = Ur/c``, with the reference
+    velocity ``Ur = min(c, max(|u~ - vg n|, rp[3], rp[4]))`` (local speed, a global
+    lower bound and the unsteady bound ``L/(pi dt)``); for an ideal gas this is
+    the Weiss-Smith preconditioner. Entropy and shear waves keep their Roe
+    dissipation ``|q| dU``; in the acoustic subsystem ``(p, u_n)`` the matrix
+    ``M = Gamma^-1 A = [[beta^2 q, beta^2 rho c^2], [1/rho, q]]`` has eigenvalues
+    ``l+- = ((1 + beta^2) q +- sqrt((1 - beta^2)^2 q^2 + 4 beta^2 c^2)) / 2`` and
+    ``|M| = a I + b M`` with ``b = (|l+| - |l-|)/(l+ - l-)``,
+    ``a = (l+ |l-| - l- |l+|)/(l+ - l-)``, so the acoustic dissipation is
+    ``D_p = a dp/beta^2 + b (q dp + rho c^2 du_n)``,
+    ``D_u = a du_n + b (dp/rho + q du_n)``, and in conservative variables::
+
+        Gamma|Gamma^-1 A| dU = |q| dU + (D_p - |q| dp)/c^2 h + rho (D_u - |q| du_n) N
+
+    with ``h = (1, u, H)``, ``N = (0, n, u_n)``. For ``beta = 1`` this is exactly
+    :func:`roe` (without entropy fix); at low Mach number the pressure and
+    velocity dissipation scale as ``dp/|u|`` and ``|u| du`` (correct pressure
+    scaling, no O(1/M) smearing), and the consistent implicit split uses the
+    preconditioned radius ``max |l+-|``.
+    """
+    g = rp[0]
+    nx, ny, nz = n[0], n[1], n[2]
+    rl, ul, vl, wl_, pl = wl[0], wl[1], wl[2], wl[3], wl[4]
+    rr, ur, vr, wr_, pr = wr[0], wr[1], wr[2], wr[3], wr[4]
+    unl = ul * nx + vl * ny + wl_ * nz
+    unr = ur * nx + vr * ny + wr_ * nz
+    hl = g / (g - 1.0) * pl / rl + 0.5 * (ul * ul + vl * vl + wl_ * wl_)
+    hr = g / (g - 1.0) * pr / rr + 0.5 * (ur * ur + vr * vr + wr_ * wr_)
+    sl = math.sqrt(rl)
+    sr = math.sqrt(rr)
+    inv = 1.0 / (sl + sr)
+    rho = sl * sr
+    u = (sl * ul + sr * ur) * inv
+    v = (sl * vl + sr * vr) * inv
+    w = (sl * wl_ + sr * wr_) * inv
+    h = (sl * hl + sr * hr) * inv
+    k = 0.5 * (u * u + v * v + w * w)
+    c2 = (g - 1.0) * (h - k)
+    if c2 < 1e-14 * h:
+        c2 = 1e-14 * h
+    c = math.sqrt(c2)
+    un = u * nx + v * ny + w * nz
+    q = un - vg
+    # reference velocity relative to the moving face
+    vrel = math.sqrt((u - vg * nx) ** 2 + (v - vg * ny) ** 2 + (w - vg * nz) ** 2)
+    # (a floor of 1e-5 c keeps beta > 0 if no bound is given; the solver gives K V_inf)
+    ur_ = min(c, max(vrel, rp[3], rp[4], 1e-5 * c))
+    b2 = ur_ * ur_ / c2
+    dp = pr - pl
+    dun = unr - unl
+    # |q| dU part (entropy + shear waves, and the base of the acoustic ones)
+    aq = abs(q)
+    d0 = aq * (rr - rl)
+    d1 = aq * (rr * ur - rl * ul)
+    d2 = aq * (rr * vr - rl * vl)
+    d3 = aq * (rr * wr_ - rl * wl_)
+    el = pl / (g - 1.0) + 0.5 * rl * (ul * ul + vl * vl + wl_ * wl_)
+    er = pr / (g - 1.0) + 0.5 * rr * (ur * ur + vr * vr + wr_ * wr_)
+    d4 = aq * (er - el)
+    # preconditioned acoustic subsystem
+    root = math.sqrt((1.0 - b2) ** 2 * q * q + 4.0 * b2 * c2)
+    lp = 0.5 * ((1.0 + b2) * q + root)
+    lm = 0.5 * ((1.0 + b2) * q - root)
+    alp = abs(lp)
+    alm = abs(lm)
+    bb = (alp - alm) / root
+    aa = (lp * alm - lm * alp) / root
+    dpd = aa * dp / b2 + bb * (q * dp + rho * c2 * dun)
+    dud = aa * dun + bb * (dp / rho + q * dun)
+    fh = (dpd - aq * dp) / c2
+    fn = rho * (dud - aq * dun)
+    d0 += fh
+    d1 += fh * u + fn * nx
+    d2 += fh * v + fn * ny
+    d3 += fh * w + fn * nz
+    d4 += fh * h + fn * un
+    ql = unl - vg
+    qr = unr - vg
     ml = rl * ql
     mr = rr * qr
     out[0] = 0.5 * (ml + mr - d0)
@@ -340,5 +435,7 @@ def riemann_flux(kind, wl, wr, n, vg, rp, out):
         ausm_up(wl, wr, n, vg, rp, out)
     elif kind == ROE_LM:
         roe_lm(wl, wr, n, vg, rp, out)
+    elif kind == ROE_PRECOND:
+        roe_precond(wl, wr, n, vg, rp, out)
     else:
         rusanov(wl, wr, n, vg, rp, out)

@@ -7,10 +7,12 @@ peer's OpenFOAM rhoPimpleFoam on the 36,466-cell mesh at Mach 0.2: St 0.1646,
 Cd 1.366, Cl amplitude 0.3335, 4.0 s wall per convective time D/U on 2 ranks.
 
 Set-up (non-dimensional, rho = U = D = 1): Mach 0.2, mu = 1/Re, Pr 0.7, constant
-viscosity; far field on inlet/outlet/sides, no-slip adiabatic cylinder; dual
-time stepping (BDF2, inner LU-SGS until the residual dropped 2 orders, Weiss-Smith
-preconditioning with the unsteady reference-velocity bound); an asymmetric
-velocity blob in the near wake starts the shedding. Statistics as the peer's
+viscosity; far field on inlet/outlet/sides, no-slip adiabatic cylinder; low-Mach
+Roe flux (Rieper 2011, ``roe_lm``; ``--riemann`` changes it), Venkatakrishnan
+limiter; dual time stepping (BDF2, inner LU-SGS with 2 SGS sweeps until the
+residual dropped 2 orders; low-Mach preconditioning off: at these time steps its
+unsteady reference-velocity bound L/(pi dt) >= c switches it off anyway); an
+asymmetric velocity blob in the near wake starts the shedding. Statistics as the peer's
 ``analyse_cyl.py``: St from upward zero crossings of Cl over the last whole
 periods, mean Cd over the same periods, Cl amplitude = mean over periods of
 (max - min)/2.
@@ -84,7 +86,7 @@ def settings(mach, dt, riemann, span):
             inner_iterations=30,
             inner_orders=2.0,
             pseudo_cfl=1e3,
-            preconditioning=True,
+            preconditioning=False,  # measured: no effect on the inner iterations here
         ),
         boundaries={
             "inlet": "farfield",

@@ -618,6 +618,7 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
     """
     cfg = load_case(config)
     t_start = time.perf_counter()
+    cpu_start = time.process_time()
     resolved = cfg.resolved()
     sim = CoupledSimulation(mesh, model, cfg)
     rs = cfg.run
@@ -691,6 +692,8 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
     summary = sim.summary() if sim.driver.released else {}
     summary.update(extra)
     summary["wall_s"] = time.perf_counter() - t_start
+    # CPU seconds of this process (all threads): comparable across a shared, loaded machine
+    summary["cpu_s"] = time.process_time() - cpu_start
     summary["n_steps_done"] = int(sim.driver.n)
     if "interface_check" not in summary:
         summary["interface_check"] = _interface_check(sim)

@@ -16,7 +16,7 @@ Studies (all at T = 220 K, beta = 0, coarse mesh, free response unless noted)
                0.85} x alpha {0, 45, 90} deg, q = 800 Pa, plus a second dynamic
                pressure (500 Pa) at Ma 0.6 / 45 deg (scaling check); free
                responses at q = 800 Pa at the held-out conditions Mach {0.3,
-               0.5, 0.7} x alpha {20, 70} and at the training conditions
+               0.5, 0.7} x alpha {20, 45, 70}
 ``map``        Fig. 21: Mach {0.2, 0.3, ..., 0.8, 0.85} x alpha {0, 20, 45, 70,
                90}, q = 800 Pa (its alpha = 45 column is Fig. 18)
 ``fig17``      delta vs Mach at q = 600 Pa, alpha = 90 deg
@@ -62,7 +62,7 @@ TEMPERATURE = 220.0
 #: Forced-motion training grid of the reference dataset and the held-out free responses.
 TRAIN_MACHS = [0.2, 0.4, 0.6, 0.85]
 TRAIN_ALPHAS = [0.0, 45.0, 90.0]
-HELD_OUT = [(m, a) for m in (0.3, 0.5, 0.7) for a in (20.0, 70.0)]
+HELD_OUT = [(m, a) for m in (0.3, 0.5, 0.7) for a in (20.0, 45.0, 70.0)]
 SCALING_POINT = (0.6, 45.0, 500.0)
 #: Grid study: condition and size factors (coarse = 1; each step ~2x the near-field cells).
 GRID_CONDITION = (0.6, 800.0, 90.0)
@@ -112,11 +112,10 @@ def _reference_points() -> dict:
     pts = [_p(m, a, MAP_Q, kind="forced_motion") for m in TRAIN_MACHS for a in TRAIN_ALPHAS]
     pts.append(_p(*SCALING_POINT[:2], SCALING_POINT[2], kind="forced_motion"))
     pts += [_p(m, a, MAP_Q, kind="free_response") for m, a in HELD_OUT]
-    pts += [_p(m, a, MAP_Q, kind="free_response") for m in TRAIN_MACHS for a in TRAIN_ALPHAS]
     return _spec(
         "fairing_reference",
         "reference dataset: forced motion (all modes) on a Mach x alpha grid, a second q for the "
-        "scaling check, free responses at held-out and training conditions; coarse mesh",
+        "scaling check, free responses at held-out conditions; coarse mesh",
         pts,
         base={
             "mesh": {"preset": "coarse"},

@@ -2,8 +2,8 @@
 
 The run list is the sweep spec ``data/reference/spec.toml`` (forced-motion runs
 with all four modes driven over a Mach x alpha grid, a second dynamic pressure
-for the ROM's scaling check, free responses at held-out and at the training
-conditions; coarse mesh). The script
+for the ROM's scaling check, free responses at held-out conditions for its
+validation; coarse mesh). The script
 
 1. runs the spec into a *working* dataset (default: the studies' dataset
    ``runs/fairing_studies``, so runs already made for the stability map are

@@ -79,7 +79,7 @@ def test_reference_spec_matches_the_study_plan():
     # the TOML is the plan's run list (same base, same points in the same order)
     assert toml["base"] == plan["base"] and toml["points"] == plan["points"]
     kinds = [p["kind"] for p in toml["points"]]
-    assert kinds.count("forced_motion") == 13 and kinds.count("free_response") == 18
+    assert kinds.count("forced_motion") == 13 and kinds.count("free_response") == 9
     # a reference free response is the same run (same id) as the map's point at its condition
     mp = fs.study_specs()["map"]
     free = [p for p in toml["points"] if p["kind"] == "free_response"][0]

@@ -45,13 +45,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-# Worker thread count fixed in the environment *before* numba is imported anywhere (the
-# spawned sweep workers inherit it): the local backend's pool initializer sets it only after
-# the worker has imported numba (through data.backends -> fsi_core.coupling), and numba then
-# refuses its next compilation ("Cannot set NUMBA_NUM_THREADS ... once the threads have been
-# launched"). One thread per worker, one worker per core.
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-
 #: Mach numbers of the studies (the paper's band 0.2-0.85 in steps of 0.1).
 MACHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.85]
 ALPHAS = [0.0, 20.0, 45.0, 70.0, 90.0]

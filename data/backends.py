@@ -55,6 +55,7 @@ import concurrent.futures as cf
 import logging
 import multiprocessing
 import os
+import sys
 import uuid
 from concurrent.futures.process import BrokenProcessPool
 from typing import Iterable, Iterator
@@ -121,10 +122,28 @@ class SerialBackend(Backend):
 
 
 def _init_worker(threads: int | None) -> None:
-    """Process-pool initializer: pin the thread count of numba / OpenMP / BLAS before they load."""
-    if threads is not None:
-        for var in _THREAD_VARS:
+    """Process-pool initializer: pin the thread count of numba / OpenMP / BLAS in a worker.
+
+    A spawned worker has usually imported numba already (unpickling this initializer
+    imports :mod:`data`), and numba refuses every later compilation once its
+    ``NUMBA_NUM_THREADS`` environment variable differs from the value it read at
+    import ("Cannot set NUMBA_NUM_THREADS ... once the threads have been launched").
+    So numba's variable is only set while numba is not loaded; otherwise the limit is
+    applied with :func:`numba.set_num_threads` and published as ``FSI_NUM_THREADS``,
+    the ceiling the flow solver's automatic thread count honours.
+    """
+    if threads is None:
+        return
+    for var in _THREAD_VARS:
+        if var != "NUMBA_NUM_THREADS":
             os.environ[var] = str(threads)
+    os.environ["FSI_NUM_THREADS"] = str(threads)
+    if "numba" in sys.modules:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    else:
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
 
 
 @backends.register("local")
@@ -158,7 +177,9 @@ class LocalBackend(Backend):
         self.n_workers = int(n_workers) if n_workers is not None else cpus
         if self.n_workers < 1:
             raise ConfigError(f"n_workers = {n_workers!r}: must be >= 1")
-        if threads_per_worker is None and "NUMBA_NUM_THREADS" not in os.environ:
+        if threads_per_worker is None and not (
+            {"NUMBA_NUM_THREADS", "FSI_NUM_THREADS"} & set(os.environ)
+        ):
             threads_per_worker = max(1, cpus // self.n_workers)
         if threads_per_worker is not None and int(threads_per_worker) < 1:
             raise ConfigError(f"threads_per_worker = {threads_per_worker!r}: must be >= 1")

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import os
 import sys
 import time
 import tomllib
@@ -35,9 +34,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-# one numba thread per sweep worker, set before numba is imported (workers inherit it; see
-# benchmarks/fairing_studies.py for why the pool initializer is too late)
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from data import Dataset  # noqa: E402
 from data.spec import SweepSpec  # noqa: E402

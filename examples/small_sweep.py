@@ -20,7 +20,6 @@ e.g. ``"structure.tau"`` or ``"solver.time.inner_iterations"``).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -29,9 +28,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-# one numba thread per sweep worker, set before numba is imported (workers inherit it; see
-# benchmarks/fairing_studies.py for why the pool initializer is too late)
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from data import Dataset, class_table, delta_table, plot_delta_curves, plot_stability_map  # noqa: E402
 from data.sweep import run_sweep  # noqa: E402

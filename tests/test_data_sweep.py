@@ -324,3 +324,37 @@ mach = {[round(0.3 + 0.02 * i, 2) for i in range(n)]}
         p = records / f"{rid}.h5"
         assert (p.stat().st_ino, p.stat().st_mtime_ns) == st
     assert len(Dataset(ds_path)) == n
+
+
+def test_worker_initializer_keeps_numba_compiling_after_its_threads_started():
+    """Regression: the pool initializer may not change NUMBA_NUM_THREADS once numba runs.
+
+    numba refuses every later compilation when that variable changes after its thread
+    pool started; the initializer must cap the threads another way (and publish the cap
+    for the flow solver).
+    """
+    code = (
+        "import numba, numpy as np, os\n"
+        "@numba.njit(parallel=True)\n"
+        "def f(x):\n"
+        "    s = 0.0\n"
+        "    for i in numba.prange(x.size):\n"
+        "        s += x[i]\n"
+        "    return s\n"
+        "f(np.ones(10))\n"  # launches numba's thread pool
+        "from data.backends import _init_worker\n"
+        "_init_worker(1)\n"
+        "@numba.njit\n"
+        "def g(x):\n"
+        "    return x + 1\n"
+        "assert g(1) == 2\n"  # a fresh compilation after the initializer
+        "assert numba.get_num_threads() == 1\n"
+        "assert os.environ['FSI_NUM_THREADS'] == '1'\n"
+        "print('ok')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_NUM_THREADS", "FSI_NUM_THREADS")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().endswith("ok")

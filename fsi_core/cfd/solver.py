@@ -206,6 +206,9 @@ class FlowSolver:
         serial reductions), so the choice only changes the speed.
         """
         n_max = numba.config.NUMBA_NUM_THREADS
+        cap = os.environ.get("FSI_NUM_THREADS", "")
+        if cap.isdigit() and int(cap) > 0:  # a sweep worker's share of the cores
+            n_max = min(n_max, int(cap))
         if self.settings.threads > 0:
             return min(self.settings.threads, n_max)
         if self.mesh.n_cells < AUTO_THREAD_CELLS:

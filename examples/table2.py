@@ -23,7 +23,6 @@ Edit ``ALPHAS``, ``BASE`` or the command-line options to change the study.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -32,9 +31,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-# one numba thread per sweep worker, set before numba is imported (workers inherit it; see
-# benchmarks/fairing_studies.py for why the pool initializer is too late)
-os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from data import Dataset, delta_table  # noqa: E402
 from data.sweep import run_sweep  # noqa: E402
@@ -61,7 +57,8 @@ def spec(conditions, alphas, base, snapshots_dir=None) -> dict:
                 "alpha_deg": float(a),
             }
             if snapshots_dir is not None and c == 2 and a == 90.0:
-                p["output"] = {"structure_snapshots": 9, "directory": str(snapshots_dir)}
+                p["output.structure_snapshots"] = 9
+                p["output.directory"] = str(snapshots_dir)
             points.append(p)
     return {
         "sweep": {

@@ -35,21 +35,34 @@ model.
 
 Defaults of :class:`Vehicle` (where they come from)
 ----------------------------------------------------
-The paper (Sect. 3.1) gives the fairing's geometry - shell radius ~1.5 m,
-fairing length 9 m (cylindrical shell 5 m) - and the shell density
-(2500 kg/m^3, Table 1) but not its mass. One half-shell has ~37 m^2 of skin
-(half of a 3 m x 5 m cylinder, 23.6 m^2, plus half of the 4 m nose, ~13 m^2);
-at an equivalent skin thickness of ~4.5 mm that is ~400 kg of shell
-(``shell_mass_kg``), plus ~100 kg of rings, separation and recovery hardware:
-``mass_kg = 500``. These are order-of-magnitude defaults for a fairing half of
-this size, not data: set your own. The reference area default is the base
-circle ``pi * 1.5^2 = 7.07 m^2``, the usual launch-vehicle convention; it must be
-the area with which ``Cd`` was made non-dimensional, so a drag model that knows
-its reference area (:meth:`DragModel.from_dataset` reads it from the run
-records) takes precedence. Thickening the shell by ``tau`` adds
-``shell_mass_kg * (tau^p - 1)`` with ``p = mass_thickness_exponent`` (1: mass
-proportional to thickness, as ``fsi_core.structure.thickness.scale_thickness``
-assumes; the paper's text says "quadratic", i.e. p = 2, if you want that).
+The vehicle is the half-shell the rest of the tool analyses: the FE fairing
+of :mod:`fsi_core.structure.fairing` at its defaults (paper Sect. 3.1
+geometry: shell radius 1.5 m, length 9 m with a 5 m cylindrical shell; skins
+and stiffeners of :class:`~fsi_core.structure.fairing.FairingStructure`).
+Its mass from the exact geometry
+(:func:`fsi_core.structure.fairing.analytic_mass`) is ``mass_kg = 2057.6 kg``
+(FE model: 2057.2 kg, ``benchmarks/results/fairing_modes.json``), of which
+the skins (conical head 610.7 kg + cylindrical shell 1313.6 kg,
+``shell_mass_kg = 1924.3 kg``) scale with the thickness factor ``tau``; the
+ring frames and edge longerons (133 kg) do not. Thickening the shell by
+``tau`` adds ``shell_mass_kg * (tau^p - 1)`` with ``p =
+mass_thickness_exponent = 1`` (mass proportional to skin thickness): 961.9 kg
+at ``tau = 1.5``, against 961.5 kg from the FE re-analysis of the thickened
+skin (``thickness_reanalysis``; the stiffeners' centroid offsets move with
+the skin). The paper's text says "quadratic", i.e. p = 2, if you want that.
+(``fsi_core.structure.thickness.scale_thickness``, the dynamic shortcut the
+full solver uses by default, scales the *whole* modal mass by tau, i.e.
+implies 1028.6 kg at 1.5: a statement about the modal model, not about the
+hardware added.) For another structure use :meth:`Vehicle.from_structure`
+(or :meth:`Vehicle.from_record` for the structure of a run record), which
+recomputes both numbers; :data:`FAIRING_MASS_KG` and
+:data:`FAIRING_SKIN_MASS_KG` are checked against it by the tests.
+
+The reference area default is the base circle ``pi * 1.5^2 = 7.07 m^2``, the
+usual launch-vehicle convention; it must be the area with which ``Cd`` was
+made non-dimensional, so a drag model that knows its reference area
+(:meth:`DragModel.from_dataset` reads it from the run records) takes
+precedence.
 
 The default separation state (110 km, 2000 m/s, +20 deg) is a typical fairing
 jettison point of a small/medium launcher, above the sensible atmosphere.
@@ -79,12 +92,18 @@ __all__ = [
     "SegmentConditions",
     "fly",
     "DEFAULT_REFERENCE_AREA",
+    "FAIRING_MASS_KG",
+    "FAIRING_SKIN_MASS_KG",
     "mach_region",
 ]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_REFERENCE_AREA = math.pi * 1.5**2  # m^2, base circle of the 3 m fairing (Sect. 3.1)
+#: Mass of the default FE fairing half-shell (analytic_mass of FairingStructure()), kg.
+FAIRING_MASS_KG = 2057.6
+#: Its skin mass (conical head + cylindrical shell), the part that scales with tau, kg.
+FAIRING_SKIN_MASS_KG = 1924.3
 
 
 def _positive_or_none(v):
@@ -98,9 +117,11 @@ class Vehicle(Config):
     Parameters
     ----------
     mass_kg : float
-        Mass of the half-shell at nominal thickness (tau = 1), kg.
+        Mass of the half-shell at nominal thickness (tau = 1), kg (default: the
+        FE fairing, :data:`FAIRING_MASS_KG`; module docstring).
     shell_mass_kg : float
-        Part of ``mass_kg`` that scales with shell thickness, kg.
+        Part of ``mass_kg`` that scales with shell thickness, kg (default: the
+        FE fairing's skins, :data:`FAIRING_SKIN_MASS_KG`).
     mass_thickness_exponent : float
         Added mass = ``shell_mass_kg * (tau**p - 1)``.
     reference_area_m2 : float or None
@@ -113,8 +134,8 @@ class Vehicle(Config):
         half-shell; an assumption - set it from your own data.
     """
 
-    mass_kg: float = field(default=500.0, metadata={"check": positive})
-    shell_mass_kg: float = field(default=400.0, metadata={"check": nonnegative})
+    mass_kg: float = field(default=FAIRING_MASS_KG, metadata={"check": positive})
+    shell_mass_kg: float = field(default=FAIRING_SKIN_MASS_KG, metadata={"check": nonnegative})
     mass_thickness_exponent: float = field(default=1.0, metadata={"check": positive})
     reference_area_m2: float | None = field(default=None, metadata={"check": _positive_or_none})
     natural_alpha_deg: float = field(default=90.0, metadata={"check": in_range(-180.0, 180.0)})
@@ -136,6 +157,59 @@ class Vehicle(Config):
     def mass(self, tau=1.0) -> float:
         """Total mass (kg) at thickness factor ``tau``."""
         return float(self.mass_kg + self.added_mass(tau))
+
+    @classmethod
+    def from_structure(cls, structure=None, **overrides) -> "Vehicle":
+        """The vehicle of a fairing structure: its mass and the skin mass that scales with tau.
+
+        Parameters
+        ----------
+        structure : fsi_core.structure.fairing.FairingStructure or dict, optional
+            The structure (its ``tau`` is ignored: the masses are those at
+            tau = 1); a dict is read as the ``structure.model`` section of a
+            fairing run config. Default: ``FairingStructure()``.
+        **overrides
+            Other :class:`Vehicle` fields (``natural_alpha_deg``,
+            ``reference_area_m2``, ...).
+
+        ``mass_kg`` is the total of
+        :func:`fsi_core.structure.fairing.analytic_mass` (skins from the exact
+        surface areas, stiffeners from their centroid curves) and
+        ``shell_mass_kg`` its skin part (the regions of
+        ``fsi_core.structure.geometry.REGIONS``), with ``p = 1``.
+        """
+        from fsi_core.structure.fairing import FairingStructure, analytic_mass
+        from fsi_core.structure.geometry import REGIONS
+
+        if structure is None:
+            structure = FairingStructure()
+        elif isinstance(structure, dict):
+            model = {k: v for k, v in structure.items() if k not in ("tau", "n_modes")}
+            structure = FairingStructure.from_dict({**model, "tau": 1.0}, name="structure.model")
+        elif not isinstance(structure, FairingStructure):
+            raise ConfigError(
+                f"Vehicle.from_structure: structure must be a FairingStructure or a dict, "
+                f"got {type(structure).__name__}"
+            )
+        m = analytic_mass(structure.replace(tau=1.0))
+        fields = {
+            "mass_kg": float(m["total"]),
+            "shell_mass_kg": float(sum(m[r] for r in REGIONS)),
+            "mass_thickness_exponent": 1.0,
+        }
+        fields.update(overrides)
+        return cls(**fields)
+
+    @classmethod
+    def from_record(cls, record, **overrides) -> "Vehicle":
+        """:meth:`from_structure` of a fairing run record's ``structure.model`` config section."""
+        st = (getattr(record, "config", None) or {}).get("structure") or {}
+        if "model" not in st:
+            raise ConfigError(
+                f"Vehicle.from_record: run {getattr(record, 'run_id', '?')!r} has no "
+                "structure.model section (not a fairing run?)"
+            )
+        return cls.from_structure(dict(st["model"]), **overrides)
 
 
 @dataclass(frozen=True)

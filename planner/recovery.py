@@ -29,6 +29,7 @@ stable on every visited trajectory, including its own, and is conservative.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -36,11 +37,20 @@ import numpy as np
 
 from fsi_core.config import Config, ConfigError, in_range, nonnegative
 
-from .descent import AttitudeSchedule, DescentConfig, DragModel, SegmentConditions, Trajectory, fly
+from .descent import (
+    FAIRING_MASS_KG,
+    AttitudeSchedule,
+    DescentConfig,
+    DragModel,
+    SegmentConditions,
+    Trajectory,
+    fly,
+)
 from .milp import Diagnosis, MILPData, PlanMILP, diagnose_infeasible
 
 __all__ = [
     "CostWeights",
+    "PER_TONNE",
     "PlannerConfig",
     "Plan",
     "PlanResult",
@@ -62,6 +72,14 @@ _METHOD_TITLES = {
     "attitude": "Attitude control only",
     "chute": "Opening the parachute at high altitude only",
     "combined": "Combination of the three methods",
+}
+
+
+#: Default weights of the mass-proportional objective terms, per tonne of vehicle mass.
+PER_TONNE = {
+    "attitude_change_per_deg": 0.4,
+    "attitude_hold_per_deg_s": 0.01,
+    "chute_load_per_pa": 0.1,
 }
 
 
@@ -96,16 +114,41 @@ class CostWeights(Config):
         Cost per unit of opening Mach above the nominal opening Mach (high-Mach
         deployment hardware); 0 by default.
 
-    The defaults are illustrative kg-equivalents for a ~500 kg half-shell
-    (1 per kg; a 90 deg rotation ~ 18 kg; 45 deg held for 100 s ~ 22 kg; a
-    chute opened at 1000 Pa ~ 50 kg); set them from your own trade study.
+    The defaults are illustrative kg-equivalents for the default vehicle (the FE
+    fairing half-shell, :data:`planner.descent.FAIRING_MASS_KG` = 2057.6 kg):
+    1 per kg of added shell; and, per tonne of vehicle mass (:data:`PER_TONNE`),
+    0.4 per deg of rotation, 0.01 per deg s held and 0.1 per Pa at chute
+    opening - i.e. for 2.06 t a 90 deg rotation ~ 74 kg, 45 deg held for 100 s
+    ~ 93 kg, a chute opened at 1000 Pa ~ 206 kg. The attitude and chute terms
+    scale with the vehicle mass (rotation effort with the moment of inertia;
+    the canopy area, hence the chute's mass at a given opening q, with the mass
+    it must slow down), so :meth:`for_mass` rescales them for another vehicle,
+    which leaves the plan's trade-offs unchanged when the shell and the vehicle
+    scale together. Set them from your own trade study.
     """
 
     added_mass_per_kg: float = field(default=1.0, metadata={"check": nonnegative})
-    attitude_change_per_deg: float = field(default=0.2, metadata={"check": nonnegative})
-    attitude_hold_per_deg_s: float = field(default=0.005, metadata={"check": nonnegative})
-    chute_load_per_pa: float = field(default=0.05, metadata={"check": nonnegative})
+    attitude_change_per_deg: float = field(
+        default=0.4 * FAIRING_MASS_KG / 1000.0, metadata={"check": nonnegative}
+    )
+    attitude_hold_per_deg_s: float = field(
+        default=0.01 * FAIRING_MASS_KG / 1000.0, metadata={"check": nonnegative}
+    )
+    chute_load_per_pa: float = field(
+        default=0.1 * FAIRING_MASS_KG / 1000.0, metadata={"check": nonnegative}
+    )
     chute_mach_per_unit: float = field(default=0.0, metadata={"check": nonnegative})
+
+    @classmethod
+    def for_mass(cls, mass_kg: float, **overrides) -> "CostWeights":
+        """Default weights for a vehicle of ``mass_kg`` (:data:`PER_TONNE` x mass); ``overrides``
+        replace fields.
+        """
+        if not (isinstance(mass_kg, (int, float)) and math.isfinite(mass_kg) and mass_kg > 0):
+            raise ConfigError(f"CostWeights.for_mass: mass_kg = {mass_kg!r}: must be > 0")
+        fields = {k: v * float(mass_kg) / 1000.0 for k, v in PER_TONNE.items()}
+        fields.update(overrides)
+        return cls(**fields)
 
 
 @dataclass(frozen=True)

@@ -414,6 +414,8 @@ def write_report(
     modes=(),
     map_shape=(14, 10),
     title: str = "Fairing recovery plan",
+    extra_summary: dict | None = None,
+    extra_markdown: str | None = None,
 ) -> Path:
     """Write the report folder (see module docstring) and return its path.
 
@@ -434,6 +436,11 @@ def write_report(
         Plot annotations and the danger-map class threshold.
     map_shape : (int, int)
         Danger-map grid points in Mach (over the band) and alpha (0-90 deg).
+    extra_summary : dict, optional
+        More top-level entries of ``summary.json`` (they may not replace the
+        standard keys).
+    extra_markdown : str, optional
+        Markdown appended to ``report.md`` (the caller's own sections).
     """
     if not isinstance(result, PlanResult):
         raise ConfigError(f"write_report: result must be a PlanResult, got {type(result).__name__}")
@@ -461,8 +468,16 @@ def write_report(
         closed_loop=closed_loop,
     )
     summary["figures"] = figures
+    if extra_summary:
+        clash = sorted(set(extra_summary) & set(summary))
+        if clash:
+            raise ConfigError(f"write_report: extra_summary may not replace the keys {clash}")
+        summary.update(_jsonable(extra_summary))
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    (folder / "report.md").write_text(_markdown(result, summary, comparison, closed_loop, title))
+    md = _markdown(result, summary, comparison, closed_loop, title)
+    if extra_markdown:
+        md = md.rstrip("\n") + "\n\n" + extra_markdown.strip("\n") + "\n"
+    (folder / "report.md").write_text(md)
     return folder
 
 

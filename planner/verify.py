@@ -30,8 +30,10 @@ margin`` for every judged mode). A segment that fails is added to the
 training data, the ROM is refitted and the plan solved again
 (:func:`closed_loop`); the loop stops when every segment passes
 (``"verified"``), after ``max_rounds`` rounds (``"max_rounds"``: not
-verified), when no plan exists (``"infeasible"``), or when the failing
-segments gave no new data to learn from (``"no_new_data"``).
+verified), when no plan exists (``"infeasible"``), when the failing
+segments gave no new data to learn from (``"no_new_data"``), or when the next
+round's full-solver runs do not fit a budget (``"budget"``, see
+:func:`closed_loop`'s ``can_verify``).
 """
 
 from __future__ import annotations
@@ -109,7 +111,7 @@ class ClosedLoopResult:
     Attributes
     ----------
     verified : bool
-    stop_reason : {"verified", "max_rounds", "infeasible", "no_new_data"}
+    stop_reason : {"verified", "max_rounds", "infeasible", "no_new_data", "budget"}
     rounds : list of dict
         Per round: ``plan`` (PlanResult), ``verification`` (Verification or
         None), ``n_new_runs``, ``seconds`` per stage (``plan``, ``verify``, ``refit``).
@@ -338,6 +340,8 @@ def closed_loop(
     points: str = "worst",
     require_margin: bool = False,
     progress=None,
+    can_verify=None,
+    verify_predictor=None,
 ) -> ClosedLoopResult:
     """Plan, verify with the full solver, refit the ROM on the failures, re-plan; until verified or
     N rounds.
@@ -356,6 +360,17 @@ def closed_loop(
         See :func:`verify_plan`.
     progress : callable, optional
         ``progress(round_index, text)`` for a progress display.
+    can_verify : callable, optional
+        ``can_verify(round_index, conditions) -> bool``, asked before each
+        round's full-solver runs with the conditions not run yet (a time
+        budget, say); False stops the loop with ``stop_reason = "budget"``,
+        the round's (re-)plan reported unverified.
+    verify_predictor : callable, optional
+        ``verify_predictor(predictor) -> predictor``: the predictor whose
+        delta is compared with the full solver's (default: the planner's
+        own). Use it when the verification runs are judged differently from
+        the planning predictions (e.g. shorter runs: the ROM is then judged
+        on the same window, like with like).
     """
     if max_rounds < 1:
         raise ConfigError(f"closed_loop: max_rounds = {max_rounds!r}: must be >= 1")
@@ -381,11 +396,25 @@ def closed_loop(
             stop, ver = "infeasible", None
             _say(progress, r, f"round {r}: no plan ({result.message})")
             break
+        if can_verify is not None:
+            todo = [c for c in plan_conditions(result, points=points) if _key(c) not in cache]
+            if todo and not can_verify(r, todo):
+                stop, ver = "budget", None
+                _say(
+                    progress,
+                    r,
+                    f"round {r}: {len(todo)} new full-solver run(s) do not fit the budget; "
+                    "plan not verified",
+                )
+                break
         t0 = time.perf_counter()
         ver = verify_plan(
             result,
             run_conditions,
             planner=planner,
+            predictor=(
+                verify_predictor(planner.predictor) if verify_predictor is not None else None
+            ),
             points=points,
             cache=cache,
             require_margin=require_margin,

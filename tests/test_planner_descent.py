@@ -98,15 +98,19 @@ def test_descent_path_uses_atmosphere_tables(default_descent):
 def test_descent_reaches_local_terminal_velocity(default_descent):
     """Below 3 km the fall is quasi-steady: V = sqrt(2 m g(h) / (rho(h) Cd S)).
 
-    The lag behind the local terminal velocity is ~ V_t^2 / (2 g H_rho) ~ 0.4 % for V_t ~ 25 m/s
-    and the density scale height H_rho ~ 8 km; 1 % allows a factor 2.5.
+    The lag behind the local terminal velocity: V_t grows downward at d ln V_t / dh = 1/(2 H_rho)
+    (V_t ~ rho^-1/2), i.e. changes at V_t^2 / (2 H_rho) in time, and a velocity error relaxes with
+    the time constant V_t / (2 g) (linearised drag), so the lag is V_t^2 / (4 g H_rho): 1.4 % for
+    the default 2.06 t shell (V_t ~ 70 m/s) with H_rho >= 8 km in the lower troposphere. The
+    bound allows a factor 1.5 over that estimate at the largest V_t.
     """
     tr = default_descent
     low = tr.altitude < 3000.0
     assert low.sum() > 10 and tr.end_reason == "ground"
     g = G0 * (R0 / (R0 + tr.altitude[low])) ** 2
     v_t = np.sqrt(2 * tr.mass_kg * g / (tr.density[low] * tr.cd[low] * tr.reference_area))
-    assert np.max(np.abs(tr.velocity[low] / v_t - 1)) < 0.01
+    lag_bound = 1.5 * np.max(v_t) ** 2 / (4 * G0 * 8000.0)
+    assert np.max(np.abs(tr.velocity[low] / v_t - 1)) < lag_bound
     assert np.allclose(tr.cd, 1.3) and tr.reference_area == pytest.approx(DEFAULT_REFERENCE_AREA)
 
 
@@ -148,8 +152,12 @@ def test_segment_conditions(default_descent):
 
 
 def test_thickening_adds_mass_and_raises_terminal_q():
-    """Near-terminal descent: q ~ m g / (Cd S), so q at the band's bottom edge scales with mass."""
-    veh = Vehicle()
+    """Near-terminal descent: q ~ m g / (Cd S), so q at the band's bottom edge scales with mass.
+
+    A light 500 kg shell (V_t ~ 35 m/s at sea level) is near-terminal by Mach 0.2; the heavier
+    default shell is still decelerating there, outside the premise of this check.
+    """
+    veh = Vehicle(mass_kg=500.0, shell_mass_kg=400.0)
     cfg = DescentConfig(vehicle=veh)
     a = fly(cfg, _drag(), mach_edges=EDGES, stop_mach=0.2)
     b = fly(cfg, _drag(), mach_edges=EDGES, stop_mach=0.2, tau=1.5)

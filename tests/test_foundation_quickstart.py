@@ -1,4 +1,8 @@
-"""examples/quickstart.py (version 0) runs end to end and its decay rates are right."""
+"""examples/modal_demo.py (the first quickstart, moved) runs end to end and its decay rates are
+right.
+
+The end-to-end main job, examples/quickstart.py, is tested in tests/test_quickstart_*.py.
+"""
 
 import importlib.util
 import json
@@ -8,21 +12,21 @@ import numpy as np
 
 from fsi_core.analysis import classify
 
-QUICKSTART = Path(__file__).resolve().parent.parent / "examples" / "quickstart.py"
+MODAL_DEMO = Path(__file__).resolve().parent.parent / "examples" / "modal_demo.py"
 
 
-def load_quickstart():
-    spec = importlib.util.spec_from_file_location("quickstart", QUICKSTART)
+def load_modal_demo():
+    spec = importlib.util.spec_from_file_location("modal_demo", MODAL_DEMO)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
-def test_quickstart_runs_and_recovers_the_demo_damping(tmp_path):
-    qs = load_quickstart()
+def test_modal_demo_runs_and_recovers_the_demo_damping(tmp_path):
+    qs = load_modal_demo()
     summary = qs.run(tmp_path, duration=6.0, dt=0.0025, plot=True)
-    assert (tmp_path / "quickstart_response.png").stat().st_size > 10_000
-    assert json.loads((tmp_path / "quickstart_summary.json").read_text())["class"] == summary["class"]
+    assert (tmp_path / "modal_demo_response.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "modal_demo_summary.json").read_text())["class"] == summary["class"]
     expected = np.array(summary["delta_expected"])
     # the weakly coupled (held) damping force shifts delta by O(dt): at dt = 2.5 ms
     # the shift is < 2.5e-4 per cycle for these modes (it is ~5e-4 at 5 ms)

@@ -1,4 +1,7 @@
-"""Quickstart (version 0): the modal-structure toolkit on a fairing-like demo.
+"""Modal demo: the modal-structure toolkit on a fairing-like demo (no CFD).
+
+(This was the project's first quickstart; the end-to-end main job is now
+``examples/quickstart.py``.)
 
 What it does, in a few seconds:
 
@@ -23,11 +26,11 @@ What it does, in a few seconds:
    evaluated at the current state and held over each step (weak coupling);
 5. prints the response summary and the logarithmic decay rate (Eq. 23) and
    class per mode next to the value the demo damping implies, and writes a
-   plot to ``--out`` (default ``./quickstart_out/``).
+   plot to ``--out`` (default ``./modal_demo_out/``).
 
 Run::
 
-    python examples/quickstart.py --out quickstart_out
+    python examples/modal_demo.py --out modal_demo_out
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ from fsi_core.structure.integrators import simulate
 from fsi_core.structure.loads import GeneralizedForceOperator
 from fsi_core.structure.modal import ModalModel
 
-log = logging.getLogger("quickstart")
+log = logging.getLogger("modal_demo")
 
 # Paper Sec. 3.1 / Fig. 5: first four elastic modes of the fairing.
 FREQUENCIES_HZ = (2.2, 5.8, 9.1, 11.5)
@@ -116,7 +119,7 @@ def build_demo_model(nx: int = 24, npsi: int = 12) -> ModalModel:
     return ModalModel(
         node_coords=pts, frequencies_hz=FREQUENCIES_HZ, damping_ratios=STRUCTURAL_DAMPING,
         mode_shapes=np.array(shapes), mode_names=MODE_NAMES,
-        metadata={"source": "examples/quickstart.py demo shapes (analytic, not FE)",
+        metadata={"source": "examples/modal_demo.py demo shapes (analytic, not FE)",
                   "shell_mass_kg": SHELL_MASS, "units": "SI"},
     )
 
@@ -174,9 +177,9 @@ def run(out: Path, duration: float = 12.0, dt: float = 0.005, qdot0: float = 0.0
         "wall_s": time.perf_counter() - t_wall,
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "quickstart_summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "modal_demo_summary.json").write_text(json.dumps(summary, indent=1) + "\n")
 
-    print(f"fairing-fsi quickstart ({summary['code_version']})")
+    print(f"fairing-fsi modal demo ({summary['code_version']})")
     print(f"demo half-shell: {model.n_nodes} structural nodes, {info['n_faces']} aero faces "
           f"(TPS build + apply {info['tps_build_apply_s']:.2f} s)")
     print(f"free response from qdot0 = {qdot0} per mode, RK4, dt = {dt} s, {t.size - 1} steps, "
@@ -194,7 +197,7 @@ def run(out: Path, duration: float = 12.0, dt: float = 0.005, qdot0: float = 0.0
     if plot:
         path = _plot(out, t, res.q, results, model)
         print(f"plot: {path}")
-    print(f"summary: {out / 'quickstart_summary.json'}  ({summary['wall_s']:.2f} s)")
+    print(f"summary: {out / 'modal_demo_summary.json'}  ({summary['wall_s']:.2f} s)")
     return summary
 
 
@@ -220,7 +223,7 @@ def _plot(out: Path, t, q, results, model) -> Path:
                      f"delta = {r.delta:+.4f} +- {r.stderr:.1e} per cycle, {r.cls}", fontsize=9)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    path = out / "quickstart_response.png"
+    path = out / "modal_demo_response.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -228,7 +231,7 @@ def _plot(out: Path, t, q, results, model) -> Path:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--out", type=Path, default=Path("quickstart_out"), help="output folder")
+    ap.add_argument("--out", type=Path, default=Path("modal_demo_out"), help="output folder")
     ap.add_argument("--duration", type=float, default=12.0, help="simulated time [s]")
     ap.add_argument("--dt", type=float, default=0.005, help="time step [s]")
     ap.add_argument("--no-plot", action="store_true", help="skip the plot")

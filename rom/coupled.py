@@ -16,6 +16,13 @@ dynamic pressure. Everything is batched: rows are (ensemble member,
 condition) pairs marched together, so a dense stability map is a few hundred
 vectorised steps.
 
+Fast path: a ROM stepper with a ``march(plan)`` method (both families have
+one) runs the whole loop in one compiled kernel (:mod:`rom.kernels`) over all
+rows, using the integrator's one-step map (``coefficients(dt)``: every
+registered scheme is a linear one-step map, so this is the same step as
+``integ.step`` up to round-off); ``fused=False`` forces the step-by-step
+loop, which works with any force stepper.
+
 A response that leaves the ROM's amplitude range (``|eta|`` beyond
 ``amplitude_guard`` times the training envelope: the ROM would extrapolate in
 amplitude, as the full solver's mesh would eventually invert) or becomes
@@ -44,6 +51,8 @@ __all__ = [
     "simulate_coupled",
     "simulate_rom",
     "classify_histories",
+    "judge_histories",
+    "MarchPlan",
     "default_qdot0",
     "DEFAULT_AMPLITUDE_GUARD",
     "modal_model_from_record",
@@ -84,6 +93,87 @@ class CoupledResult:
     tripped: np.ndarray
 
 
+_STATUS_NAMES = np.array(["completed", "amplitude_limit", "non_finite"], dtype=object)
+
+
+@dataclass
+class MarchPlan:
+    """Everything a fused ROM march (``stepper.march(plan)``) needs, and its outputs.
+
+    Rows ``r = k B + b`` (member k, condition b). Structure: the integrator's
+    one-step map ``phi`` (B, m, 2, 2), ``g0``, ``g1`` (B, m, 2); initial state
+    ``q0``, ``v0`` (R, m); guard ``lim`` (R, m) when ``has_lim``; the
+    dimensional wrapper (:class:`ROMForces`): shape scales ``s`` (B, m),
+    ``length``, ``inv_v`` (B,), ``scale_f = q_dyn S s`` (B, m). Outputs (filled
+    by the kernel): ``out_q``, ``out_v``, ``out_f`` (nt, R, m; NaN-filled, or
+    (1, 1, 1) dummies when not recorded), ``n_valid``, ``status`` (R,),
+    ``tripped`` (R, m).
+    """
+
+    phi: np.ndarray
+    g0: np.ndarray
+    g1: np.ndarray
+    q0: np.ndarray
+    v0: np.ndarray
+    lim: np.ndarray
+    has_lim: bool
+    s: np.ndarray
+    length: float
+    inv_v: np.ndarray
+    scale_f: np.ndarray
+    hold_linear: bool
+    nt: int
+    record: tuple
+    out_q: np.ndarray
+    out_v: np.ndarray
+    out_f: np.ndarray
+    n_valid: np.ndarray
+    status: np.ndarray
+    tripped: np.ndarray
+
+    def structure_args(self) -> tuple:
+        return (self.phi, self.g0, self.g1, self.q0, self.v0, self.lim, self.has_lim, self.s,
+                self.length, self.inv_v, self.scale_f)
+
+    def output_args(self) -> tuple:
+        return ("q" in self.record, "qdot" in self.record, "force" in self.record, self.out_q,
+                self.out_v, self.out_f, self.n_valid, self.status, self.tripped)
+
+
+def _fused_march(forces, integ, t, dt, q, v, lim, hold, record) -> CoupledResult:
+    """The whole coupling loop in one compiled kernel (see the module docstring)."""
+    K, B, m = q.shape
+    R, nt = K * B, t.shape[0]
+    integ.check_step(dt)  # the scheme's stability warning, as integ.step would give it
+    phi, g0, g1 = (np.ascontiguousarray(np.broadcast_to(a, (1, B, m) + a.shape[3:])[0])
+                   for a in integ.coefficients(dt))
+
+    def hist(name):
+        return np.full((nt, R, m), np.nan) if name in record else np.zeros((1, 1, 1))
+
+    plan = MarchPlan(
+        phi=phi, g0=g0, g1=g1, q0=np.ascontiguousarray(q.reshape(R, m)),
+        v0=np.ascontiguousarray(v.reshape(R, m)),
+        lim=np.zeros((R, m)) if lim is None else np.ascontiguousarray(lim.reshape(R, m)),
+        has_lim=lim is not None, s=forces.s_rows, length=forces.length, inv_v=forces.inv_v_rows,
+        scale_f=forces.scale_f_rows, hold_linear=hold == "linear", nt=nt, record=tuple(record),
+        out_q=hist("q"), out_v=hist("qdot"), out_f=hist("force"),
+        n_valid=np.empty(R, dtype=np.int64), status=np.empty(R, dtype=np.int64),
+        tripped=np.zeros((R, m), dtype=bool),
+    )
+    forces.march(plan)
+    out = {"q": plan.out_q, "qdot": plan.out_v, "force": plan.out_f}
+    return CoupledResult(
+        t=t,
+        q=out["q"].reshape(nt, K, B, m) if "q" in record else None,
+        qdot=out["qdot"].reshape(nt, K, B, m) if "qdot" in record else None,
+        force=out["force"].reshape(nt, K, B, m) if "force" in record else None,
+        n_valid=plan.n_valid.reshape(K, B),
+        status=_STATUS_NAMES[plan.status].reshape(K, B),
+        tripped=plan.tripped.reshape(K, B, m),
+    )
+
+
 def default_qdot0(model: ModalModel, length: float, eta_amplitude: float = 1e-3) -> np.ndarray:
     """Initial generalized velocity giving each mode a free amplitude ``eta ~ eta_amplitude``.
 
@@ -106,6 +196,7 @@ def simulate_coupled(
     mass=None,
     q_limit=None,
     record=("q", "qdot", "force"),
+    fused: bool = True,
 ) -> CoupledResult:
     """March Eq. 8 with a force stepper in the weak coupling order.
 
@@ -131,6 +222,10 @@ def simulate_coupled(
         Stop a row when any ``|q_i| > q_limit_i``.
     record : tuple of str
         Histories to keep (``"q"``, ``"qdot"``, ``"force"``).
+    fused : bool
+        Use the stepper's compiled ``march`` when it has one (default); False
+        runs the step-by-step loop (the reference the fused kernels are tested
+        against).
     """
     if hold not in ("zero", "linear"):
         raise ConfigError(f"hold = {hold!r}: must be one of ['zero', 'linear']")
@@ -153,6 +248,8 @@ def simulate_coupled(
     lim = None if q_limit is None else np.broadcast_to(np.asarray(q_limit, dtype=float), shape)
     if set(record) - {"q", "qdot", "force"}:
         raise ConfigError(f"record = {record!r}: names must be among 'q', 'qdot', 'force'")
+    if fused and getattr(forces, "march", None) is not None:
+        return _fused_march(forces, integ, t, dt, q, v, lim, hold, record)
     hist = {name: np.full((nt,) + shape, np.nan) for name in record}
     n_valid = np.full((K, B), nt, dtype=np.int64)
     status = np.full((K, B), "completed", dtype=object)
@@ -214,6 +311,11 @@ class ROMForces:
         self.scale_f = (np.asarray(q_dyn, dtype=float)[:, None] * area * self.s[0])[None]
         self.inv_v = 1.0 / np.asarray(velocity, dtype=float)[None, :, None]
         self.length = float(length)
+        # the fused march (MarchPlan) takes the per-condition arrays
+        self.s_rows = np.ascontiguousarray(self.s[0])
+        self.inv_v_rows = np.ascontiguousarray(self.inv_v[0, :, 0])
+        self.scale_f_rows = np.ascontiguousarray(self.scale_f[0])
+        self.march = getattr(rom_stepper, "march", None)
 
     def _nd(self, q, qdot):
         return q * self.s / self.length, qdot * self.s * self.inv_v
@@ -272,6 +374,7 @@ def simulate_rom(
     record=("q", "qdot", "force"),
     gamma: float = GAMMA_AIR,
     gas_constant: float = R_AIR,
+    fused: bool = True,
 ) -> CoupledResult:
     """ROM-coupled response at a batch of flight conditions.
 
@@ -296,6 +399,9 @@ def simulate_rom(
         Integrator and force hold, as the full solver.
     amplitude_guard : float
         Stop a row when ``|eta_i| > amplitude_guard * eta_max_i`` (training envelope).
+    fused : bool
+        March in the ROM's compiled kernel (default); False: the step-by-step
+        loop of :func:`simulate_coupled` (the reference of the kernels' tests).
 
     Returns
     -------
@@ -344,11 +450,76 @@ def simulate_rom(
         mass=mu,
         q_limit=None if qlim is None else qlim[None],
         record=record,
+        fused=fused,
     )
 
 
+def judge_histories(t, q, *, n_valid=None, tripped=None, **decay_kw) -> dict:
+    """Delta, standard error, class and fit window per row and mode, as arrays.
+
+    All ``N m`` signals are judged in one :func:`fsi_core.analysis.decay_rates_batch`
+    call (the same analysis as ``decay_rate(t[:n], q[:n, r, i])`` for each). A
+    mode that cannot be analysed is NaN / ``"undetermined"``; a mode that
+    stopped its row (``tripped``: amplitude guard or non-finite state) blew up,
+    so it is ``"divergent"``, with delta ``+inf`` where the fit on the
+    recorded part cannot give a positive rate.
+
+    Parameters
+    ----------
+    t : (nt,) array_like
+    q : (nt, m) or (nt, N, m) array_like
+        Histories (NaN after a stopped row's last valid sample).
+    n_valid : (N,) array_like, optional
+        Valid samples per row (from :class:`CoupledResult`).
+    tripped : (N, m) array_like of bool, optional
+    **decay_kw
+        ``options=`` and/or :class:`fsi_core.analysis.DecayOptions` fields.
+
+    Returns
+    -------
+    dict
+        ``delta``, ``stderr`` (N, m) float, ``class`` (N, m) object,
+        ``window`` (N, m, 2) float (NaN where not analysed), ``error`` (N, m) object.
+    """
+    from fsi_core.analysis import decay_rates_batch
+
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 2:
+        q = q[:, None, :]
+    nt, N, m = q.shape
+    nv = np.full(N, nt) if n_valid is None else np.asarray(n_valid).ravel()
+    if nv.shape != (N,):
+        raise ConfigError(f"n_valid: expected {N} values, got shape {np.shape(n_valid)}")
+    trip = (
+        np.zeros((N, m), dtype=bool)
+        if tripped is None
+        else np.asarray(tripped, dtype=bool).reshape(N, m)
+    )
+    X = np.ascontiguousarray(q.transpose(1, 2, 0).reshape(N * m, nt))  # signal r m + i
+    res = decay_rates_batch(t, X, n_valid=np.repeat(nv.astype(np.int64), m), on_error="record",
+                            **decay_kw)
+    delta = res.delta.reshape(N, m).copy()
+    cls = res.cls.reshape(N, m).copy()
+    for r, i in zip(*np.nonzero(trip), strict=True):
+        cls[r, i] = "divergent"
+        if not (math.isfinite(delta[r, i]) and delta[r, i] > 0):
+            delta[r, i] = math.inf
+    if log.isEnabledFor(logging.DEBUG):
+        for j, why in enumerate(res.error):
+            if why is not None:
+                log.debug("decay_rate failed on row %d mode %d: %s", j // m, j % m, why)
+    return {
+        "delta": delta,
+        "stderr": res.stderr.reshape(N, m),
+        "class": cls,
+        "window": res.window.reshape(N, m, 2),
+        "error": np.array(res.error, dtype=object).reshape(N, m),
+    }
+
+
 def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay_kw) -> list[dict]:
-    """Delta and class per mode of displacement histories, via ``fsi_core.analysis.decay_rate``.
+    """Delta and class per mode of displacement histories, via ``fsi_core.analysis``.
 
     Parameters
     ----------
@@ -368,43 +539,22 @@ def classify_histories(t, q, *, n_valid=None, status=None, tripped=None, **decay
     Returns
     -------
     list of dict (one per row)
-        ``delta``, ``delta_stderr``, ``class`` (lists per mode), ``window``.
+        ``delta``, ``delta_stderr``, ``class`` (lists per mode), ``window``
+        (``[start, end]`` per mode, None where the analysis failed). See
+        :func:`judge_histories` for the arrays.
     """
-    from fsi_core.analysis import decay_rate
-
-    t = np.asarray(t, dtype=float)
-    q = np.asarray(q, dtype=float)
-    if q.ndim == 2:
-        q = q[:, None, :]
-    nt, N, m = q.shape
-    nv = np.full(N, nt) if n_valid is None else np.asarray(n_valid).ravel()
-    trip = (
-        np.zeros((N, m), dtype=bool)
-        if tripped is None
-        else np.asarray(tripped, dtype=bool).reshape(N, m)
-    )
+    j = judge_histories(t, q, n_valid=n_valid, tripped=tripped, **decay_kw)
+    N, m = j["delta"].shape
     out = []
     for r in range(N):
-        n = int(nv[r])
-        rows = {"delta": [], "delta_stderr": [], "class": [], "window": []}
-        for i in range(m):
-            x = q[:n, r, i]
-            try:
-                res = decay_rate(t[:n], x, **decay_kw)
-                d, se, cl = float(res.delta), float(res.stderr), str(res.cls)
-                win = None if res.window is None else [float(w) for w in np.atleast_1d(res.window)]
-            except ConfigError as exc:  # AnalysisError: too short / nothing oscillates ...
-                log.debug("decay_rate failed on row %d mode %d: %s", r, i, exc)
-                d, se, cl, win = float("nan"), float("nan"), "undetermined", None
-            if trip[r, i]:
-                cl = "divergent"
-                if not (math.isfinite(d) and d > 0):
-                    d = float("inf")
-            rows["delta"].append(d)
-            rows["delta_stderr"].append(se)
-            rows["class"].append(cl)
-            rows["window"].append(win)
-        out.append(rows)
+        win = [None if j["error"][r, i] is not None else [float(w) for w in j["window"][r, i]]
+               for i in range(m)]
+        out.append({
+            "delta": [float(d) for d in j["delta"][r]],
+            "delta_stderr": [float(d) for d in j["stderr"][r]],
+            "class": [str(c) for c in j["class"][r]],
+            "window": win,
+        })
     return out
 
 

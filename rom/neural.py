@@ -652,6 +652,30 @@ class NeuralGAF(GAFModel):
             self._nets = nets
         return self._nets
 
+    def _fused_weights(self) -> dict:
+        """The members' dynamic-network weights as stacked float64 arrays (cached per network set)."""
+        nets = self._networks()
+        cache = getattr(self, "_fused_cache", None)
+        if cache is not None and cache[0] is nets:
+            return cache[1]
+
+        def stack(get):
+            return np.ascontiguousarray(np.stack([get(n).detach().double().numpy() for n in nets]))
+
+        w = {
+            "conv_w": stack(lambda n: n.conv.weight.flatten(1)),  # (C, 2m ks)
+            "conv_b": stack(lambda n: n.conv.bias),
+            "fc1_w": stack(lambda n: n.fc1.weight),
+            "fc1_b": stack(lambda n: n.fc1.bias),
+            "fc2_w": stack(lambda n: n.fc2.weight),
+            "fc2_b": stack(lambda n: n.fc2.bias),
+            "head_w": stack(lambda n: n.head.weight),
+            "head_b": stack(lambda n: n.head.bias),
+            "lag_basis": np.ascontiguousarray(nets[0].lag_basis.double().numpy()),
+        }
+        self._fused_cache = (nets, w)
+        return w
+
     def _condition_parts(self, k: int, mach, alpha_deg) -> dict:
         """Member k's condition-dependent parts for conditions (B,), computed once."""
         torch = _torch()
@@ -766,6 +790,33 @@ class _NeuralStepper:
             # member k sees its own trajectory; its network is the k-th
             out[k] = self.model._forward_member(k, win[k], self.cc[k])
         return out
+
+    def march(self, plan) -> None:
+        """The whole coupled march in one kernel (:func:`rom.kernels.march_neural`, float64)."""
+        from .kernels import march_neural
+
+        w = self.model._fused_weights()
+        K, B, m = self.n_members, self.B, self.model.n_modes_
+        film = np.ascontiguousarray(
+            np.stack([np.concatenate([f.double().numpy() for f in cc["film"]], axis=1) for cc in self.cc])
+        )
+        has_skip = self.cc[0]["skip"] is not None
+        skip = (
+            np.ascontiguousarray(np.stack([cc["skip"].double().numpy() for cc in self.cc]))
+            if has_skip
+            else np.zeros((K, B, m, 0))
+        )
+        static = np.ascontiguousarray(np.stack([cc["static"].double().numpy() for cc in self.cc]))
+        march_neural(
+            *plan.structure_args(),
+            np.ascontiguousarray(self.scale, dtype=float), np.ascontiguousarray(self.i, dtype=np.int64),
+            np.ascontiguousarray(self.f, dtype=float), int(self.nbuf),
+            w["conv_w"], w["conv_b"], w["fc1_w"], w["fc1_b"], w["fc2_w"], w["fc2_b"],
+            w["head_w"], w["head_b"], film, skip, has_skip, w["lag_basis"], static,
+            np.asarray(self.model.coeff_mean_, dtype=float), np.asarray(self.model.static_scale_, dtype=float),
+            np.asarray(self.model.coeff_scale_, dtype=float),
+            plan.hold_linear, plan.nt, *plan.output_args(),
+        )
 
     def start(self, eta, etad):
         eta = np.asarray(eta, dtype=float)

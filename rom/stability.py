@@ -12,8 +12,11 @@ place of CFD (:func:`rom.coupled.simulate_rom`: same integrator and weak
 coupling, structure scaled to the thickness factor, released from the same
 initial perturbation) and judges each mode with
 :func:`fsi_core.analysis.decay_rate` (Eq. 23), exactly as a full-solver run
-is judged. All conditions (and all ensemble members) are marched together in
-vectorised batches.
+is judged. All conditions (and all ensemble members) are marched together:
+one compiled kernel runs the coupled loop of every row of a batch
+(:class:`rom.coupled.MarchPlan`), and one
+:func:`fsi_core.analysis.decay_rates_batch` call judges all their modes, so a
+condition costs milliseconds (``benchmarks/rom_speed.py``).
 
 Uncertainty ``sigma`` (1-sigma, per cycle), chosen by ``sigma=``:
 
@@ -43,14 +46,13 @@ import logging
 import time
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from fsi_core.analysis import DecayOptions, classify
 from fsi_core.config import ConfigError
 from fsi_core.progress import progress
 from fsi_core.structure.modal import ModalModel
 
-from .coupled import DEFAULT_AMPLITUDE_GUARD, classify_histories, simulate_rom
+from .coupled import DEFAULT_AMPLITUDE_GUARD, judge_histories, simulate_rom
 
 __all__ = ["ROMStabilityPredictor", "stability_map"]
 
@@ -87,9 +89,9 @@ class ROMStabilityPredictor:
     batch_size : int
         Conditions marched together.
     n_jobs : int
-        Processes for the decay analysis (the dominant cost of a dense map:
-        one :func:`fsi_core.analysis.decay_rate` call per condition, member
-        and mode); 1 analyses in this process.
+        Processes for the decay analysis (about half the cost of a dense map:
+        one decay analysis per condition, member and mode); 1 (default)
+        analyses in this process.
     """
 
     def __init__(
@@ -196,25 +198,24 @@ class ROMStabilityPredictor:
             )
             nb = res.q.shape[2]
             qh = res.q.reshape(t.shape[0], K * nb, m)
-            dec = self._classify(t, qh, res.n_valid.reshape(-1), res.tripped.reshape(-1, m))
-            delta[:, sl] = np.array([d["delta"] for d in dec]).reshape(K, nb, m)
-            cls[:, sl] = np.array([d["class"] for d in dec], dtype=object).reshape(K, nb, m)
+            d, c = self._classify(t, qh, res.n_valid.reshape(-1), res.tripped.reshape(-1, m))
+            delta[:, sl] = d.reshape(K, nb, m)
+            cls[:, sl] = c.reshape(K, nb, m)
         return delta, cls
 
     def _classify(self, t, q, n_valid, tripped):
-        """Decay analysis of rows (nt, N, m), in ``n_jobs`` processes when asked."""
+        """Decay analysis of rows (nt, N, m) -> delta, class (N, m); ``n_jobs`` processes if asked."""
         N = q.shape[1]
         if self.n_jobs == 1 or N < 2 * self.n_jobs:
-            return classify_histories(
-                t, q, n_valid=n_valid, tripped=tripped, options=self.decay_options
-            )
+            j = judge_histories(t, q, n_valid=n_valid, tripped=tripped, options=self.decay_options)
+            return j["delta"], j["class"]
         from concurrent.futures import ProcessPoolExecutor
 
         parts = np.array_split(np.arange(N), self.n_jobs)
         with ProcessPoolExecutor(max_workers=self.n_jobs) as pool:
             futs = [
                 pool.submit(
-                    classify_histories,
+                    judge_histories,
                     t,
                     np.ascontiguousarray(q[:, p]),
                     n_valid=n_valid[p],
@@ -223,7 +224,8 @@ class ROMStabilityPredictor:
                 )
                 for p in parts
             ]
-            return [row for f in futs for row in f.result()]
+            js = [f.result() for f in futs]
+        return (np.concatenate([j["delta"] for j in js]), np.concatenate([j["class"] for j in js]))
 
     def predict(self, mach, alpha_deg, q_dyn, tau=1.0, *, show_progress: bool = False) -> dict:
         """Delta, sigma, class per mode and trust, all of the broadcast shape S (+ (n_modes,)).
@@ -242,8 +244,7 @@ class ROMStabilityPredictor:
         m = self.n_modes
         fam_delta, fam_sigma, fam_cls = [], [], []
         for rom in self.roms:
-            with threadpool_limits(limits=1, user_api="blas"):
-                d, c = self._deltas(rom, mach_, alpha_, q_, tau_, temp, t, show_progress)
+            d, c = self._deltas(rom, mach_, alpha_, q_, tau_, temp, t, show_progress)
             centre = d.mean(axis=0) if rom.central == "mean" else d[0]
             boot = d if rom.central == "mean" else d[1:]
             with np.errstate(invalid="ignore"):

@@ -63,7 +63,7 @@ from .basis import (
     steady_state_gain,
 )
 from .hull import ConditionHull, condition_interpolators, interpolation_weights
-from .kernels import filter_sequence
+from .kernels import filter_sequence, march_volterra
 from .metrics import nrmse
 from .scaling import AeroSequence, group_by_condition
 
@@ -554,6 +554,17 @@ class _VolterraStepper:
         self.gain = steady_state_gain(A, B)
         self.x = None
         self.eta_prev = None
+
+    def march(self, plan) -> None:
+        """The whole coupled march in one kernel (:func:`rom.kernels.march_volterra`)."""
+        mdl = self.model
+        march_volterra(
+            *plan.structure_args(),
+            np.ascontiguousarray(self.coef), np.ascontiguousarray(self.icpt),
+            self.phi, self.g0, self.g1, np.ascontiguousarray(self.gain, dtype=float),
+            bool(mdl.velocity), bool(mdl.quadratic), int(mdl.n_basis2) if mdl.quadratic else 0,
+            plan.hold_linear, plan.nt, *plan.output_args(),
+        )
 
     def _output(self, eta, etad):
         f = self.model._features(eta, etad, self.x)  # (K, B, P)

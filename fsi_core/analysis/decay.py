@@ -49,13 +49,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy import signal
-from scipy.integrate import cumulative_trapezoid
+from scipy.fft import rfft
 
-from ..config import Config, ConfigError, nonnegative, one_of, positive
-from .spectral import AnalysisError, _signal, dominant_frequency, sampling_interval
+from ..config import Config, ConfigError, check_array, nonnegative, one_of, positive
+from . import kernels
+from .spectral import AnalysisError, _peak_frequency, _signal, _spectral, sampling_interval
 
 __all__ = [
     "DEFAULT_TOL",
@@ -63,6 +65,8 @@ __all__ = [
     "DecayOptions",
     "DecayResult",
     "decay_rate",
+    "decay_rates_batch",
+    "DecayBatch",
     "classify",
     "modal_decay_rates",
     "decay_summary",
@@ -188,74 +192,60 @@ def classify(delta, tol: float = DEFAULT_TOL):
     return str(out) if out.ndim == 0 else out
 
 
-def _ols_hac(x, y, lags: int = 3):
-    """Least-squares line y = c + b x with a Newey-West standard error of b."""
-    n = x.shape[0]
-    xm = x - x.mean()
-    sxx = float(xm @ xm)
-    b = float(xm @ (y - y.mean())) / sxx
-    c = float(y.mean() - b * x.mean())
-    e = y - (c + b * x)
-    u = xm * e  # score of the slope
-    s = float(u @ u)
-    for lag in range(1, min(lags, n - 1) + 1):
-        s += 2.0 * (1.0 - lag / (lags + 1.0)) * float(u[lag:] @ u[:-lag])
-    var = max(s, float(u @ u)) / sxx**2 * n / max(n - 2, 1)  # small-sample factor n/(n-2)
-    return b, c, math.sqrt(var)
+def _classify_scalar(delta: float, tol: float) -> str:
+    """:func:`classify` of one float (no array round trip)."""
+    if math.isnan(delta):
+        return "undetermined"
+    if delta > tol:
+        return "divergent"
+    if delta < -tol:
+        return "convergent"
+    return "critical"
 
 
-def _extrema(xs, dt, n_period):
-    """Extrema of the smoothed signal: (times, values, signs), alternating."""
-    dist = max(1, int(0.6 * n_period))
-    imax, _ = signal.find_peaks(xs, distance=dist)
-    imin, _ = signal.find_peaks(-xs, distance=dist)
-    idx = np.concatenate([imax, imin])
-    sgn = np.concatenate([np.ones(imax.size), -np.ones(imin.size)])
-    order = np.argsort(idx)
-    idx, sgn = idx[order], sgn[order]
-    # parabola through three samples: vertex offset and value
-    ym, y0, yp = xs[idx - 1], xs[idx], xs[idx + 1]
-    den = ym - 2.0 * y0 + yp
-    with np.errstate(divide="ignore", invalid="ignore"):
-        off = np.where(den != 0.0, 0.5 * (ym - yp) / den, 0.0)
-    off = np.clip(off, -0.5, 0.5)
-    val = y0 - 0.25 * (ym - yp) * off
-    tpk = (idx + off) * dt
-    # enforce alternation: of two same-sign neighbours keep the larger excursion
-    keep = []
-    for j in range(idx.size):
-        if keep and sgn[keep[-1]] == sgn[j]:
-            if sgn[j] * val[j] > sgn[keep[-1]] * val[keep[-1]]:
-                keep[-1] = j
-        else:
-            keep.append(j)
-    keep = np.asarray(keep, dtype=np.int64)
-    return tpk[keep], val[keep], sgn[keep]
+# -- option objects and per-length set-up, computed once ----------------------------
 
 
-def _running_mean(t, x, period):
-    """Centred running mean over one period where the window fits: (times, mean)."""
-    integral = cumulative_trapezoid(x, t, initial=0.0)
-    inner = (t >= t[0] + 0.5 * period) & (t <= t[-1] - 0.5 * period)
-    tc = t[inner]
-    mean = (np.interp(tc + 0.5 * period, t, integral) - np.interp(tc - 0.5 * period, t, integral)) / period
-    return tc, mean
+@lru_cache(maxsize=256)
+def _options_from_items(items: tuple) -> DecayOptions:
+    return DecayOptions(**dict(items))
 
 
-def _in_band_fraction(xd, dt, f0, ratio=1.25, lo=None, hi=None):
-    """Fraction of the (Hann periodogram) power within [f0 / ratio, f0 * ratio],
-    relative to the power in [lo, hi] (default: all frequencies above 0)."""
-    f, pxx = signal.periodogram(xd, fs=1.0 / dt, window="hann", detrend=False)
-    sel = f > 0
-    if lo is not None:
-        sel &= f >= lo
-    if hi is not None:
-        sel &= f <= hi
-    total = float(pxx[sel].sum())
-    if total == 0.0:
-        return 0.0
-    band = (f >= f0 / ratio) & (f <= f0 * ratio)
-    return float(pxx[band].sum()) / total
+def _resolve_options(options: DecayOptions | None, kw: dict) -> DecayOptions:
+    """``DecayOptions(**kw)`` or ``options.replace(**kw)``; validated objects are
+    cached by their (hashable) fields, as they are immutable."""
+    if options is not None:
+        if not isinstance(options, DecayOptions):
+            raise ConfigError(f"options: expected DecayOptions, got {type(options).__name__}")
+        return options.replace(**kw) if kw else options
+    try:
+        key = tuple(sorted(kw.items()))
+        hash(key)
+    except TypeError:  # unhashable field value: validated (and refused) the plain way
+        return DecayOptions(**kw)
+    return _options_from_items(key)
+
+
+@dataclass(frozen=True)
+class _SavGol:
+    """Savitzky-Golay (order 2) weights of a window and its edge projections."""
+
+    coeffs: np.ndarray
+    h0: float  # centre weight = sum of squared weights
+    left: np.ndarray  # (h, win): values of the parabola fitted to the first window
+    right: np.ndarray  # (h, win): ... to the last window
+
+
+@lru_cache(maxsize=64)
+def _savgol(win: int) -> _SavGol:
+    coeffs = signal.savgol_coeffs(win, 2)
+    h = win // 2
+    fit = np.vander(np.arange(win, dtype=float), 3)
+    pinv = np.linalg.pinv(fit)
+    left = np.vander(np.arange(h, dtype=float), 3) @ pinv
+    right = np.vander(np.arange(win - h, win, dtype=float), 3) @ pinv
+    return _SavGol(coeffs=coeffs, h0=float(coeffs[h]), left=np.ascontiguousarray(left),
+                   right=np.ascontiguousarray(right))
 
 
 def _bandpass_fir(f0, dt):
@@ -267,43 +257,131 @@ def _bandpass_fir(f0, dt):
     return signal.firwin(numtaps, [0.85 * f0, hi], window=("kaiser", beta), pass_zero=False, fs=1.0 / dt)
 
 
-def _cycle_amplitudes(t, x, centres, omega, period):
-    """Amplitude of the oscillation in one-period windows centred at ``centres``.
-
-    In each window, least squares of ``x ~ c0 + c1 s + a cos(omega s) + b sin(omega s)``,
-    ``s = t - t_j`` (the local offset and drift are fitted away). The fitted
-    amplitude of a damped sinusoid is ``A(t_j)`` times a factor that is the same
-    for every window (same shape relative to its centre), so ln A keeps the
-    slope. Noise enters ``a, b`` linearly; the Rician bias of
-    ``sqrt(a^2 + b^2)`` is removed to first order with
-    ``E[a^2 + b^2] = A^2 + var(a) + var(b)``. Returns (amplitude, its std. error).
-    """
-    amp = np.empty(centres.shape[0])
-    se = np.empty(centres.shape[0])
-    for j, tj in enumerate(centres):  # one small (n_period x 4) fit per cycle
-        i0, i1 = np.searchsorted(t, [tj - 0.5 * period, tj + 0.5 * period])
-        s = t[i0:i1] - tj
-        basis = np.stack([np.ones_like(s), s, np.cos(omega * s), np.sin(omega * s)], axis=1)
-        coef, res, _, _ = np.linalg.lstsq(basis, x[i0:i1], rcond=None)
-        dof = max(s.shape[0] - 4, 1)
-        s2 = float(res[0]) / dof if res.size else 0.0
-        cov_ab = np.linalg.inv(basis.T @ basis)[2:, 2:] * s2
-        var = float(cov_ab[0, 0] + cov_ab[1, 1])
-        rho2 = float(coef[2] ** 2 + coef[3] ** 2) - var
-        amp[j] = math.sqrt(rho2) if rho2 > 0 else 0.0
-        se[j] = math.sqrt(0.5 * var)
-    return amp, se
+def _time_window(t, opts: DecayOptions):
+    """Analysis window of a checked, finite time axis: (selection, times, step); raises."""
+    sel = np.ones(t.shape[0], dtype=bool)
+    if opts.t_start is not None:
+        sel &= t >= opts.t_start
+    if opts.t_end is not None:
+        sel &= t <= opts.t_end
+    tw = t[sel]
+    if tw.shape[0] < 16:
+        raise AnalysisError(f"signal too short: {tw.shape[0]} samples in the window "
+                            f"[{opts.t_start}, {opts.t_end}], need at least 16")
+    return sel, tw, sampling_interval(tw)
 
 
-def _longest_run(mask) -> slice:
-    """Slice of the longest run of True in a boolean array (empty slice if none)."""
-    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
-    d = np.diff(m.astype(np.int8))
-    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    if starts.size == 0:
-        return slice(0, 0)
-    j = int(np.argmax(stops - starts))
-    return slice(int(starts[j]), int(stops[j]))
+def _analyse(tw, xw, dt, opts: DecayOptions) -> DecayResult:
+    """Steps 1-6 of the module docstring on a windowed, uniformly sampled, finite signal."""
+    n = xw.shape[0]
+    scale = kernels.max_abs_and_ptp(xw)[0]
+    xd = np.empty(n)
+    kernels.linear_detrend(xw, xd)
+    ptp = kernels.max_abs_and_ptp(xd)[1]
+    if scale == 0.0 or ptp <= 1e-12 * scale:
+        raise AnalysisError(f"signal is flat (peak-to-peak {ptp:.3g} about its trend, "
+                            f"level {scale:.3g}); nothing oscillates")
+    duration = tw[-1] - tw[0]
+    # quadratic detrend for the spectrum: a curving mean must not pose as a peak
+    sc = (tw - tw.mean()) / max(duration, 1e-300)
+    kernels.quadratic_detrend(sc, xw, xd)
+    sp = _spectral(n, dt)
+    f0 = opts.frequency_hz or _peak_frequency(tw, xd, dt, sp, opts.fmin, opts.fmax, 'linear')
+    # power near f0 relative to all the power (decides the isolation) and to the power in
+    # the search band, if one is given (judges dominance): Hann periodogram, no detrend
+    z = rfft(xd * sp.window)
+    nan = math.nan
+    frac, frac_band = kernels.band_fractions(
+        z.real**2 + z.imag**2, sp.f, n, f0, 1.25,
+        nan if opts.fmin is None else float(opts.fmin), nan if opts.fmax is None else float(opts.fmax),
+    )
+    if f0 * duration < 2.5:
+        raise AnalysisError(f"signal does not oscillate: its spectrum peaks at {f0:.4g} Hz, fewer than "
+                            "2.5 cycles over the record (a trend or a transient, or a far too short record)")
+    if frac_band < MIN_BAND_FRACTION:
+        raise AnalysisError(
+            f"signal does not oscillate at a dominant frequency: only {100 * frac_band:.0f} % of its power "
+            f"lies within a factor 1.25 of the spectral peak at {f0:.4g} Hz (broadband noise?)"
+        )
+    period = 1.0 / f0
+    n_period = period / dt
+    if n_period < opts.min_samples_per_cycle:
+        raise AnalysisError(f"signal too coarsely sampled: {n_period:.1f} samples per cycle at "
+                            f"{f0:.4g} Hz, need at least {opts.min_samples_per_cycle:g}")
+    # one period is lost to the running mean, about one more to the per-cycle fits
+    if duration < (opts.min_cycles + 2.0) * period:
+        raise AnalysisError(f"signal too short: {duration:.4g} s is {duration / period:.2f} cycles of "
+                            f"{f0:.4g} Hz; need at least min_cycles + 2 = {opts.min_cycles + 2:g}")
+
+    # 1b. other frequencies present (other modes in q_i): isolate the dominant one with a
+    #     linear-phase FIR band-pass (applied in the kernel, 'valid' part only: exactly LTI)
+    taps = _NO_TAPS
+    if opts.isolate == "always" or (opts.isolate == "auto" and frac < 0.9):
+        taps = _bandpass_fir(f0, dt)
+        if xw.shape[0] - taps.shape[0] < (opts.min_cycles + 2.0) * n_period:
+            raise AnalysisError(
+                f"only {100 * frac:.0f} % of the power lies near {f0:.4g} Hz, and the record "
+                f"({duration / period:.1f} cycles) is too short for the {taps.shape[0] * dt / period:.1f}-cycle "
+                "band-pass that isolates it; give a longer record or a frequency band (fmin/fmax), "
+                "or isolate='never'"
+            )
+    # 1-5: running mean, smoothing over about a quarter period, extrema, cycle amplitudes, fit
+    win = max(5, int(round(n_period / 4)) | 1)
+    sg = _savgol(win)
+    code, diag, res, offset, peaks = kernels.analyse_cycles(
+        tw, xw, f0, dt, taps, win, sg.coeffs, sg.left, sg.right, sg.h0, max(1, int(0.6 * n_period)),
+        float(opts.snr_min), float(opts.min_cycles), DETECT_SNR, MAX_LN_SCATTER,
+    )
+    if code != kernels.CYCLES_OK:
+        raise AnalysisError(_cycles_message(code, diag, f0, period, opts))
+    delta = float(res[0])
+    return DecayResult(
+        delta=delta, stderr=float(res[1]), n_cycles=float(res[2]), cls=_classify_scalar(delta, opts.tol),
+        window=(float(res[3]), float(res[4])), peaks=peaks, frequency_hz=float(res[5]),
+        offset=float(offset), tol=float(opts.tol),
+    )
+
+
+_NO_TAPS = np.zeros(0)
+
+
+def _cycles_message(code: int, diag, f0: float, period: float, opts: DecayOptions) -> str:
+    """The AnalysisError text of a failed check in :func:`kernels.analyse_cycles`."""
+    if code == kernels.CYCLES_SMOOTHING_WINDOW:
+        return "signal too short for the smoothing window"
+    if code == kernels.CYCLES_FILTER_EDGES:
+        return "signal too short after removing the filter edges"
+    if code == kernels.CYCLES_FEW_EXTREMA:
+        return f"signal does not oscillate: {int(diag[0])} extrema found at the dominant frequency {f0:.4g} Hz"
+    if code == kernels.CYCLES_NOISE_EXTREMA:
+        # a decayed tail or a growing start buried in noise has spurious, irregular extrema
+        return (f"signal does not oscillate above its noise: at most {int(diag[0])} consecutive "
+                f"extrema exceed {DETECT_SNR:g} x the noise level {diag[1]:.3g} (need 5)")
+    if code == kernels.CYCLES_IRREGULAR:
+        # consecutive extrema alternate in sign, so they must be an odd number of half cycles apart
+        return (f"signal is not a regular oscillation: {int(diag[0])} of {int(diag[1])} "
+                f"extremum spacings are not odd multiples of half a period ({0.5 * period:.4g} s)")
+    if code == kernels.CYCLES_NOISE_AMPLITUDES:
+        return (f"signal does not oscillate above its noise: {int(diag[0])} consecutive cycles with an "
+                f"amplitude above snr_min = {opts.snr_min:g} standard errors (need 4)")
+    if code == kernels.CYCLES_TOO_FEW_CYCLES:
+        return (f"signal too short: the usable cycles span {diag[0]:.2f} cycles, "
+                f"min_cycles = {opts.min_cycles:g}")
+    if code == kernels.CYCLES_NOT_EXPONENTIAL:
+        return (f"the cycle amplitudes do not follow one exponential law (ln-amplitude scatter {diag[0]:.2f} "
+                f"about the fit, limit {MAX_LN_SCATTER}): beating, a narrow-band random signal, or growth "
+                "that saturates; choose a window (t_start/t_end) where the response grows or decays steadily")
+    raise AssertionError(f"unknown analyse_cycles code {code}")  # pragma: no cover
+
+
+def _check_finite_signal(t, x):
+    """The finiteness checks of ``_signal`` for a row of a batch (same messages)."""
+    if not np.isfinite(x).all():
+        i = int(np.flatnonzero(~np.isfinite(x))[0])
+        raise AnalysisError(
+            f"x[{i}] = {x[i]!r} at t = {t[i]:.6g}: the signal is not finite there "
+            "(a run that blew up); analyse a window that ends before it"
+        )
 
 
 def decay_rate(t, x, *, options: DecayOptions | None = None, **kw) -> DecayResult:
@@ -328,144 +406,158 @@ def decay_rate(t, x, *, options: DecayOptions | None = None, **kw) -> DecayResul
     ------
     AnalysisError
         Flat, too short, coarsely sampled, non-finite or non-oscillating signal.
+
+    See Also
+    --------
+    decay_rates_batch : the same analysis of many signals on one time axis.
     """
-    opts = DecayOptions(**kw) if options is None else (options.replace(**kw) if kw else options)
+    opts = _resolve_options(options, kw)
     t, x = _signal(t, x, min_samples=16)
-    sel = np.ones(t.shape[0], dtype=bool)
-    if opts.t_start is not None:
-        sel &= t >= opts.t_start
-    if opts.t_end is not None:
-        sel &= t <= opts.t_end
-    tw, xw = t[sel], x[sel]
-    if tw.shape[0] < 16:
-        raise AnalysisError(f"signal too short: {tw.shape[0]} samples in the window "
-                            f"[{opts.t_start}, {opts.t_end}], need at least 16")
-    dt = sampling_interval(tw)
-    scale = float(np.max(np.abs(xw)))
-    xd = signal.detrend(xw, type="linear")
-    if scale == 0.0 or float(np.ptp(xd)) <= 1e-12 * scale:
-        raise AnalysisError(f"signal is flat (peak-to-peak {float(np.ptp(xd)):.3g} about its trend, "
-                            f"level {scale:.3g}); nothing oscillates")
-    duration = tw[-1] - tw[0]
-    # quadratic detrend for the spectrum: a curving mean must not pose as a peak
-    sc = (tw - tw.mean()) / max(duration, 1e-300)
-    xd = xw - np.polyval(np.polyfit(sc, xw, 2), sc)
-    f0 = opts.frequency_hz or dominant_frequency(tw, xd, fmin=opts.fmin, fmax=opts.fmax)
-    frac = _in_band_fraction(xd, dt, f0)  # of all the power: decides the isolation
-    # dominance is judged within the search band, if one is given
-    frac_band = _in_band_fraction(xd, dt, f0, lo=opts.fmin, hi=opts.fmax)
-    if f0 * duration < 2.5:
-        raise AnalysisError(f"signal does not oscillate: its spectrum peaks at {f0:.4g} Hz, fewer than "
-                            "2.5 cycles over the record (a trend or a transient, or a far too short record)")
-    if frac_band < MIN_BAND_FRACTION:
-        raise AnalysisError(
-            f"signal does not oscillate at a dominant frequency: only {100 * frac_band:.0f} % of its power "
-            f"lies within a factor 1.25 of the spectral peak at {f0:.4g} Hz (broadband noise?)"
+    sel, tw, dt = _time_window(t, opts)
+    return _analyse(tw, x[sel], dt, opts)
+
+
+@dataclass(frozen=True, eq=False)
+class DecayBatch:
+    """Outcome of :func:`decay_rates_batch`: one entry per signal.
+
+    Attributes
+    ----------
+    delta, stderr, n_cycles, frequency_hz, offset : (N,) ndarray
+        As in :class:`DecayResult` (NaN, and ``n_cycles = 0``, where the
+        analysis failed).
+    cls : (N,) ndarray of str
+        Class, ``"undetermined"`` where the analysis failed.
+    window : (N, 2) ndarray
+    peaks : tuple of (n_i, 2) ndarray
+    error : tuple of (str or None)
+        Why the analysis of a signal failed (the :class:`AnalysisError` text).
+    tol : float
+    """
+
+    delta: np.ndarray
+    stderr: np.ndarray
+    n_cycles: np.ndarray
+    cls: np.ndarray
+    window: np.ndarray
+    peaks: tuple
+    frequency_hz: np.ndarray
+    offset: np.ndarray
+    error: tuple
+    tol: float
+
+    def __len__(self) -> int:
+        return int(self.delta.shape[0])
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Bool (N,): analysed without error."""
+        return np.array([e is None for e in self.error], dtype=bool)
+
+    def result(self, i: int) -> DecayResult:
+        """Signal ``i`` as a :class:`DecayResult` (what :func:`decay_rate` returns, or
+        the ``on_error="record"`` placeholder)."""
+        return DecayResult(
+            delta=float(self.delta[i]), stderr=float(self.stderr[i]), n_cycles=float(self.n_cycles[i]),
+            cls=str(self.cls[i]), window=(float(self.window[i, 0]), float(self.window[i, 1])),
+            peaks=self.peaks[i], frequency_hz=float(self.frequency_hz[i]), offset=float(self.offset[i]),
+            tol=self.tol, error=self.error[i],
         )
-    period = 1.0 / f0
-    n_period = period / dt
-    if n_period < opts.min_samples_per_cycle:
-        raise AnalysisError(f"signal too coarsely sampled: {n_period:.1f} samples per cycle at "
-                            f"{f0:.4g} Hz, need at least {opts.min_samples_per_cycle:g}")
-    # one period is lost to the running mean, about one more to the per-cycle fits
-    if duration < (opts.min_cycles + 2.0) * period:
-        raise AnalysisError(f"signal too short: {duration:.4g} s is {duration / period:.2f} cycles of "
-                            f"{f0:.4g} Hz; need at least min_cycles + 2 = {opts.min_cycles + 2:g}")
 
-    # 1. offset and drift: running mean over one period (LTI; keeps e^{st} shape)
-    tc, running_mean = _running_mean(tw, xw, period)
-    offset = float(np.mean(running_mean))
-    # 1b. other frequencies present (other modes in q_i): isolate the dominant one
-    #     with a linear-phase FIR band-pass, 'valid' part only (exactly LTI there)
-    if opts.isolate == "always" or (opts.isolate == "auto" and frac < 0.9):
-        taps = _bandpass_fir(f0, dt)
-        if xw.shape[0] - taps.shape[0] < (opts.min_cycles + 2.0) * n_period:
-            raise AnalysisError(
-                f"only {100 * frac:.0f} % of the power lies near {f0:.4g} Hz, and the record "
-                f"({duration / period:.1f} cycles) is too short for the {taps.shape[0] * dt / period:.1f}-cycle "
-                "band-pass that isolates it; give a longer record or a frequency band (fmin/fmax), "
-                "or isolate='never'"
-            )
-        xw = np.convolve(xw, taps, mode="valid")
-        half = taps.shape[0] // 2
-        tw = tw[half:half + xw.shape[0]]
-        duration = tw[-1] - tw[0]
-        tc, running_mean = _running_mean(tw, xw, period)
-    inner = (tw >= tc[0]) & (tw <= tc[-1])
-    xo = xw[inner] - running_mean
+    def results(self) -> list[DecayResult]:
+        return [self.result(i) for i in range(len(self))]
 
-    # 2. Savitzky-Golay smoothing over about a quarter period (LTI)
-    win = max(5, int(round(n_period / 4)) | 1)
-    if win >= xo.shape[0]:
-        raise AnalysisError("signal too short for the smoothing window")
-    xs = signal.savgol_filter(xo, win, 2, mode="interp")
-    h0 = float(signal.savgol_coeffs(win, 2)[win // 2])  # centre weight = sum of squared weights
-    resid = xo - xs
-    sigma = 1.4826 * float(np.median(np.abs(resid - np.median(resid)))) / math.sqrt(max(1.0 - h0, 1e-12))
-    sigma_smooth = sigma * math.sqrt(h0)
-    edge = win // 2 + 1
-    core = xs[edge:-edge] if xs.shape[0] > 2 * edge + 3 else xs[:0]
-    t_core0 = tc[edge] if core.size else tc[0]
-    if core.size < 3:
-        raise AnalysisError("signal too short after removing the filter edges")
 
-    # 3. extrema (cycle identification): alternating, 0.6 T apart, above the noise
-    tpk, val, sgn = _extrema(core, dt, n_period)
-    tpk = tpk + t_core0
-    if tpk.size < 5:
-        raise AnalysisError(f"signal does not oscillate: {tpk.size} extrema found at the dominant "
-                            f"frequency {f0:.4g} Hz")
-    # keep the longest run of consecutive extrema clearly above the noise (a decayed
-    # tail or a growing start buried in noise has spurious, irregular extrema)
-    run = _longest_run(sgn * val > DETECT_SNR * sigma_smooth)
-    if run.stop - run.start < 5:
-        raise AnalysisError(
-            f"signal does not oscillate above its noise: at most {run.stop - run.start} consecutive "
-            f"extrema exceed {DETECT_SNR:g} x the noise level {sigma_smooth:.3g} (need 5)"
-        )
-    tpk, val, sgn = tpk[run], val[run], sgn[run]
-    gaps = np.diff(tpk) / (0.5 * period)
-    steps = np.maximum(1, np.rint(gaps)).astype(np.int64)
-    # consecutive extrema alternate in sign, so they must be an odd number of half cycles apart
-    irregular = (np.abs(gaps - steps) > 0.35) | (steps % 2 == 0)
-    if np.mean(irregular) > 0.2:
-        raise AnalysisError(f"signal is not a regular oscillation: {int(irregular.sum())} of {gaps.size} "
-                            f"extremum spacings are not odd multiples of half a period ({0.5 * period:.4g} s)")
-    k = np.concatenate([[0], np.cumsum(steps)])
+def _failed(tol: float, why: str) -> DecayResult:
+    return DecayResult(delta=math.nan, stderr=math.nan, n_cycles=0.0, cls="undetermined",
+                       window=(math.nan, math.nan), peaks=np.zeros((0, 2)), frequency_hz=math.nan,
+                       offset=math.nan, tol=float(tol), error=why)
 
-    # 4. amplitude per cycle: least-squares fit over one period centred at each maximum
-    tmax, kmax = tpk[sgn > 0], k[sgn > 0]
-    inside = (tmax - 0.5 * period >= tw[0]) & (tmax + 0.5 * period <= tw[-1])
-    tmax, kmax = tmax[inside], kmax[inside]
-    amp, amp_se = _cycle_amplitudes(tw, xw, tmax, 2.0 * np.pi * f0, period)
-    good = np.zeros(amp.shape, dtype=bool)
-    good[_longest_run(amp > opts.snr_min * amp_se)] = True
-    if good.sum() < 4:
-        raise AnalysisError(
-            f"signal does not oscillate above its noise: {int(good.sum())} consecutive cycles with an "
-            f"amplitude above snr_min = {opts.snr_min:g} standard errors (need 4)"
-        )
-    kk, tt, amp = kmax[good], tmax[good], amp[good]
-    cycles = kk / 2.0  # k counts half cycles
-    n_cycles = float(cycles[-1] - cycles[0])
-    if n_cycles < opts.min_cycles:
-        raise AnalysisError(f"signal too short: the usable cycles span {n_cycles:.2f} cycles, "
-                            f"min_cycles = {opts.min_cycles:g}")
 
-    # 5. ln A_n = c + delta n: delta per full cycle (Eq. 23 fitted over all spikes)
-    delta, c0, se = _ols_hac(cycles, np.log(amp))
-    scatter = float(np.sqrt(np.mean((np.log(amp) - c0 - delta * cycles) ** 2)))
-    if scatter > MAX_LN_SCATTER:
-        raise AnalysisError(
-            f"the cycle amplitudes do not follow one exponential law (ln-amplitude scatter {scatter:.2f} "
-            f"about the fit, limit {MAX_LN_SCATTER}): beating, a narrow-band random signal, or growth "
-            "that saturates; choose a window (t_start/t_end) where the response grows or decays steadily"
-        )
-    slope_t = np.polyfit(k.astype(float), tpk, 1)[0]  # half period from all extremum times
-    return DecayResult(
-        delta=float(delta), stderr=float(se), n_cycles=n_cycles, cls=classify(delta, opts.tol),
-        window=(float(tt[0] - 0.5 * period), float(tt[-1] + 0.5 * period)),
-        peaks=np.stack([tt, amp], axis=1), frequency_hz=float(0.5 / slope_t), offset=offset,
+def decay_rates_batch(t, X, *, n_valid=None, options: DecayOptions | None = None,
+                      on_error: str = "record", **kw) -> DecayBatch:
+    """:func:`decay_rate` of many signals sampled on one time axis.
+
+    Signal ``i`` is ``X[i, :n_valid[i]]`` on ``t[:n_valid[i]]`` (e.g. ROM-coupled
+    responses stopped at different steps). Each gives exactly what
+    ``decay_rate(t[:n], X[i, :n], options=...)`` gives (same kernels, same
+    order of operations); the option object, the time window, the spectral
+    window and the smoothing weights are set up once per batch.
+
+    Parameters
+    ----------
+    t : (nt,) array_like
+    X : (N, nt) array_like
+    n_valid : (N,) array_like of int, optional
+        Samples of each signal to analyse (default: all ``nt``).
+    options : DecayOptions, optional
+    on_error : {"record", "raise"}
+        "record" (default) puts ``delta = nan``, ``cls = "undetermined"`` and
+        the :class:`AnalysisError` text in ``error`` for a signal that cannot
+        be analysed; "raise" raises it, prefixed with ``"signal i: "``.
+    **kw
+        :class:`DecayOptions` fields, overriding ``options``.
+
+    Returns
+    -------
+    DecayBatch
+    """
+    if on_error not in ("raise", "record"):
+        raise ConfigError(f"on_error = {on_error!r}: must be 'raise' or 'record'")
+    opts = _resolve_options(options, kw)
+    t = check_array("t", np.atleast_1d(t), shape=(None,), finite_values=False)
+    X = np.asarray(X, dtype=float)
+    if X.ndim == 1:
+        X = X[None]
+    X = check_array("X", X, shape=(None, t.shape[0]), finite_values=False)
+    N, nt = X.shape
+    if n_valid is None:
+        nv = np.full(N, nt, dtype=np.int64)
+    else:
+        nv = np.broadcast_to(np.asarray(n_valid), (N,))
+        if not np.issubdtype(nv.dtype, np.integer) or np.any((nv < 0) | (nv > nt)):
+            raise ConfigError(f"n_valid: expected N = {N} integers in [0, {nt}], got {np.asarray(n_valid)!r}")
+    bad_t = np.flatnonzero(~np.isfinite(t))
+    first_bad_t = int(bad_t[0]) if bad_t.size else nt
+    windows: dict[int, tuple] = {}  # per length: (selection, times, step) or the error
+
+    def time_window(n):
+        if n not in windows:
+            try:
+                windows[n] = _time_window(t[:n], opts)
+            except AnalysisError as exc:
+                windows[n] = exc
+        w = windows[n]
+        if isinstance(w, AnalysisError):
+            raise AnalysisError(str(w))
+        return w
+
+    out = []
+    for i in range(N):
+        n = int(nv[i])
+        try:
+            if first_bad_t < n:  # the checks of _signal, in its order
+                raise AnalysisError(f"t[{first_bad_t}] = {t[first_bad_t]!r}: times must be finite")
+            x = X[i, :n]
+            _check_finite_signal(t, x)
+            if n < 16:
+                raise AnalysisError(f"signal too short: {n} samples, need at least 16")
+            sel, tw, dt = time_window(n)
+            out.append(_analyse(tw, x[sel], dt, opts))
+        except AnalysisError as exc:
+            if on_error == "raise":
+                raise AnalysisError(f"signal {i}: {exc}") from None
+            out.append(_failed(opts.tol, str(exc)))
+    return DecayBatch(
+        delta=np.array([r.delta for r in out], dtype=float),
+        stderr=np.array([r.stderr for r in out], dtype=float),
+        n_cycles=np.array([r.n_cycles for r in out], dtype=float),
+        cls=np.array([r.cls for r in out], dtype=object),
+        window=np.array([r.window for r in out], dtype=float).reshape(N, 2),
+        peaks=tuple(r.peaks for r in out),
+        frequency_hz=np.array([r.frequency_hz for r in out], dtype=float),
+        offset=np.array([r.offset for r in out], dtype=float),
+        error=tuple(r.error for r in out),
         tol=float(opts.tol),
     )
 
@@ -484,7 +576,7 @@ def modal_decay_rates(t, q, *, t_start: float | None = None, on_error: str = "ra
         "record" returns, for a mode that cannot be analysed, a result with
         ``delta = nan``, ``cls = "undetermined"`` and the reason in ``error``.
     **kw
-        Further :class:`DecayOptions` fields.
+        Further :class:`DecayOptions` fields (or ``options=``).
     """
     if on_error not in ("raise", "record"):
         raise ConfigError(f"on_error = {on_error!r}: must be 'raise' or 'record'")
@@ -493,18 +585,12 @@ def modal_decay_rates(t, q, *, t_start: float | None = None, on_error: str = "ra
         q = q[:, None]
     if q.ndim != 2 or q.shape[0] != np.shape(t)[0]:
         raise ConfigError(f"q: expected shape ({np.shape(t)[0]}, n_modes), got {q.shape}")
-    out = []
-    for i in range(q.shape[1]):
-        try:
-            out.append(decay_rate(t, q[:, i], t_start=t_start, **kw))
-        except AnalysisError as exc:
-            if on_error == "raise":
-                raise AnalysisError(f"mode {i}: {exc}") from None
-            tol = kw.get("tol", DEFAULT_TOL)
-            out.append(DecayResult(delta=math.nan, stderr=math.nan, n_cycles=0.0, cls="undetermined",
-                                   window=(math.nan, math.nan), peaks=np.zeros((0, 2)),
-                                   frequency_hz=math.nan, offset=math.nan, tol=float(tol), error=str(exc)))
-    return out
+    batch = decay_rates_batch(t, q.T, t_start=t_start, on_error="record", **kw)
+    if on_error == "raise":
+        for i, why in enumerate(batch.error):
+            if why is not None:
+                raise AnalysisError(f"mode {i}: {why}")
+    return batch.results()
 
 
 def decay_summary(results: list[DecayResult]) -> dict:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
+
 import numpy as np
 from scipy import signal
 from scipy.fft import next_fast_len, rfft, rfftfreq
-from scipy.optimize import minimize_scalar
 
 from ..config import ConfigError, check_array
+from . import kernels
 
 __all__ = ["AnalysisError", "psd", "dominant_frequency", "sampling_interval"]
 
@@ -76,6 +79,53 @@ def psd(t, x, *, nperseg: int | None = None, detrend: str = "linear", window: st
     return signal.welch(x, fs=1.0 / dt, nperseg=int(nperseg), detrend=detrend, window=window, **welch_kw)
 
 
+@dataclass(frozen=True)
+class _Spectral:
+    """Per (length, step) set-up of the spectra: Hann window, padded length, frequencies."""
+
+    window: np.ndarray  # periodic Hann of n samples (scipy.signal.windows.hann(n, sym=False))
+    nfft: int  # zero-padded length of the peak search (8 n, FFT-friendly)
+    f_pad: np.ndarray  # rfftfreq(nfft, dt)
+    f: np.ndarray  # rfftfreq(n, dt): the periodogram's frequencies
+
+
+@lru_cache(maxsize=64)
+def _spectral(n: int, dt: float) -> _Spectral:
+    nfft = next_fast_len(8 * n)
+    return _Spectral(window=signal.windows.hann(n, sym=False), nfft=nfft,
+                     f_pad=rfftfreq(nfft, dt), f=rfftfreq(n, dt))
+
+
+def _peak_frequency(t, x, dt, sp: _Spectral, fmin, fmax, detrend: str) -> float:
+    """Body of :func:`dominant_frequency` for checked, uniformly sampled ``t, x``."""
+    n = x.shape[0]
+    if detrend == "linear":
+        xd = np.empty(n)
+        kernels.linear_detrend(x, xd)
+    elif detrend == "constant":
+        xd = x - x.mean()
+    else:
+        raise ConfigError(f"detrend = {detrend!r}: must be 'linear' or 'constant'")
+    scale, _ = kernels.max_abs_and_ptp(x)
+    if kernels.max_abs_and_ptp(xd)[1] <= 1e-12 * scale:
+        raise AnalysisError("signal is flat (nothing left after removing its trend)")
+    wx = sp.window * xd
+    spec = np.abs(rfft(wx, n=sp.nfft)) ** 2
+    f = sp.f_pad
+    lo = 1.5 / (n * dt) if fmin is None else float(fmin)
+    hi = 0.5 / dt if fmax is None else float(fmax)
+    band = (f >= lo) & (f <= hi)
+    if not np.any(band):
+        raise AnalysisError(f"no frequency in the search band [{lo:.4g}, {hi:.4g}] Hz for this signal")
+    k = int(np.flatnonzero(band)[np.argmax(spec[band])])
+    df = f[1] - f[0]
+    # refine: maximise |sum_n w_n x_n exp(-2 pi i f t_n)|^2 on the neighbouring bins
+    a, b = max(f[k] - df, lo, 0.0), min(f[k] + df, hi)
+    if b <= a:
+        return float(f[k])
+    return float(kernels.refine_peak(t - t[0], wx, a, b, 1e-7 * df, 500, kernels.is_uniform(t)))
+
+
 def dominant_frequency(t, x, *, fmin: float | None = None, fmax: float | None = None,
                        detrend: str = "linear") -> float:
     """Frequency [Hz] of the largest spectral peak, refined below the FFT bin.
@@ -83,8 +133,8 @@ def dominant_frequency(t, x, *, fmin: float | None = None, fmax: float | None = 
     A Hann-windowed periodogram zero-padded 8 times locates the peak; the
     frequency is then refined by maximising the windowed discrete-time Fourier
     transform ``|sum_n w_n x_n exp(-2 pi i f t_n)|^2`` on the neighbouring bins
-    (bounded Brent search), which resolves a clean sinusoid's frequency to
-    ~1e-6 of a bin.
+    (bounded Brent search, :func:`fsi_core.analysis.kernels.refine_peak`),
+    which resolves a clean sinusoid's frequency to ~1e-6 of a bin.
 
     Parameters
     ----------
@@ -96,30 +146,4 @@ def dominant_frequency(t, x, *, fmin: float | None = None, fmax: float | None = 
     """
     t, x = _signal(t, x)
     dt = sampling_interval(t)
-    n = x.shape[0]
-    xd = signal.detrend(x, type=detrend)
-    if float(np.ptp(xd)) <= 1e-12 * float(np.max(np.abs(x))):
-        raise AnalysisError("signal is flat (nothing left after removing its trend)")
-    w = signal.windows.hann(n, sym=False)
-    nfft = next_fast_len(8 * n)
-    spec = np.abs(rfft(xd * w, n=nfft)) ** 2
-    f = rfftfreq(nfft, dt)
-    lo = 1.5 / (n * dt) if fmin is None else float(fmin)
-    hi = 0.5 / dt if fmax is None else float(fmax)
-    band = (f >= lo) & (f <= hi)
-    if not np.any(band):
-        raise AnalysisError(f"no frequency in the search band [{lo:.4g}, {hi:.4g}] Hz for this signal")
-    k = int(np.flatnonzero(band)[np.argmax(spec[band])])
-    df = f[1] - f[0]
-    tt = t - t[0]
-    wx = w * xd
-
-    def neg_power(freq):
-        z = np.exp(-2j * np.pi * freq * tt) @ wx
-        return -(z.real**2 + z.imag**2)
-
-    a, b = max(f[k] - df, lo, 0.0), min(f[k] + df, hi)
-    if b <= a:
-        return float(f[k])
-    res = minimize_scalar(neg_power, bounds=(a, b), method="bounded", options={"xatol": 1e-7 * df})
-    return float(res.x)
+    return _peak_frequency(t, x, dt, _spectral(x.shape[0], dt), fmin, fmax, detrend)

@@ -172,6 +172,7 @@ def summary_dict(
     d = {
         "plan": result.plan.to_dict(result.mach_edges) if result.plan is not None else None,
         "verified": verified,
+        "n_checked": None if verification is None else len(verification.checks),
         "segments": _segments_summary(result, verification),
         "stage_seconds": dict(stage_seconds or {}),
         "status": result.status,
@@ -496,6 +497,12 @@ def _markdown(result: PlanResult, summary: dict, comparison, closed_loop, title)
     L.append(
         f"**Status:** {result.status} ({result.method}); "
         f"**verified with the full solver:** {'yes' if summary['verified'] else 'no'}"
+        + (
+            " (no segment of the band is flown before the chute opens: nothing for the full "
+            "solver to check)"
+            if summary["verified"] and summary.get("n_checked") == 0
+            else ""
+        )
     )
     L.append("")
     L.append(result.message)

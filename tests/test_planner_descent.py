@@ -12,6 +12,7 @@ from fsi_core.config import ConfigError
 from planner.atmosphere import G0, R0, ConstantAtmosphere, us1976
 from planner.descent import (
     DEFAULT_REFERENCE_AREA,
+    FAIRING_MASS_KG,
     AttitudeSchedule,
     DescentConfig,
     DragModel,
@@ -300,3 +301,41 @@ def test_package_exports_resolve():
 
     for name in planner.__all__:
         assert getattr(planner, name) is not None, name
+
+
+def test_vehicle_defaults_are_the_fe_fairing_and_scale_with_the_skin():
+    """Vehicle() = Vehicle.from_structure() of the default FE fairing (constants rounded to
+    0.1 kg); the added mass for tau is the skins' (the stiffeners keep their sections)."""
+    from fsi_core.structure.fairing import FairingStructure, analytic_mass, thickened
+
+    from planner.recovery import PER_TONNE, CostWeights
+
+    v = Vehicle.from_structure()
+    assert v.mass_kg == pytest.approx(Vehicle().mass_kg, abs=0.05)
+    assert v.shell_mass_kg == pytest.approx(Vehicle().shell_mass_kg, abs=0.05)
+    cfg = FairingStructure()
+    m1 = analytic_mass(cfg)["total"]
+    for tau in (1.2, 1.5, 1.8):
+        exact = analytic_mass(thickened(cfg, tau))["total"] - m1
+        # the ring frames' centroid radius moves with the skin (offset sections): their mass
+        # changes by -0.04 % of the added mass at tau 1.5; 0.1 % bounds it
+        assert v.added_mass(tau) == pytest.approx(exact, rel=1e-3)
+    # a different structure (thicker conical head) changes both numbers accordingly
+    model = cfg.to_dict()
+    model["head_thickness"] = 2 * cfg.head_thickness
+    rec = type("R", (), {"config": {"structure": {"model": model, "tau": 1.0}}, "run_id": "x"})
+    w = Vehicle.from_record(rec, natural_alpha_deg=45.0)
+    head = analytic_mass(cfg)["head"]
+    # the skins exactly; the total also moves by the stiffener offsets (0.05 kg: 2e-5 relative)
+    assert w.shell_mass_kg == pytest.approx(v.shell_mass_kg + head, rel=1e-12)
+    assert w.mass_kg == pytest.approx(v.mass_kg + head, rel=1e-4)
+    assert w.natural_alpha_deg == 45.0
+    with pytest.raises(ConfigError, match="structure.model"):
+        Vehicle.from_record(type("R", (), {"config": {}, "run_id": "y"}))
+    # cost weights: per tonne of vehicle, the defaults are those of the default vehicle
+    assert CostWeights() == CostWeights.for_mass(FAIRING_MASS_KG)
+    half = CostWeights.for_mass(500.0)
+    for k, per_t in PER_TONNE.items():
+        assert getattr(half, k) == pytest.approx(0.5 * per_t, rel=1e-12)
+    with pytest.raises(ConfigError, match="mass_kg"):
+        CostWeights.for_mass(-1.0)

@@ -264,3 +264,55 @@ def test_sweep_run_conditions_through_the_data_layer(tmp_path):
         assert np.allclose(o["delta"], [exact, exact], rtol=1e-6)
     again = run(conds)  # resumable: the same runs, not re-executed
     assert [o["run_id"] for o in again] == [o["run_id"] for o in out]
+
+
+def test_closed_loop_stops_when_the_next_round_does_not_fit_the_budget():
+    """can_verify = False before round 1's runs: stop "budget", the re-plan reported unverified."""
+    full = FullSolver()
+    asked = []
+
+    def can_verify(r, todo):
+        asked.append((r, len(todo)))
+        return r == 0
+
+    store = []
+    out = closed_loop(
+        make_planner(Rom()), full, lambda runs: (store.extend(runs), Rom(store))[1],
+        max_rounds=6, can_verify=can_verify,
+    )
+    assert not out.verified and out.stop_reason == "budget" and out.n_rounds == 2
+    assert out.verification is None and out.rounds[1]["verification"] is None
+    assert out.rounds[0]["verification"] is not None and full.calls == 1
+    # asked with the conditions not run yet: round 1's re-plan changed segments, so > 0 of them
+    assert [r for r, _ in asked] == [0, 1] and all(n > 0 for _, n in asked)
+
+
+def test_closed_loop_compares_the_full_solver_with_the_verify_predictor():
+    """verify_predictor supplies the ROM delta that is compared (e.g. judged on the same window)."""
+
+    class Shifted:
+        n_modes = 1
+
+        def __init__(self, p, shift):
+            self.p, self.shift = p, shift
+
+        def predict_delta(self, *args):
+            d, s = self.p.predict_delta(*args)
+            return d + self.shift, s
+
+        def trusted(self, m, a):
+            return self.p.trusted(m, a)
+
+    pl = make_planner(Rom())
+    shift = 3 * pl.config.margin  # beyond the agreement tolerance
+    out = closed_loop(pl, FullSolver(), lambda runs: None, max_rounds=1,
+                      verify_predictor=lambda p: Shifted(p, shift))
+    ver = out.verification
+    assert ver is not None and ver.checks
+    for ch in ver.checks:
+        c = ch.condition
+        base = pl.predictor.predict_delta(c["mach"], c["alpha_deg"], c["q_dyn"], c["tau"])[0]
+        assert ch.rom_delta[0] == pytest.approx(float(np.ravel(base)[0]) + shift, abs=1e-12)
+        # the truth is the un-shifted stand-in's or differs from it; either way the shifted ROM
+        # disagrees with the full solver by more than the margin somewhere, or is unstable
+    assert not ver.verified

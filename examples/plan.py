@@ -13,7 +13,9 @@ What it does:
    temperature of each (Mach, q) condition comes from the standard atmosphere
    (``StandardAtmosphere1976.temperature_from_mach_q``);
 2. builds the drag model Cd(alpha, Mach) from the dataset's runs table (column ``cd``) and its
-   reference area from the run records;
+   reference area from the run records, and the vehicle (mass, skin mass that scales with tau)
+   from the runs' structural model (``Vehicle.from_record``), with the mass-proportional cost
+   weights scaled to it (``CostWeights.for_mass``);
 3. plans with each of the paper's methods alone and combined (Table 4, with costs), iterating
    plan -> trajectory -> plan until the plan is consistent with its own descent;
 4. writes the report folder: ``report.md``, ``path.png`` (Fig. 25), ``danger_map.png``
@@ -51,10 +53,12 @@ log = logging.getLogger("plan")
 # --------------------------------------------------------------------------------------------
 # Settings a user edits (or override them with --config case.toml)
 # --------------------------------------------------------------------------------------------
+# The vehicle's mass and the skin mass that scales with tau are taken from the structural model
+# of the dataset's runs (Vehicle.from_record, see with_structure below); the defaults of Vehicle
+# are the default FE fairing's (2057.6 kg, skins 1924.3 kg; planner.descent docstring).
+NATURAL_ALPHA_DEG = 90.0  # the attitude flown without control (an assumption: planner.descent)
 DESCENT = DescentConfig(
-    vehicle=Vehicle(
-        mass_kg=500.0, shell_mass_kg=400.0, natural_alpha_deg=90.0
-    ),  # see planner.descent
+    vehicle=Vehicle(natural_alpha_deg=NATURAL_ALPHA_DEG),
     initial=InitialState(altitude_m=110e3, speed_m_s=2000.0, flight_path_angle_deg=20.0),
 )
 PLANNER = PlannerConfig(
@@ -64,12 +68,9 @@ PLANNER = PlannerConfig(
     max_angle_change_deg=50.0,
     margin=0.01,
     k_sigma=2.0,  # delta + 2 sigma <= -0.01 per cycle
-    weights=CostWeights(
-        added_mass_per_kg=1.0,
-        attitude_change_per_deg=0.2,
-        attitude_hold_per_deg_s=0.005,
-        chute_load_per_pa=0.05,
-    ),
+    # kg-equivalent weights; the attitude and chute terms scale with the vehicle mass
+    # (CostWeights.for_mass, applied to the dataset's vehicle in with_structure)
+    weights=CostWeights(added_mass_per_kg=1.0),
 )
 METHOD = "combined"  # the plan to report: "combined", "thicken", "attitude", "chute" or "none"
 
@@ -97,6 +98,45 @@ def load_predictor(rom_paths, modal_path, atmosphere):
     )
 
 
+def with_structure(descent, planner_cfg, dataset_path, *, keep_vehicle=False, keep_weights=False):
+    """The descent and planner settings with the vehicle of the dataset's structural model.
+
+    The mass and the thickness-scaled skin mass come from the ``structure.model`` section of the
+    first completed run (:meth:`planner.Vehicle.from_record`); the mass-proportional cost
+    weights are rescaled to that mass (:meth:`planner.CostWeights.for_mass`) unless
+    ``keep_weights``. ``keep_vehicle`` (a ``[descent.vehicle]`` table given) keeps the vehicle.
+    """
+    import data
+
+    veh = descent.vehicle
+    if not keep_vehicle:
+        ds = data.Dataset(dataset_path)
+        runs = ds.runs
+        done = runs[runs["status"] == "completed"] if "status" in runs.columns else runs
+        for rid in done["run_id"]:
+            rec = ds.record(rid)
+            if "model" in ((rec.config or {}).get("structure") or {}):
+                veh = Vehicle.from_record(
+                    rec,
+                    natural_alpha_deg=veh.natural_alpha_deg,
+                    reference_area_m2=veh.reference_area_m2,
+                )
+                break
+        else:
+            log.warning("no run of %s carries a structure model; using %s", dataset_path, veh)
+        descent = descent.replace(vehicle=veh)
+    if not keep_weights:
+        w = planner_cfg.weights
+        planner_cfg = planner_cfg.replace(
+            weights=CostWeights.for_mass(
+                veh.mass_kg,
+                added_mass_per_kg=w.added_mass_per_kg,
+                chute_mach_per_unit=w.chute_mach_per_unit,
+            )
+        )
+    return descent, planner_cfg
+
+
 def load_drag(dataset_path):
     """Cd(alpha, Mach) from the dataset's completed runs."""
     try:
@@ -106,6 +146,21 @@ def load_drag(dataset_path):
     if not Path(dataset_path).exists():
         sys.exit(f"dataset {dataset_path!r} does not exist")
     return DragModel.from_dataset(data.Dataset(dataset_path))
+
+
+def load_settings(path):
+    """``(descent, planner config, parsed TOML)`` from ``--config`` (or the defaults above)."""
+    descent, planner_cfg, case = DESCENT, PLANNER, {}
+    if path:
+        import tomllib
+
+        with open(path, "rb") as fh:
+            case = tomllib.load(fh)
+        if "descent" in case:
+            descent = DescentConfig.from_dict(case["descent"], name="descent")
+        if "planner" in case:
+            planner_cfg = PlannerConfig.from_dict(case["planner"], name="planner")
+    return descent, planner_cfg, case
 
 
 def main(argv=None) -> int:
@@ -129,16 +184,19 @@ def main(argv=None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
 
-    descent, planner_cfg = DESCENT, PLANNER
-    if args.config:
-        import tomllib
-
-        with open(args.config, "rb") as fh:
-            case = tomllib.load(fh)
-        if "descent" in case:
-            descent = DescentConfig.from_dict(case["descent"], name="descent")
-        if "planner" in case:
-            planner_cfg = PlannerConfig.from_dict(case["planner"], name="planner")
+    descent, planner_cfg, case = load_settings(args.config)
+    descent, planner_cfg = with_structure(
+        descent,
+        planner_cfg,
+        args.dataset,
+        keep_vehicle="vehicle" in case.get("descent", {}),
+        keep_weights="weights" in case.get("planner", {}),
+    )
+    v = descent.vehicle
+    print(
+        f"vehicle: {v.mass_kg:.1f} kg, {v.shell_mass_kg:.1f} kg of it scales with tau "
+        f"(+{v.added_mass(1.5):.0f} kg at 1.5)"
+    )
 
     stages = {}
     t0 = time.perf_counter()

@@ -277,7 +277,9 @@ def load_training(path: Path, natural_alpha_deg: float) -> TrainingData:
     records = load_records(ds)
     forced = [r for r in records if r.kind == "forced_motion" and r.status == "completed"]
     free = [r for r in records if r.kind == "free_response"]
-    conds = {(float(r.config["flight"]["mach"]), float(r.config["flight"]["alpha_deg"])) for r in forced}
+    conds = {
+        (float(r.config["flight"]["mach"]), float(r.config["flight"]["alpha_deg"])) for r in forced
+    }
     if len(conds) < 3:
         raise SystemExit(
             f"dataset {path}: {len(forced)} completed forced-motion runs at {len(conds)} "
@@ -290,19 +292,36 @@ def load_training(path: Path, natural_alpha_deg: float) -> TrainingData:
     ref = tau1[0]
     presets = sorted({str((r.config.get("mesh") or {}).get("preset")) for r in records})
     if len(presets) > 1:
-        log.warning("dataset %s mixes mesh presets %s; verifying on %s", path, presets,
-                    ref.config["mesh"].get("preset"))
+        log.warning(
+            "dataset %s mixes mesh presets %s; verifying on %s",
+            path,
+            presets,
+            ref.config["mesh"].get("preset"),
+        )
     drag = DragModel.from_dataset(ds)
     vehicle = Vehicle.from_record(ref, natural_alpha_deg=natural_alpha_deg)
     modal = rom.modal_model_from_record(ref)
-    same_mesh = [r for r in records if r.config.get("mesh") == ref.config.get("mesh")
-                 or (r.config.get("mesh") or {}).get("preset") == ref.config["mesh"].get("preset")]
+    same_mesh = [
+        r
+        for r in records
+        if r.config.get("mesh") == ref.config.get("mesh")
+        or (r.config.get("mesh") or {}).get("preset") == ref.config["mesh"].get("preset")
+    ]
     cost = RunCost.from_records(same_mesh)
     dt = float(ref.config["run"]["dt"])
     return TrainingData(
-        path=path, records=records, forced=forced, free=free, reference=ref, drag=drag,
-        vehicle=vehicle, modal=modal, cost=cost, dt=dt,
-        full_steps=int(ref.config["run"]["n_steps"]), min_steps=min_judgeable_steps(ref, dt),
+        path=path,
+        records=records,
+        forced=forced,
+        free=free,
+        reference=ref,
+        drag=drag,
+        vehicle=vehicle,
+        modal=modal,
+        cost=cost,
+        dt=dt,
+        full_steps=int(ref.config["run"]["n_steps"]),
+        min_steps=min_judgeable_steps(ref, dt),
     )
 
 
@@ -323,7 +342,9 @@ def verification_base_config(reference, n_steps: int) -> dict:
         mesh.pop(k, None)
     base["mesh"] = mesh
     st = cfg.get("structure") or {}
-    base["structure"] = {k: copy.deepcopy(st[k]) for k in ("model", "thickness", "n_modes") if k in st}
+    base["structure"] = {
+        k: copy.deepcopy(st[k]) for k in ("model", "thickness", "n_modes") if k in st
+    }
     run = {k: copy.deepcopy(cfg["run"][k]) for k in PROCEDURE_KEYS if k in cfg["run"]}
     run.update(kind="free_response", n_steps=int(n_steps))
     base["run"] = run
@@ -345,8 +366,12 @@ def train_roms(records, families, sizes) -> tuple[list, dict]:
         fitted = train_families(records, size=size, families=(fam,))
         model, fit_s = fitted[fam]
         models.append(model)
-        info[fam] = {"size": size, "params": FAMILY_PARAMS[size].get(fam, {}),
-                     "fit_s": fit_s, "n_train_runs": int(model.n_train_runs_)}
+        info[fam] = {
+            "size": size,
+            "params": FAMILY_PARAMS[size].get(fam, {}),
+            "fit_s": fit_s,
+            "n_train_runs": int(model.n_train_runs_),
+        }
         say(f"{fam} ({size}): fitted on {model.n_train_runs_} runs in {fit_s:.1f} s")
     return models, info
 
@@ -355,8 +380,11 @@ def make_predictor(models, modal, atmosphere, duration_s: float = 5.0):
     import rom
 
     return rom.ROMStabilityPredictor(
-        list(models), modal, temperature=atmosphere.temperature_from_mach_q,
-        duration=duration_s, sigma="both" if len(models) > 1 else "ensemble",
+        list(models),
+        modal,
+        temperature=atmosphere.temperature_from_mach_q,
+        duration=duration_s,
+        sigma="both" if len(models) > 1 else "ensemble",
     )
 
 
@@ -373,11 +401,15 @@ def rom_check(models, free_records) -> dict:
             warnings.simplefilter("always")
             res = evaluate_family(m, [], free_records, keep_histories=False)["metrics"]
         n_outside = sum(1 for w in caught if "outside its training hull" in str(w.message))
-        out[m.name] = {k: res[k] for k in ("delta_mae", "class_agreement", "n_test_free",
-                                            "rom_eval_s", "speedup")}
+        out[m.name] = {
+            k: res[k]
+            for k in ("delta_mae", "class_agreement", "n_test_free", "rom_eval_s", "speedup")
+        }
         out[m.name]["extrapolated_warnings"] = n_outside
-        say(f"{m.name}: delta MAE {res['delta_mae']:.4f} per cycle, class agreement "
-            f"{res['class_agreement']:.0%} on {res['n_test_free']} free responses")
+        say(
+            f"{m.name}: delta MAE {res['delta_mae']:.4f} per cycle, class agreement "
+            f"{res['class_agreement']:.0%} on {res['n_test_free']} free responses"
+        )
     return out
 
 
@@ -396,8 +428,13 @@ def make_quick_dataset(path: Path, workers: int, show_progress) -> Path:
 
     configs = [
         {
-            "flight": {"mach": m, "q_dyn": 800.0, "temperature": 220.0, "alpha_deg": a,
-                       "beta_deg": 0.0},
+            "flight": {
+                "mach": m,
+                "q_dyn": 800.0,
+                "temperature": 220.0,
+                "alpha_deg": a,
+                "beta_deg": 0.0,
+            },
             "mesh": {"preset": "tiny"},
             "structure": {"model": {"mesh_size": 0.3}},
             "run": {"kind": "forced_motion", **QUICK_PROCEDURE},
@@ -405,11 +442,14 @@ def make_quick_dataset(path: Path, workers: int, show_progress) -> Path:
         for m, a in QUICK_CONDITIONS
     ]
     spec = data.SweepSpec.from_configs(configs, name="quickstart_quick", runner="fairing")
-    res = data.run_sweep(spec, path, backend="local", n_workers=workers,
-                         show_progress=show_progress)
+    res = data.run_sweep(
+        spec, path, backend="local", n_workers=workers, show_progress=show_progress
+    )
     bad = res.runs[res.runs["status"] != "completed"]
     if len(bad):
-        raise SystemExit(f"quick dataset: runs did not complete: {bad[['run_id', 'status', 'reason']]}")
+        raise SystemExit(
+            f"quick dataset: runs did not complete: {bad[['run_id', 'status', 'reason']]}"
+        )
     return Path(path)
 
 
@@ -445,8 +485,10 @@ def run(settings: Settings) -> dict:
     names = ["data", "train", "rom_check", "plan", "verify", "report"]
     stages = Stages(names)
     load_start = os.getloadavg()
-    print(f"fairing-fsi quickstart: report -> {out}/  (time budget {s.budget_s / 60:.0f} min, "
-          f"{s.workers} worker(s), load average {load_start[0]:.1f} on {os.cpu_count()} cores)")
+    print(
+        f"fairing-fsi quickstart: report -> {out}/  (time budget {s.budget_s / 60:.0f} min, "
+        f"{s.workers} worker(s), load average {load_start[0]:.1f} on {os.cpu_count()} cores)"
+    )
 
     # 1. data ---------------------------------------------------------------------------
     with stages.run("data", "training dataset, drag model, structure"):
@@ -457,14 +499,20 @@ def run(settings: Settings) -> dict:
             make_quick_dataset(path, s.workers, s.show_progress)
         td = load_training(path, s.natural_alpha_deg)
         veh = td.vehicle
-        say(f"dataset {td.path}: {len(td.forced)} forced-motion runs (training), {len(td.free)} "
-            f"free responses (ROM check), mesh preset {td.reference.config['mesh'].get('preset')}")
+        say(
+            f"dataset {td.path}: {len(td.forced)} forced-motion runs (training), {len(td.free)} "
+            f"free responses (ROM check), mesh preset {td.reference.config['mesh'].get('preset')}"
+        )
         say(f"drag model: {td.drag}")
-        say(f"vehicle (structural model of the runs): {veh.mass_kg:.1f} kg, skins "
-            f"{veh.shell_mass_kg:.1f} kg scale with tau (+{veh.added_mass(1.5):.0f} kg at 1.5)")
-        say(f"full-solver cost from {td.cost.n_records} runs: {td.cost.fixed_s:.0f} s + "
+        say(
+            f"vehicle (structural model of the runs): {veh.mass_kg:.1f} kg, skins "
+            f"{veh.shell_mass_kg:.1f} kg scale with tau (+{veh.added_mass(1.5):.0f} kg at 1.5)"
+        )
+        say(
+            f"full-solver cost from {td.cost.n_records} runs: {td.cost.fixed_s:.0f} s + "
             f"{td.cost.per_step_s:.3f} s per released step ({td.cost.seconds(td.full_steps):.0f} "
-            f"s for the training runs' {td.full_steps} steps)")
+            f"s for the training runs' {td.full_steps} steps)"
+        )
 
     # 2. train --------------------------------------------------------------------------
     with stages.run("train", f"ROM families {', '.join(s.families)}"):
@@ -477,15 +525,23 @@ def run(settings: Settings) -> dict:
         check = rom_check(models, td.free)
 
     # 4. plan ---------------------------------------------------------------------------
-    with stages.run("plan", "combined method" + (" and the single methods (Table 4)"
-                                                  if s.compare else "")):
+    with stages.run(
+        "plan", "combined method" + (" and the single methods (Table 4)" if s.compare else "")
+    ):
         weights = CostWeights.for_mass(veh.mass_kg)
-        pcfg = PlannerConfig(mach_edges=tuple(s.mach_edges), angles_deg=tuple(s.angles_deg),
-                             taus=tuple(s.taus), margin=s.margin, k_sigma=s.k_sigma,
-                             weights=weights)
+        pcfg = PlannerConfig(
+            mach_edges=tuple(s.mach_edges),
+            angles_deg=tuple(s.angles_deg),
+            taus=tuple(s.taus),
+            margin=s.margin,
+            k_sigma=s.k_sigma,
+            weights=weights,
+        )
         descent = DescentConfig(vehicle=veh)
         planner = RecoveryPlanner(predictor, td.drag, descent, pcfg)
-        methods = ("none", "thicken", "attitude", "chute", "combined") if s.compare else ("combined",)
+        methods = (
+            ("none", "thicken", "attitude", "chute", "combined") if s.compare else ("combined",)
+        )
         comparison = planner.compare(methods)
         first = comparison[-1]
         if s.compare:
@@ -505,20 +561,30 @@ def run(settings: Settings) -> dict:
             fits, how = True, f"reused from {settings_file}"
         else:
             n_steps, fits = size_verification(
-                n_first, s.workers, time_left, td.cost,
-                full_steps=td.full_steps, min_steps=td.min_steps,
+                n_first,
+                s.workers,
+                time_left,
+                td.cost,
+                full_steps=td.full_steps,
+                min_steps=td.min_steps,
             )
             how = "sized to the budget"
         if not s.quick and n_steps < td.min_steps:
-            log.warning("verification runs of %d steps are shorter than %d: the lowest mode may "
-                        "not be judgeable", n_steps, td.min_steps)
+            log.warning(
+                "verification runs of %d steps are shorter than %d: the lowest mode may "
+                "not be judgeable",
+                n_steps,
+                td.min_steps,
+            )
         settings_file.write_text(json.dumps({"n_steps": n_steps, "dt": td.dt}) + "\n")
         duration = n_steps * td.dt
         est = math.ceil(max(n_first, 1) / s.workers) * td.cost.seconds(n_steps) if n_first else 0
-        say(f"{n_first} flown segment(s) to check; verification runs: {duration:g} s released "
+        say(
+            f"{n_first} flown segment(s) to check; verification runs: {duration:g} s released "
             f"({n_steps} steps; training runs {td.full_steps * td.dt:g} s), {how}; "
             f"estimated {est / 60:.1f} min with {s.workers} worker(s), "
-            f"{max(time_left, 0) / 60:.1f} min left in the budget")
+            f"{max(time_left, 0) / 60:.1f} min left in the budget"
+        )
         if not fits:
             say(f"WARNING: even the shortest judgeable runs ({duration:g} s) exceed the budget")
         base = verification_base_config(td.reference, n_steps)
@@ -527,35 +593,51 @@ def run(settings: Settings) -> dict:
         verify_ds = data.Dataset.create(vds_path, exist_ok=True)
         before = set(verify_ds.runs["run_id"]) if len(verify_ds.runs) else set()
         run_conditions = sweep_run_conditions(
-            verify_ds, base, runner=runner, backend=s.backend, n_workers=s.workers,
-            name="quickstart_verification", show_progress=s.show_progress,
+            verify_ds,
+            base,
+            runner=runner,
+            backend=s.backend,
+            n_workers=s.workers,
+            name="quickstart_verification",
+            show_progress=s.show_progress,
         )
 
         def can_verify(round_index, todo):
             need = math.ceil(len(todo) / s.workers) * td.cost.seconds(n_steps)
             left = s.budget_s - stages.elapsed() - reserve_s
-            say(f"round {round_index}: {len(todo)} new run(s) need ~{need / 60:.1f} min, "
-                f"{left / 60:.1f} min left")
+            say(
+                f"round {round_index}: {len(todo)} new run(s) need ~{need / 60:.1f} min, "
+                f"{left / 60:.1f} min left"
+            )
             return round_index == 0 or need <= left
 
         def refit(new_runs):
             extra = [verify_ds.record(r["run_id"]) for r in new_runs if r.get("run_id")]
-            say(f"refitting {len(models)} ROM(s) on {len(td.forced)} training + {len(extra)} "
-                "verification run(s)")
+            say(
+                f"refitting {len(models)} ROM(s) on {len(td.forced)} training + {len(extra)} "
+                "verification run(s)"
+            )
             refitted = [clone(m).fit(td.forced + extra) for m in planner.predictor.roms]
             return make_predictor(refitted, td.modal, atm, duration_s=td.full_steps * td.dt)
 
         loop = closed_loop(
-            planner, run_conditions, refit, method="combined", max_rounds=s.rounds,
-            progress=lambda r, text: say(text), can_verify=can_verify,
+            planner,
+            run_conditions,
+            refit,
+            method="combined",
+            max_rounds=s.rounds,
+            progress=lambda r, text: say(text),
+            can_verify=can_verify,
             verify_predictor=lambda p: make_predictor(p.roms, td.modal, atm, duration_s=duration),
         )
         verify_ds.refresh()
         after = set(verify_ds.runs["run_id"]) if len(verify_ds.runs) else set()
         n_new = len(after - before)
-        say(f"{'VERIFIED' if loop.verified else 'NOT verified'} ({loop.stop_reason}) after "
+        say(
+            f"{'VERIFIED' if loop.verified else 'NOT verified'} ({loop.stop_reason}) after "
             f"{loop.n_rounds} round(s); {n_new} new full-solver run(s), "
-            f"{len(after) - n_new} reused from {vds_path}")
+            f"{len(after) - n_new} reused from {vds_path}"
+        )
 
     # 6. report -------------------------------------------------------------------------
     with stages.run("report", f"report folder {out}"):
@@ -565,18 +647,29 @@ def run(settings: Settings) -> dict:
         if ver is None and verified_rounds:  # the last verified round (an unverified re-plan)
             last = verified_rounds[-1]
             name = f"delta_path_round{last['round']}.png"
-            plot_delta_path(last["plan"], last["verification"], out / name,
-                            k_sigma=s.k_sigma, margin=s.margin)
+            plot_delta_path(
+                last["plan"], last["verification"], out / name, k_sigma=s.k_sigma, margin=s.margin
+            )
             extra_fig[f"delta_path_round{last['round']}"] = name
         stage_seconds = dict(stages.seconds)
-        qs = quickstart_section(s, td, rom_info, check, loop, n_steps, how, fits, n_new,
-                                after, load_start, extra_fig)
+        qs = quickstart_section(
+            s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig
+        )
         folder = write_report(
-            out, final, predictor=planner.predictor, verification=ver, comparison=comparison,
-            stage_seconds=stage_seconds, closed_loop=loop, k_sigma=s.k_sigma, margin=s.margin,
-            critical_band=pcfg.critical_band, modes=pcfg.modes,
+            out,
+            final,
+            predictor=planner.predictor,
+            verification=ver,
+            comparison=comparison,
+            stage_seconds=stage_seconds,
+            closed_loop=loop,
+            k_sigma=s.k_sigma,
+            margin=s.margin,
+            critical_band=pcfg.critical_band,
+            modes=pcfg.modes,
             title="Fairing recovery plan (quickstart)",
-            extra_summary={"quickstart": qs}, extra_markdown=quickstart_markdown(qs, loop),
+            extra_summary={"quickstart": qs},
+            extra_markdown=quickstart_markdown(qs, loop),
         )
     # final stage times (the report stage included) into summary.json
     stage_seconds = dict(stages.seconds)
@@ -590,8 +683,10 @@ def run(settings: Settings) -> dict:
     print("\nstage times:")
     for k, v in stage_seconds.items():
         print(f"    {k:<10} {v:8.1f} s")
-    print(f"{'VERIFIED' if summary['verified'] else 'NOT verified'}: "
-          f"{loop.stop_reason} after {loop.n_rounds} round(s); report: {folder}/report.md")
+    print(
+        f"{'VERIFIED' if summary['verified'] else 'NOT verified'}: "
+        f"{loop.stop_reason} after {loop.n_rounds} round(s); report: {folder}/report.md"
+    )
     return summary
 
 
@@ -606,46 +701,63 @@ def _rewrite_timings(md_path: Path, stage_seconds: dict) -> None:
         text = text.rstrip("\n") + "\n\n" + new
     else:
         j = text.find("\n## ", i + 1)
-        text = text[:i] + new + (text[j + 1:] if j >= 0 else "")
+        text = text[:i] + new + (text[j + 1 :] if j >= 0 else "")
     md_path.write_text(text)
 
 
-def quickstart_section(s, td, rom_info, check, loop, n_steps, how, fits, n_new, after,
-                       load_start, extra_fig) -> dict:
+def quickstart_section(
+    s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig
+) -> dict:
     """The ``quickstart`` entry of summary.json."""
     veh = td.vehicle
     rounds = []
     for r in loop.rounds:
         v = r["verification"]
         res = r["plan"]
-        rounds.append({
-            "round": r["round"],
-            "status": res.status,
-            "plan": res.plan.to_dict(res.mach_edges) if res.plan is not None else None,
-            "n_checks": None if v is None else len(v.checks),
-            "n_failed": None if v is None else len(v.failed()),
-            "verified": None if v is None else bool(v.verified),
-            "failures": [] if v is None else [
-                {"segment": c.segment, "reason": c.reason} for c in v.failed()],
-            "n_new_runs": r["n_new_runs"],
-            "seconds": r["seconds"],
-        })
+        rounds.append(
+            {
+                "round": r["round"],
+                "status": res.status,
+                "plan": res.plan.to_dict(res.mach_edges) if res.plan is not None else None,
+                "n_checks": None if v is None else len(v.checks),
+                "n_failed": None if v is None else len(v.failed()),
+                "verified": None if v is None else bool(v.verified),
+                "failures": []
+                if v is None
+                else [{"segment": c.segment, "reason": c.reason} for c in v.failed()],
+                "n_new_runs": r["n_new_runs"],
+                "seconds": r["seconds"],
+            }
+        )
     return {
         "settings": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(s).items()},
-        "dataset": {"path": str(td.path), "n_forced": len(td.forced), "n_free": len(td.free),
-                    "mesh_preset": td.reference.config["mesh"].get("preset")},
-        "vehicle": {"mass_kg": veh.mass_kg, "shell_mass_kg": veh.shell_mass_kg,
-                    "added_mass_kg": {str(t): float(veh.added_mass(t)) for t in s.taus},
-                    "source": "fsi_core.structure.fairing.analytic_mass of the runs' structure"},
+        "dataset": {
+            "path": str(td.path),
+            "n_forced": len(td.forced),
+            "n_free": len(td.free),
+            "mesh_preset": td.reference.config["mesh"].get("preset"),
+        },
+        "vehicle": {
+            "mass_kg": veh.mass_kg,
+            "shell_mass_kg": veh.shell_mass_kg,
+            "added_mass_kg": {str(t): float(veh.added_mass(t)) for t in s.taus},
+            "source": "fsi_core.structure.fairing.analytic_mass of the runs' structure",
+        },
         "rom": rom_info,
         "rom_check": check,
         "verification": {
-            "released_steps": n_steps, "duration_s": n_steps * td.dt,
-            "training_duration_s": td.full_steps * td.dt, "how": how, "fits_budget": fits,
+            "released_steps": n_steps,
+            "duration_s": n_steps * td.dt,
+            "training_duration_s": td.full_steps * td.dt,
+            "how": how,
+            "fits_budget": fits,
             "min_judgeable_steps": td.min_steps,
-            "cost_model": asdict(td.cost), "workers": s.workers, "backend": s.backend,
+            "cost_model": asdict(td.cost),
+            "workers": s.workers,
+            "backend": s.backend,
             "dataset": str(Path(s.out) / "work" / "verification"),
-            "new_runs": n_new, "stored_runs": len(after),
+            "new_runs": n_new,
+            "stored_runs": len(after),
         },
         "closed_loop_rounds": rounds,
         "stop_reason": loop.stop_reason,
@@ -654,48 +766,76 @@ def quickstart_section(s, td, rom_info, check, loop, n_steps, how, fits, n_new, 
     }
 
 
+def _dash(v) -> str:
+    return "-" if v is None else str(v)
+
+
 def quickstart_markdown(qs: dict, loop) -> str:
     v = qs["verification"]
     L = ["## Quickstart run", ""]
     d = qs["dataset"]
-    L.append(f"- training dataset `{d['path']}`: {d['n_forced']} forced-motion runs (ROM "
-             f"training), {d['n_free']} free responses (ROM check), mesh preset "
-             f"{d['mesh_preset']}.")
+    L.append(
+        f"- training dataset `{d['path']}`: {d['n_forced']} forced-motion runs (ROM "
+        f"training), {d['n_free']} free responses (ROM check), mesh preset "
+        f"{d['mesh_preset']}."
+    )
     veh = qs["vehicle"]
     added = ", ".join(f"tau {t}: +{m:.0f} kg" for t, m in veh["added_mass_kg"].items())
-    L.append(f"- vehicle from the structural model of those runs: {veh['mass_kg']:.1f} kg, skins "
-             f"{veh['shell_mass_kg']:.1f} kg scale with tau ({added}).")
-    fams = ", ".join(f"{k} ({i['size']}, {i['n_train_runs']} runs, {i['fit_s']:.0f} s)"
-                     for k, i in qs["rom"].items())
-    spread = ("spread within each ensemble and between the families" if len(qs["rom"]) > 1
-              else "spread within the ensemble")
+    L.append(
+        f"- vehicle from the structural model of those runs: {veh['mass_kg']:.1f} kg, skins "
+        f"{veh['shell_mass_kg']:.1f} kg scale with tau ({added})."
+    )
+    fams = ", ".join(
+        f"{k} ({i['size']}, {i['n_train_runs']} runs, {i['fit_s']:.0f} s)"
+        for k, i in qs["rom"].items()
+    )
+    spread = (
+        "spread within each ensemble and between the families"
+        if len(qs["rom"]) > 1
+        else "spread within the ensemble"
+    )
     L.append(f"- ROM families: {fams}; the planner's uncertainty sigma = {spread}.")
     if qs["rom_check"]:
-        L += ["", "| ROM | delta MAE (per cycle) | class agreement | free responses |",
-              "|---|---|---|---|"]
+        L += [
+            "",
+            "| ROM | delta MAE (per cycle) | class agreement | free responses |",
+            "|---|---|---|---|",
+        ]
         for k, c in qs["rom_check"].items():
-            L.append(f"| {k} | {c['delta_mae']:.4f} | {c['class_agreement']:.0%} | "
-                     f"{c['n_test_free']} |")
+            L.append(
+                f"| {k} | {c['delta_mae']:.4f} | {c['class_agreement']:.0%} | {c['n_test_free']} |"
+            )
         L.append("")
-    L.append(f"- **verification runs: {v['duration_s']:g} s of released response** "
-             f"({v['released_steps']} steps of {v['duration_s'] / v['released_steps']:g} s; the "
-             f"training runs and the planning ROM use {v['training_duration_s']:g} s), "
-             f"{v['how']}; the ROM delta compared with the full solver's is simulated over the "
-             "same duration. A delta judged on a shorter window is less certain than one "
-             "from the full 5 s.")
+    L.append(
+        f"- **verification runs: {v['duration_s']:g} s of released response** "
+        f"({v['released_steps']} steps of {v['duration_s'] / v['released_steps']:g} s; the "
+        f"training runs and the planning ROM use {v['training_duration_s']:g} s), "
+        f"{v['how']}; the ROM delta compared with the full solver's is simulated over the "
+        "same duration. A delta judged on a shorter window is less certain than one "
+        "from the full 5 s."
+    )
     if not v["fits_budget"]:
-        L.append("- the shortest judgeable verification runs did not fit the time budget; they "
-                 "ran anyway.")
-    L.append(f"- full solver: {v['new_runs']} new run(s) this time, {v['stored_runs']} stored in "
-             f"`{v['dataset']}` ({v['workers']} worker(s), backend {v['backend']}).")
-    L += ["", "| Round | Plan status | Checked segments | Failed | Verified | New runs | Notes |",
-          "|---|---|---|---|---|---|---|"]
+        L.append(
+            "- the shortest judgeable verification runs did not fit the time budget; they "
+            "ran anyway."
+        )
+    L.append(
+        f"- full solver: {v['new_runs']} new run(s) this time, {v['stored_runs']} stored in "
+        f"`{v['dataset']}` ({v['workers']} worker(s), backend {v['backend']})."
+    )
+    L += [
+        "",
+        "| Round | Plan status | Checked segments | Failed | Verified | New runs | Notes |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in qs["closed_loop_rounds"]:
         notes = "; ".join(f"segment {f['segment']}: {f['reason']}" for f in r["failures"])
-        L.append(f"| {r['round']} | {r['status']} | {r['n_checks'] if r['n_checks'] is not None else '-'} "
-                 f"| {r['n_failed'] if r['n_failed'] is not None else '-'} | "
-                 f"{'-' if r['verified'] is None else ('yes' if r['verified'] else 'no')} | "
-                 f"{r['n_new_runs']} | {notes} |")
+        L.append(
+            f"| {r['round']} | {r['status']} | {_dash(r['n_checks'])} "
+            f"| {_dash(r['n_failed'])} | "
+            f"{'-' if r['verified'] is None else ('yes' if r['verified'] else 'no')} | "
+            f"{r['n_new_runs']} | {notes} |"
+        )
     L.append("")
     reason = {
         "verified": "every flown segment passed",
@@ -705,41 +845,69 @@ def quickstart_markdown(qs: dict, loop) -> str:
         "budget": "the next round's full-solver runs did not fit the time budget",
     }.get(loop.stop_reason, loop.stop_reason)
     L.append(f"Closed loop stopped: **{loop.stop_reason}** ({reason}).")
-    for key, name in qs["extra_figures"].items():
-        L += ["", f"![ROM vs full delta of the last verified round]({name})", "",
-              "*ROM vs full delta of the last verified round (the final re-plan is unverified)*"]
+    for name in qs["extra_figures"].values():
+        L += [
+            "",
+            f"![ROM vs full delta of the last verified round]({name})",
+            "",
+            "*ROM vs full delta of the last verified round (the final re-plan is unverified)*",
+        ]
     L.append("")
     return "\n".join(L)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="See the module docstring (examples/quickstart.py) for the stages and the budget.",
     )
-    ap.add_argument("--dataset", default=str(DEFAULT_DATASET),
-                    help="training dataset folder (default: the repository's data/reference)")
+    ap.add_argument(
+        "--dataset",
+        default=str(DEFAULT_DATASET),
+        help="training dataset folder (default: the repository's data/reference)",
+    )
     ap.add_argument("--out", default="quickstart_report", help="report folder")
-    ap.add_argument("--budget-min", type=float, default=18.0,
-                    help="time budget of the whole run, minutes (sizes the verification runs)")
+    ap.add_argument(
+        "--budget-min",
+        type=float,
+        default=18.0,
+        help="time budget of the whole run, minutes (sizes the verification runs)",
+    )
     ap.add_argument("--workers", type=int, default=2, help="full-solver runs in parallel")
     ap.add_argument("--backend", default="local", help="sweep backend: local | serial | dask")
     ap.add_argument("--rounds", type=int, default=2, help="closed-loop rounds at most")
     ap.add_argument("--families", default="volterra,neural", help="ROM families, comma-separated")
     ap.add_argument("--no-compare", action="store_true", help="skip the single methods (Table 4)")
-    ap.add_argument("--verify-duration", type=float, default=None,
-                    help="released seconds per verification run (default: sized to the budget)")
-    ap.add_argument("--quick", action="store_true",
-                    help="tiny problem: makes its own tiny dataset (tiny mesh, 0.3 s runs)")
+    ap.add_argument(
+        "--verify-duration",
+        type=float,
+        default=None,
+        help="released seconds per verification run (default: sized to the budget)",
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="tiny problem: makes its own tiny dataset (tiny mesh, 0.3 s runs)",
+    )
     ap.add_argument("--strict", action="store_true", help="exit status 2 when not verified")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
-    s = Settings(dataset=args.dataset, out=args.out, budget_s=60.0 * args.budget_min,
-                 workers=args.workers, backend=args.backend, rounds=args.rounds,
-                 families=tuple(f.strip() for f in args.families.split(",") if f.strip()),
-                 compare=not args.no_compare, verify_duration_s=args.verify_duration)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    s = Settings(
+        dataset=args.dataset,
+        out=args.out,
+        budget_s=60.0 * args.budget_min,
+        workers=args.workers,
+        backend=args.backend,
+        rounds=args.rounds,
+        families=tuple(f.strip() for f in args.families.split(",") if f.strip()),
+        compare=not args.no_compare,
+        verify_duration_s=args.verify_duration,
+    )
     if args.quick:
         s = quick_settings(s, verify_duration_s=args.verify_duration)
     summary = run(s)
@@ -749,10 +917,17 @@ def main(argv=None) -> int:
 def quick_settings(base: Settings | None = None, **over) -> Settings:
     """The ``--quick`` problem: tiny dataset, 2 segments, 2 angles, 2 thickness factors."""
     s = base or Settings()
-    q = dict(quick=True, families=("volterra",), sizes={"volterra": "quick", "neural": "quick"},
-             mach_edges=(0.7, 0.55, 0.4), angles_deg=(45.0, 90.0), taus=(1.0, 1.5),
-             verify_duration_s=over.pop("verify_duration_s", None) or 0.2, rounds=2,
-             budget_s=min(s.budget_s, 10 * 60.0))
+    q = dict(
+        quick=True,
+        families=("volterra",),
+        sizes={"volterra": "quick", "neural": "quick"},
+        mach_edges=(0.7, 0.55, 0.4),
+        angles_deg=(45.0, 90.0),
+        taus=(1.0, 1.5),
+        verify_duration_s=over.pop("verify_duration_s", None) or 0.2,
+        rounds=2,
+        budget_s=min(s.budget_s, 10 * 60.0),
+    )
     q.update(over)
     return Settings(**{**asdict(s), **q})
 

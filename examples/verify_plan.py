@@ -30,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # the planning settings of examples/plan.py
-from plan import DESCENT, PLANNER, load_drag  # noqa: E402
+from plan import DESCENT, PLANNER, load_drag, with_structure  # noqa: E402
 
 from planner import RecoveryPlanner, closed_loop, sweep_run_conditions, write_report  # noqa: E402
 from planner.atmosphere import StandardAtmosphere1976  # noqa: E402
@@ -97,7 +97,9 @@ def main(argv=None) -> int:
         )
 
     predictor = make_predictor(roms)
-    planner = RecoveryPlanner(predictor, load_drag(args.dataset), DESCENT, PLANNER)
+    # the vehicle of the dataset's structural model, cost weights scaled to its mass
+    descent, planner_cfg = with_structure(DESCENT, PLANNER, args.dataset)
+    planner = RecoveryPlanner(predictor, load_drag(args.dataset), descent, planner_cfg)
 
     backend_options = {}
     if args.n_workers:
@@ -139,10 +141,10 @@ def main(argv=None) -> int:
         verification=out.verification,
         stage_seconds=stages,
         closed_loop=out,
-        k_sigma=PLANNER.k_sigma,
-        margin=PLANNER.margin,
-        critical_band=PLANNER.critical_band,
-        modes=PLANNER.modes,
+        k_sigma=planner_cfg.k_sigma,
+        margin=planner_cfg.margin,
+        critical_band=planner_cfg.critical_band,
+        modes=planner_cfg.modes,
         title="Fairing recovery plan, re-verified with the full solver",
     )
     print(

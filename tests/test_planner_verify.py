@@ -277,8 +277,11 @@ def test_closed_loop_stops_when_the_next_round_does_not_fit_the_budget():
 
     store = []
     out = closed_loop(
-        make_planner(Rom()), full, lambda runs: (store.extend(runs), Rom(store))[1],
-        max_rounds=6, can_verify=can_verify,
+        make_planner(Rom()),
+        full,
+        lambda runs: (store.extend(runs), Rom(store))[1],
+        max_rounds=6,
+        can_verify=can_verify,
     )
     assert not out.verified and out.stop_reason == "budget" and out.n_rounds == 2
     assert out.verification is None and out.rounds[1]["verification"] is None
@@ -305,8 +308,13 @@ def test_closed_loop_compares_the_full_solver_with_the_verify_predictor():
 
     pl = make_planner(Rom())
     shift = 3 * pl.config.margin  # beyond the agreement tolerance
-    out = closed_loop(pl, FullSolver(), lambda runs: None, max_rounds=1,
-                      verify_predictor=lambda p: Shifted(p, shift))
+    out = closed_loop(
+        pl,
+        FullSolver(),
+        lambda runs: None,
+        max_rounds=1,
+        verify_predictor=lambda p: Shifted(p, shift),
+    )
     ver = out.verification
     assert ver is not None and ver.checks
     for ch in ver.checks:

@@ -108,14 +108,25 @@ def test_verification_config_is_the_training_solver_on_a_free_response():
     )
     ref = SimpleNamespace(config=train)
     base = qs.verification_base_config(ref, 400)
-    cfg = dict(base, flight={"mach": 0.45, "q_dyn": 1200.0, "temperature": 230.0,
-                             "alpha_deg": 70.0, "beta_deg": 0.0})
+    cfg = dict(
+        base,
+        flight={
+            "mach": 0.45,
+            "q_dyn": 1200.0,
+            "temperature": 230.0,
+            "alpha_deg": 70.0,
+            "beta_deg": 0.0,
+        },
+    )
     cfg["structure"] = dict(base["structure"], tau=1.5)
     out = resolve_config(cfg)
     assert out["run"]["kind"] == "free_response" and out["run"]["n_steps"] == 400
     for k in ("dt", "steady_iterations", "frozen_steps"):
         assert out["run"][k] == train["run"][k]
-    assert out["solver"] == train["solver"] and out["structure"]["model"] == train["structure"]["model"]
+    assert (
+        out["solver"] == train["solver"]
+        and out["structure"]["model"] == train["structure"]["model"]
+    )
     assert out["structure"]["tau"] == 1.5
     # the wake refinement follows the verification run's own angle, not the training run's
     assert out["mesh"]["wake_alpha_deg"] == [70.0]
@@ -184,7 +195,11 @@ def test_quickstart_pipeline_on_the_tiny_problem(tmp_path, monkeypatch):
     assert on_disk["verified"] == all(s["passed"] for s in segs)
     q = on_disk["quickstart"]
     assert q["verification"]["new_runs"] == len(runs) and q["stop_reason"] in (
-        "verified", "no_new_data", "max_rounds", "budget")
+        "verified",
+        "no_new_data",
+        "max_rounds",
+        "budget",
+    )
 
     # a re-run finds the training and verification runs and repeats none of them
     again = qs.run(settings)

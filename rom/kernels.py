@@ -122,12 +122,14 @@ def _advance(n, r, phi, g0, g1, q, v, f, f1, fprev, hold_linear):
 @njit(cache=True, fastmath=_FASTMATH)
 def march_volterra(
     phi_s, g0_s, g1_s, q0, v0, lim, has_lim, s, length, inv_v, scale_f,
-    coef, icpt, phi_x, g0_x, g1_x, gain, velocity, quadratic, n2, hold_linear, nt,
+    coef, icpt, phi_x, g0_x, g1_x, gain, velocity, acceleration, inv_ds2, quadratic, n2,
+    hold_linear, nt,
     rec_q, rec_v, rec_f, out_q, out_v, out_f, n_valid, status, tripped,
 ):
     """Fused coupled march with the Volterra GAF model (:class:`rom.volterra.VolterraGAF`).
 
-    ``C_i = C0_i + sum_j [D_ij eta_j + E_ij eta'_j + sum_k c_ijk x_jk] + sum_{a<=b} N_iab z_a z_b``,
+    ``C_i = C0_i + sum_j [D_ij eta_j + E_ij eta'_j + M_ij eta''_j + sum_k c_ijk x_jk]
+    + sum_{a<=b} N_iab z_a z_b``, ``eta''_n = (eta_n - 2 eta_{n-1} + eta_{n-2}) / ds^2``,
     Laguerre states ``x_j = Phi_x x_j + g0 eta_j,{n-1} + g1 eta_j,n`` (exact first-order hold),
     at rest at ``eta_0`` at the start (``x_j = gain eta_j,0``); ``z = [eta, x_{:, :n2}]``.
 
@@ -145,8 +147,10 @@ def march_volterra(
         Model coefficients at the conditions.
     phi_x, g0_x, g1_x : (B, n, n), (B, n), (B, n); gain : (n,)
         Laguerre filter bank discretised at each condition's reduced step, and its DC gain.
-    velocity, quadratic : bool; n2 : int
+    velocity, acceleration, quadratic : bool; n2 : int
         Feature layout (see :meth:`rom.volterra.VolterraGAF._features`).
+    inv_ds2 : (B,)
+        ``1 / ds^2`` per condition (reduced time step).
     hold_linear : bool; nt : int
         Linear force predictor; number of time samples.
     out_q, out_v, out_f : (nt, R, m)
@@ -170,6 +174,7 @@ def march_volterra(
         eta = np.empty(m)
         etad = np.empty(m)
         eta_prev = np.empty(m)
+        eta_prev2 = np.empty(m)
         feat = np.empty(P)
         z = np.empty(p2)
         f = np.empty(m)
@@ -184,6 +189,8 @@ def march_volterra(
                 etad[i] = v[i] * s[b, i] * inv_v[b]
             if n == 0:  # the flow at rest at eta_0
                 for i in range(m):
+                    eta_prev[i] = eta[i]
+                    eta_prev2[i] = eta[i]
                     for a in range(nb):
                         x[i, a] = eta[i] * gain[a]
             else:  # x_n = Phi x_{n-1} + g0 eta_{n-1} + g1 eta_n
@@ -196,9 +203,7 @@ def march_volterra(
                 for i in range(m):
                     for a in range(nb):
                         x[i, a] = xn[i, a]
-            for i in range(m):
-                eta_prev[i] = eta[i]
-            # features [eta, eta', x, z_a z_b]
+            # features [eta, eta', eta'', x, z_a z_b]
             p = 0
             for i in range(m):
                 feat[p] = eta[i]
@@ -207,6 +212,13 @@ def march_volterra(
                 for i in range(m):
                     feat[p] = etad[i]
                     p += 1
+            if acceleration:
+                for i in range(m):
+                    feat[p] = (eta[i] - 2.0 * eta_prev[i] + eta_prev2[i]) * inv_ds2[b]
+                    p += 1
+            for i in range(m):
+                eta_prev2[i] = eta_prev[i]
+                eta_prev[i] = eta[i]
             for i in range(m):
                 for a in range(nb):
                     feat[p] = x[i, a]

@@ -19,6 +19,11 @@ Protocol (the held-out runs are never used in training):
 4. ``speedup``: median full-solver wall time of those runs (summary
    ``wall_s``) over the median wall time of one ROM stability evaluation
    (simulation plus decay analysis of all modes).
+5. Dynamic-pressure scaling (:func:`dynamic_pressure_check`): forced-motion
+   runs at one (Mach, alpha) and two dynamic pressures with the same
+   non-dimensional motion must give the same GAF coefficients
+   (:func:`rom.scaling.scaling_collapse` on the full-solver runs), and a ROM
+   must predict both equally well.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from .scaling import sequence_from_record
 __all__ = [
     "split_by_condition",
     "evaluate_family",
+    "dynamic_pressure_check",
     "load_records",
     "train_families",
     "synthetic_records_for_validation",
@@ -67,49 +73,94 @@ def load_records(source) -> list:
     return [ds.record(rid) for rid in rows["run_id"]]
 
 
-def split_by_condition(records, *, held_out_fraction: float = 0.25, seed: int = 0):
+def _strictly_inside(points: np.ndarray, c) -> bool:
+    """``c`` lies inside the convex hull of ``points`` and off its boundary (unit-box coordinates)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    hull = ConditionHull(points)
+    if hull.dim < 2:
+        return False
+    u = hull.to_unit(np.asarray(points, dtype=float))
+    p = hull.to_unit(np.asarray([c], dtype=float))[0]
+    try:
+        eq = ConvexHull(u).equations  # rows (n, d): n . x + d <= 0 inside
+    except QhullError:
+        return False
+    return bool(np.max(eq[:, :-1] @ p + eq[:, -1]) < -1e-6)
+
+
+def split_by_condition(records, *, held_out_fraction: float = 0.25, seed: int = 0,
+                       gaf_holdout: int = 1):
     """Split records into (train_forced, test_forced, test_free, held_out_conditions).
 
-    About ``held_out_fraction`` of the conditions that have a free-response
-    run (of all conditions if none has) are held out, drawn in a seeded order
-    that alternates conditions with and without a divergent free response,
-    each kept inside the hull of the training conditions.
+    Whole flight conditions (Mach, alpha) are held out, each inside the hull
+    of the training conditions (interpolation, which is what a ROM is trusted
+    for), so no run of a held-out condition is used in training:
+
+    * free responses at conditions that have no forced-motion run (the
+      reference dataset's design: its validation conditions) are test runs as
+      they are. So that the GAF error is measured too, ``gaf_holdout``
+      forced-motion conditions are held out as well, drawn in a seeded order
+      among those strictly inside the hull of the other forced conditions
+      first (then on its boundary), keeping every free-response condition
+      inside the training hull;
+    * where free responses share conditions with forced-motion runs (e.g. the
+      synthetic datasets), about ``held_out_fraction`` of those conditions are
+      held out, drawn in a seeded order that alternates conditions with and
+      without a divergent free response;
+    * without free responses, about ``held_out_fraction`` of all conditions.
+
+    ``held_out_conditions`` lists every condition of a test run.
     """
     if not 0 < held_out_fraction < 1:
         raise ConfigError(f"held_out_fraction = {held_out_fraction!r}: must lie in (0, 1)")
-    conds = sorted({_condition(r) for r in records})
+    if not (isinstance(gaf_holdout, (int, np.integer)) and gaf_holdout >= 0):
+        raise ConfigError(f"gaf_holdout = {gaf_holdout!r}: must be an integer >= 0")
+    forced = sorted({_condition(r) for r in records
+                     if r.kind == "forced_motion" and r.status == "completed"})
     with_free = {_condition(r) for r in records if r.kind == "free_response"}
+    free_only = sorted(with_free - set(forced))
+    shared = with_free & set(forced)
     divergent = {
         _condition(r) for r in records if r.kind == "free_response" and r.is_divergent_result
     }
-    # a fraction of the conditions that can be judged (have free responses), else of all
-    want = max(1, int(round(held_out_fraction * (len(with_free) or len(conds)))))
     rng = np.random.default_rng(seed)
-    order = [conds[i] for i in rng.permutation(len(conds))]
-    # candidates with a divergent and with no divergent free response alternate, so the
-    # test holds both classes where the data allow it
-    div = [c for c in order if c in divergent]
-    conv = [c for c in order if c in with_free and c not in divergent]
-    alt = [c for pair in zip(div, conv, strict=False) for c in pair]
-    alt += div[len(alt) // 2 :] + conv[len(alt) // 2 :]
-    order = alt + [c for c in order if c not in with_free]
+    order = [forced[i] for i in rng.permutation(len(forced))]
+    if shared:
+        want = max(1, int(round(held_out_fraction * len(shared))))
+        # candidates with a divergent and with no divergent free response alternate, so the
+        # test holds both classes where the data allow it
+        div = [c for c in order if c in shared and c in divergent]
+        conv = [c for c in order if c in shared and c not in divergent]
+        alt = [c for pair in zip(div, conv, strict=False) for c in pair]
+        alt += div[len(alt) // 2 :] + conv[len(alt) // 2 :]
+        order = alt + [c for c in order if c not in shared]
+    elif free_only:
+        want = int(gaf_holdout)
+        # interior conditions first: their GAFs are interpolated from all sides
+        inner = [c for c in order
+                 if _strictly_inside(np.array([x for x in forced if x != c]), c)]
+        order = inner + [c for c in order if c not in inner]
+    else:
+        want = max(1, int(round(held_out_fraction * len(forced))))
     held: list = []
     for c in order:
         if len(held) == want:
             break
         trial = held + [c]
-        rest = np.array([x for x in conds if x not in trial])
+        rest = np.array([x for x in forced if x not in trial])
         if rest.shape[0] < 1:
             continue
         hull = ConditionHull(rest)
-        if np.all(hull.contains(np.array(trial)[:, 0], np.array(trial)[:, 1], tol=1e-6)):
+        must = np.array(trial + free_only)
+        if np.all(hull.contains(must[:, 0], must[:, 1], tol=1e-6)):
             held = trial
-    if not held:
+    if not held and not free_only:
         raise ConfigError(
             "no condition can be held out inside the hull of the others "
-            f"({len(conds)} conditions); add conditions or validate on other runs"
+            f"({len(forced)} forced-motion conditions); add conditions or validate on other runs"
         )
-    hs = set(held)
+    hs = set(held) | set(free_only)
     train = [
         r
         for r in records
@@ -117,7 +168,55 @@ def split_by_condition(records, *, held_out_fraction: float = 0.25, seed: int = 
     ]
     test_forced = [r for r in records if r.kind == "forced_motion" and _condition(r) in hs]
     test_free = [r for r in records if r.kind == "free_response" and _condition(r) in hs]
-    return train, test_forced, test_free, sorted(held)
+    return train, test_forced, test_free, sorted(hs)
+
+
+def dynamic_pressure_check(records, models: dict | None = None) -> list[dict]:
+    """The dynamic-pressure scaling of :mod:`rom.scaling` checked on full-solver runs.
+
+    For every (Mach, alpha) with completed forced-motion runs at two or more
+    dynamic pressures, each run is compared with the run at the most common
+    dynamic pressure there (the reference): ``collapse`` is
+    :func:`rom.scaling.scaling_collapse` of their non-dimensional sequences
+    (input mismatch, coefficient NRMSE, static offset: ~0 when the scaling
+    holds and the motions agree), and, per model in ``models`` (name ->
+    fitted ROM), the GAF NRMSE of its prediction of each run (static part
+    included) with ``in_training`` telling whether the run was used to fit it.
+    """
+    from collections import defaultdict
+
+    from .scaling import scaling_collapse
+
+    groups = defaultdict(list)
+    for r in records:
+        if r.kind == "forced_motion" and r.status == "completed":
+            groups[_condition(r)].append(r)
+    out = []
+    for cond, runs in sorted(groups.items()):
+        qs = [float(r.config["flight"]["q_dyn"]) for r in runs]
+        if len(set(qs)) < 2:
+            continue
+        q_ref = max(set(qs), key=lambda q: (qs.count(q), q))
+        ref = runs[qs.index(q_ref)]
+        sa = sequence_from_record(ref)
+        for r, q in zip(runs, qs, strict=True):
+            if q == q_ref:
+                continue
+            entry = {
+                "condition": list(cond),
+                "q_dyn": [q_ref, q],
+                "run_ids": [ref.run_id, r.run_id],
+                "collapse": scaling_collapse(sa, sequence_from_record(r)),
+                "models": {},
+            }
+            for name, rom in (models or {}).items():
+                entry["models"][name] = {
+                    "gaf_nrmse": [float(nrmse(rom.predict(x), x.histories["gaf"]).mean())
+                                  for x in (ref, r)],
+                    "in_training": [x.run_id in set(rom.train_run_ids_) for x in (ref, r)],
+                }
+            out.append(entry)
+    return out
 
 
 def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True) -> dict:

@@ -3,19 +3,27 @@ r"""Volterra GAF model: first- and second-order kernels on a continuous-time bas
 Model (per flight condition, reduced time :math:`s`, MIMO: every output sees every input)
 
 .. math::
-    C_i(s) = C_{0,i} + \sum_j \Big[ D_{ij}\,\eta_j + E_{ij}\,\eta'_j
+    C_i(s) = C_{0,i} + \sum_j \Big[ D_{ij}\,\eta_j + E_{ij}\,\eta'_j + M_{ij}\,\eta''_j
              + \sum_{k<n} c_{ijk}\, x_{jk}(s) \Big]
              + \sum_{a \le b} N_{iab}\, z_a(s) z_b(s),
 
 * :math:`C_0` is the static (mean) part at :math:`\eta = 0`;
 * the first-order kernel of input ``j`` is
   :math:`h_{1,ij}(\sigma) = D_{ij}\delta(\sigma) + E_{ij}\delta'(\sigma)
-  + \sum_k c_{ijk} l_k(\sigma)`
+  + M_{ij}\delta''(\sigma) + \sum_k c_{ijk} l_k(\sigma)`
   with basis functions :math:`l_k` (Laguerre by default, :mod:`rom.basis`), whose
   convolutions with :math:`\eta_j` are the filter states
-  :math:`x_{jk} = (l_k * \eta_j)(s)`: quasi-steady stiffness, damping and
-  aerodynamic lag, like a Roger / Karpel rational approximation but linear in
-  the parameters;
+  :math:`x_{jk} = (l_k * \eta_j)(s)`: quasi-steady stiffness, damping, apparent
+  (added) mass and aerodynamic lag, the terms of a Roger (1977) / Karpel
+  rational approximation :math:`Q(p) = A_0 + A_1 p + A_2 p^2 + \sum_k
+  A_{k+3}\, p / (p + b_k)`, but linear in the parameters. The apparent-mass
+  term matters on the fairing: under broadband forced motion most of the GAF
+  power lies at the highest frequencies, where the pressure follows the wall's
+  acceleration. Its input is the backward second difference
+  :math:`\eta''_n = (\eta_n - 2\eta_{n-1} + \eta_{n-2}) / \Delta s^2` of the
+  sampled motion (the flow at rest at :math:`\eta_0` before the start), known
+  at step n of the weak coupling loop before the force is, exactly as the
+  full solver's ALE update sees the mesh positions of the last steps;
 * the second-order kernel is expanded on the tensor product of the
   instantaneous term and the first ``n_basis2`` basis functions:
   :math:`z = [\eta_j, x_{jk}]_{k < n_2}`, so
@@ -67,7 +75,7 @@ from .kernels import filter_sequence, march_volterra
 from .metrics import nrmse
 from .scaling import AeroSequence, group_by_condition
 
-__all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv"]
+__all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv", "second_difference"]
 
 #: Default candidate basis poles (reduced frequency): the fairing's structural
 #: reduced frequencies omega L / V lie between about 0.3 and 8.
@@ -79,6 +87,19 @@ AUTO_INTERPOLATORS = ("linear", "rbf", "quintic")
 #: Candidate scales g of the second-order block (its penalty is lambda / g^2):
 #: the quadratic kernels are smaller and harder to pin down than the linear ones.
 QUADRATIC_PENALTY_SCALES = (1.0, 0.3, 0.1, 0.03, 0.01)
+
+
+def second_difference(eta, ds):
+    """Backward second difference ``(eta_n - 2 eta_{n-1} + eta_{n-2}) / ds^2`` along axis 0.
+
+    The motion is at rest at ``eta_0`` before the first sample (as the
+    filter states), so the first value is 0.
+    """
+    e = np.asarray(eta, dtype=float)
+    n = e.shape[0]
+    p1 = np.concatenate([e[:1], e[:-1]])
+    p2 = np.concatenate([e[:1], e[:1], e[:-2]])[:n]
+    return (e - 2.0 * p1 + p2) / float(ds) ** 2
 
 
 def _standardise(X):
@@ -181,6 +202,8 @@ class VolterraGAF(GAFModel):
         Basis functions (besides the instantaneous term) in the second-order kernel.
     velocity : bool
         Include the ``eta'`` (quasi-steady damping) term.
+    acceleration : bool
+        Include the ``eta''`` (apparent mass) term.
     ridge_grid : sequence of float or None
         Relative ridge penalties ``r`` (``lambda = r N`` on unit-variance features).
     n_bootstrap : int
@@ -211,6 +234,7 @@ class VolterraGAF(GAFModel):
         quadratic=True,
         n_basis2=1,
         velocity=True,
+        acceleration=True,
         ridge_grid=None,
         n_bootstrap=0,
         bootstrap_blocks=4,
@@ -225,6 +249,7 @@ class VolterraGAF(GAFModel):
         self.quadratic = quadratic
         self.n_basis2 = n_basis2
         self.velocity = velocity
+        self.acceleration = acceleration
         self.ridge_grid = ridge_grid
         self.n_bootstrap = n_bootstrap
         self.bootstrap_blocks = bootstrap_blocks
@@ -269,7 +294,7 @@ class VolterraGAF(GAFModel):
 
     # -- features -------------------------------------------------------------------
     def _n_linear(self, m: int) -> int:
-        return m * (1 + int(bool(self.velocity)) + self.n_basis)
+        return m * (1 + int(bool(self.velocity)) + int(bool(self.acceleration)) + self.n_basis)
 
     def _n_features(self, m: int) -> int:
         p2 = m * (1 + self.n_basis2)
@@ -281,6 +306,8 @@ class VolterraGAF(GAFModel):
         names = [f"eta[{j}]" for j in range(m)]
         if self.velocity:
             names += [f"eta'[{j}]" for j in range(m)]
+        if self.acceleration:
+            names += [f"eta''[{j}]" for j in range(m)]
         names += [f"x[{j},{k}]" for j in range(m) for k in range(n)]
         if self.quadratic:
             z = [f"eta[{j}]" for j in range(m)] + [
@@ -290,11 +317,13 @@ class VolterraGAF(GAFModel):
             names += [f"{z[a]}*{z[b]}" for a, b in zip(*iu, strict=True)]
         return names
 
-    def _features(self, eta, etad, x):
-        """Features (..., P) from eta, eta' (..., m) and filter states (..., m, n)."""
+    def _features(self, eta, etad, etadd, x):
+        """Features (..., P) from eta, eta', eta'' (..., m) and filter states (..., m, n)."""
         parts = [eta]
         if self.velocity:
             parts.append(etad)
+        if self.acceleration:
+            parts.append(etadd)
         lead = eta.shape[:-1]
         m = eta.shape[-1]
         if self.n_basis:
@@ -318,7 +347,8 @@ class VolterraGAF(GAFModel):
         return out
 
     def _seq_features(self, sq: AeroSequence, A, B):
-        return self._features(sq.eta, sq.eta_dot, self._seq_states(sq, A, B))
+        return self._features(sq.eta, sq.eta_dot, second_difference(sq.eta, sq.ds),
+                              self._seq_states(sq, A, B))
 
     # -- identification -----------------------------------------------------------------
     def _fit(self, seqs):
@@ -385,8 +415,8 @@ class VolterraGAF(GAFModel):
 
         For every training condition inside the hull of the others, its
         kernels are predicted from the other conditions' kernels and used on
-        its own training runs; the score is the mean GAF NRMSE there (the
-        static part included). NaN when no condition can be left out.
+        its own training runs; the score is the mean GAF NRMSE there (the static part
+        included). NaN when no condition can be left out.
         """
         conds = self.conditions_
         inner = []
@@ -470,7 +500,7 @@ class VolterraGAF(GAFModel):
     def frequency_response(self, mach, alpha_deg, k, *, member: int = 0) -> np.ndarray:
         """Linear part's transfer matrix ``H(ik) = dC/d(eta)`` at reduced frequencies ``k``.
 
-        ``H_ij(ik) = D_ij + ik E_ij + sum_k c_ijk L_k(ik)``: (nk, m, m) complex,
+        ``H_ij(ik) = D_ij + ik E_ij - k^2 M_ij + sum_k c_ijk L_k(ik)``: (nk, m, m) complex,
         the Fourier transform of the first-order kernels (the classical GAF
         matrix ``Q(ik)`` in these units).
         """
@@ -483,10 +513,14 @@ class VolterraGAF(GAFModel):
         D = c[:, :m]
         off = m
         E = np.zeros((m, m))
+        M = np.zeros((m, m))
         if self.velocity:
             E = c[:, off : off + m]
             off += m
-        H = D[None].astype(complex) + 1j * k[:, None, None] * E[None]
+        if self.acceleration:
+            M = c[:, off : off + m]
+            off += m
+        H = D[None].astype(complex) + 1j * k[:, None, None] * E[None] - (k**2)[:, None, None] * M[None]
         if n:
             A, B = self._basis()
             L = basis_frequency_response(A, B, k)  # (nk, n)
@@ -552,8 +586,10 @@ class _VolterraStepper:
                 sel = inv == u_i
                 self.phi[sel], self.g0[sel], self.g1[sel] = p, a, b
         self.gain = steady_state_gain(A, B)
+        self.inv_ds2 = 1.0 / np.broadcast_to(np.asarray(ds, dtype=float), (nb,)) ** 2
         self.x = None
         self.eta_prev = None
+        self.eta_prev2 = None
 
     def march(self, plan) -> None:
         """The whole coupled march in one kernel (:func:`rom.kernels.march_volterra`)."""
@@ -562,19 +598,21 @@ class _VolterraStepper:
             *plan.structure_args(),
             np.ascontiguousarray(self.coef), np.ascontiguousarray(self.icpt),
             self.phi, self.g0, self.g1, np.ascontiguousarray(self.gain, dtype=float),
-            bool(mdl.velocity), bool(mdl.quadratic), int(mdl.n_basis2) if mdl.quadratic else 0,
+            bool(mdl.velocity), bool(mdl.acceleration), np.ascontiguousarray(self.inv_ds2),
+            bool(mdl.quadratic), int(mdl.n_basis2) if mdl.quadratic else 0,
             plan.hold_linear, plan.nt, *plan.output_args(),
         )
 
-    def _output(self, eta, etad):
-        f = self.model._features(eta, etad, self.x)  # (K, B, P)
+    def _output(self, eta, etad, etadd):
+        f = self.model._features(eta, etad, etadd, self.x)  # (K, B, P)
         return self.icpt + np.einsum("kbmp,kbp->kbm", self.coef, f)
 
     def start(self, eta, etad):
         eta = np.asarray(eta, dtype=float)
         self.x = eta[..., None] * self.gain  # at rest at eta0
         self.eta_prev = eta.copy()
-        return self._output(eta, np.asarray(etad, dtype=float))
+        self.eta_prev2 = eta.copy()
+        return self._output(eta, np.asarray(etad, dtype=float), np.zeros_like(eta))
 
     def step(self, eta, etad):
         eta = np.asarray(eta, dtype=float)
@@ -585,8 +623,11 @@ class _VolterraStepper:
                 + self.g0[None, :, None, :] * self.eta_prev[..., None]
                 + self.g1[None, :, None, :] * eta[..., None]
             )
+        # backward second difference (second_difference)
+        etadd = (eta - 2.0 * self.eta_prev + self.eta_prev2) * self.inv_ds2[None, :, None]
+        self.eta_prev2 = self.eta_prev
         self.eta_prev = eta.copy()
-        return self._output(eta, np.asarray(etad, dtype=float))
+        return self._output(eta, np.asarray(etad, dtype=float), etadd)
 
 
 @families.register("quasi_steady")
@@ -607,6 +648,7 @@ class QuasiSteadyGAF(VolterraGAF):
     quadratic = False
     n_basis2 = 0
     velocity = True
+    acceleration = False
     n_bootstrap = 0
     bootstrap_blocks = 4
     random_state = 0

@@ -187,3 +187,36 @@ def test_quasi_steady_has_no_memory_or_quadratic_terms():
     qs = QuasiSteadyGAF().fit(list(T.training_records()[:2]))
     assert qs.feature_names() == [f"eta[{j}]" for j in range(4)] + [f"eta'[{j}]" for j in range(4)]
     assert qs.pole_ is None
+
+
+def test_apparent_mass_term_is_recovered_and_needed():
+    """A GAF with an apparent-mass part, C = C0 + D eta + M eta'' (eta'' the backward
+    second difference the model uses, so the truth is in the model class): the
+    identified transfer matrix is D - k^2 M to the ridge bias (GCV picks r = 1e-10 on
+    noise-free data: measured relative error 1e-9, tolerance 1e-6), and a model without
+    the term misses it by far (measured 38 %, asserted > 10 %) even with six lag states."""
+    import dataclasses
+
+    from rom.volterra import second_difference
+
+    aero = SyntheticAero(T.shell(), quadratic_gain=0.0)
+    rng = np.random.default_rng(7)
+    D = rng.normal(size=(4, 4))
+    M = 0.05 * rng.normal(size=(4, 4))
+    seqs = []
+    for i, sig in enumerate(("random", "chirp")):
+        rec = forced_motion_record(
+            aero, mach=0.6, q_dyn=800.0, alpha_deg=45.0, signal=sig, seed=i, duration=2.5
+        )
+        sq = sequence_from_record(rec)
+        coeff = 0.1 + sq.eta @ D.T + second_difference(sq.eta, sq.ds) @ M.T
+        seqs.append(dataclasses.replace(sq, coeff=coeff))
+    k = np.linspace(0.1, 3.0, 30)
+    exact = D[None] - (k**2)[:, None, None] * M[None]
+    rom = VolterraGAF(n_basis=2, pole=0.8, quadratic=False, n_basis2=0).fit(seqs)
+    H = rom.frequency_response(0.6, 45.0, k)
+    assert np.linalg.norm(H - exact) / np.linalg.norm(exact) < 1e-6
+    assert nrmse(rom.predict(seqs[1]), seqs[1].gaf()).max() < 1e-6
+    without = VolterraGAF(n_basis=6, pole=0.8, quadratic=False, n_basis2=0, acceleration=False)
+    Hw = without.fit(seqs).frequency_response(0.6, 45.0, k)
+    assert np.linalg.norm(Hw - exact) / np.linalg.norm(exact) > 0.1

@@ -36,6 +36,11 @@ What it does (paper Sect. 6, issue 8), each stage timed and printed:
    full delta differ by more than the margin, is added to the training runs, the ROMs are
    refitted and the plan solved again, for at most ``--rounds`` (2) rounds and while the
    next round's runs fit the budget; the report says which.
+   When the plan flies no segment of the band (the chute opens at its entry, or no plan
+   exists), there is nothing to verify, and the choice rests on the ROM's verdict that the
+   other options are unsafe: the **baseline check** then runs the full solver on the
+   no-measure path's segments instead (natural attitude, tau 1; reported separately, not
+   counted as verification).
 6. **report** - the report folder ``<out>`` (default ``quickstart_report``): ``report.md``
    with the plan table and Table 4, ``path.png`` (Fig. 25), ``danger_map.png`` with the path
    (Fig. 24), ``delta_path.png`` (ROM vs full delta along the path, Fig. 26) and
@@ -113,6 +118,7 @@ class Settings:
     k_sigma: float = 2.0
     quick: bool = False
     show_progress: bool | None = None
+    check_baseline: bool = True
 
 
 # ---------------------------------------------------------------------------
@@ -476,7 +482,7 @@ def run(settings: Settings) -> dict:
     )
     from planner.atmosphere import StandardAtmosphere1976
     from planner.report import plot_delta_path
-    from planner.verify import plan_conditions
+    from planner.verify import plan_conditions, verify_plan
 
     s = settings
     out = Path(s.out)
@@ -552,6 +558,12 @@ def run(settings: Settings) -> dict:
     with stages.run("verify", "full-solver re-verification, closed loop"):
         settings_file = work / "verification_settings.json"
         n_first = len(plan_conditions(first)) if first.feasible and first.plan is not None else 0
+        base_res, n_target = None, n_first
+        if n_first == 0 and s.check_baseline:
+            # nothing of the band is flown (or no plan): the decision rests on the ROM's danger
+            # verdict on the no-measure path; check that with the full solver instead
+            base_res = planner.evaluate_plan(planner.baseline_plan(), method="none")
+            n_target = len(plan_conditions(base_res))
         reserve_s = 30.0 + stages.seconds.get("rom_check", 0.0)  # report + danger map
         time_left = s.budget_s - stages.elapsed() - reserve_s
         if s.verify_duration_s is not None:
@@ -561,7 +573,7 @@ def run(settings: Settings) -> dict:
             fits, how = True, f"reused from {settings_file}"
         else:
             n_steps, fits = size_verification(
-                n_first,
+                n_target,
                 s.workers,
                 time_left,
                 td.cost,
@@ -578,9 +590,15 @@ def run(settings: Settings) -> dict:
             )
         settings_file.write_text(json.dumps({"n_steps": n_steps, "dt": td.dt}) + "\n")
         duration = n_steps * td.dt
-        est = math.ceil(max(n_first, 1) / s.workers) * td.cost.seconds(n_steps) if n_first else 0
+        est = math.ceil(n_target / s.workers) * td.cost.seconds(n_steps)
+        what = (
+            f"{n_first} flown segment(s) to check"
+            if base_res is None
+            else f"the plan flies no segment; {n_target} segment(s) of the no-measure path to "
+            "check the ROM's danger verdict"
+        )
         say(
-            f"{n_first} flown segment(s) to check; verification runs: {duration:g} s released "
+            f"{what}; verification runs: {duration:g} s released "
             f"({n_steps} steps; training runs {td.full_steps * td.dt:g} s), {how}; "
             f"estimated {est / 60:.1f} min with {s.workers} worker(s), "
             f"{max(time_left, 0) / 60:.1f} min left in the budget"
@@ -630,6 +648,29 @@ def run(settings: Settings) -> dict:
             can_verify=can_verify,
             verify_predictor=lambda p: make_predictor(p.roms, td.modal, atm, duration_s=duration),
         )
+        baseline = None
+        if base_res is not None and n_target:
+            todo = plan_conditions(base_res)
+            need = math.ceil(len(todo) / s.workers) * td.cost.seconds(n_steps)
+            left = s.budget_s - stages.elapsed() - reserve_s
+            if need <= left or s.verify_duration_s is not None or not fits:
+                say(
+                    f"baseline check: {len(todo)} full-solver run(s) on the no-measure path "
+                    f"(natural {veh.natural_alpha_deg:g} deg, tau 1), ~{need / 60:.1f} min"
+                )
+                baseline = verify_plan(
+                    base_res,
+                    run_conditions,
+                    predictor=make_predictor(
+                        planner.predictor.roms, td.modal, atm, duration_s=duration
+                    ),
+                    margin=pcfg.margin,
+                    modes=pcfg.modes,
+                )
+                for ch in baseline.checks:
+                    say(f"segment {ch.segment}: {ch.reason}")
+            else:
+                say(f"baseline check skipped: ~{need / 60:.1f} min needed, {left / 60:.1f} left")
         verify_ds.refresh()
         after = set(verify_ds.runs["run_id"]) if len(verify_ds.runs) else set()
         n_new = len(after - before)
@@ -651,9 +692,27 @@ def run(settings: Settings) -> dict:
                 last["plan"], last["verification"], out / name, k_sigma=s.k_sigma, margin=s.margin
             )
             extra_fig[f"delta_path_round{last['round']}"] = name
+        if baseline is not None:
+            plot_delta_path(
+                base_res,
+                baseline,
+                out / "delta_path_baseline.png",
+                k_sigma=s.k_sigma,
+                margin=s.margin,
+            )
+            extra_fig["delta_path_baseline"] = "delta_path_baseline.png"
         stage_seconds = dict(stages.seconds)
         qs = quickstart_section(
             s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig
+        )
+        qs["baseline_check"] = (
+            None
+            if baseline is None
+            else {
+                "note": "full-solver runs on the no-measure path (not part of 'verified': the "
+                "plan flies no segment of the band); they test the ROM's danger verdict",
+                "checks": [ch.to_dict() for ch in baseline.checks],
+            }
         )
         folder = write_report(
             out,
@@ -669,7 +728,7 @@ def run(settings: Settings) -> dict:
             modes=pcfg.modes,
             title="Fairing recovery plan (quickstart)",
             extra_summary={"quickstart": qs},
-            extra_markdown=quickstart_markdown(qs, loop),
+            extra_markdown=quickstart_markdown(qs, loop) + baseline_markdown(qs),
         )
     # final stage times (the report stage included) into summary.json
     stage_seconds = dict(stages.seconds)
@@ -766,6 +825,53 @@ def quickstart_section(
     }
 
 
+def baseline_markdown(qs: dict) -> str:
+    """The baseline-check section (the no-measure path checked with the full solver)."""
+    b = qs.get("baseline_check")
+    if not b:
+        return ""
+    L = [
+        "",
+        "## Baseline check: the no-measure path with the full solver",
+        "",
+        "The plan flies no segment of the band before the chute opens, so its verification "
+        "is empty; the choice rests on the ROM's verdict that the other options are unsafe. "
+        "These full-solver runs check that verdict on the path flown without measures "
+        "(natural attitude, tau 1). They do not count towards `verified`.",
+        "",
+        "| Segment | Condition (Mach, q Pa, alpha deg) | ROM delta | Full delta | Full class | "
+        "Full solver |",
+        "|---|---|---|---|---|---|",
+    ]
+
+    def f(v):
+        if v is None:
+            return "-"
+        return ", ".join("-" if x is None or math.isnan(x) else f"{x:+.4f}" for x in v)
+
+    for ch in b["checks"]:
+        c = ch["condition"]
+        full = ch["full_delta"]
+        verdict = (
+            "no delta"
+            if full is None
+            else ("unstable" if any(x is not None and x >= 0 for x in full) else "stable")
+        )
+        L.append(
+            f"| {ch['segment']} | {c['mach']:.3f}, {c['q_dyn']:.0f}, {c['alpha_deg']:g} | "
+            f"{f(ch['rom_delta'])} | {f(full)} | {', '.join(ch['full_class'] or []) or '-'} | "
+            f"{verdict} |"
+        )
+    L += [
+        "",
+        "![ROM vs full delta on the no-measure path](delta_path_baseline.png)",
+        "",
+        "*ROM vs full delta on the no-measure path*",
+        "",
+    ]
+    return "\n".join(L)
+
+
 def _dash(v) -> str:
     return "-" if v is None else str(v)
 
@@ -845,7 +951,9 @@ def quickstart_markdown(qs: dict, loop) -> str:
         "budget": "the next round's full-solver runs did not fit the time budget",
     }.get(loop.stop_reason, loop.stop_reason)
     L.append(f"Closed loop stopped: **{loop.stop_reason}** ({reason}).")
-    for name in qs["extra_figures"].values():
+    for key, name in qs["extra_figures"].items():
+        if key == "delta_path_baseline":
+            continue
         L += [
             "",
             f"![ROM vs full delta of the last verified round]({name})",

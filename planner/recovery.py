@@ -316,7 +316,8 @@ class PlanResult:
     status : str
         ``"optimal"`` (converged fixed point), ``"infeasible"``, or
         ``"not_converged"`` (iteration bound reached; ``feasible`` then says
-        whether the last plan is stable on its own trajectory).
+        whether the last plan is stable on its own trajectory), or ``"evaluated"``
+        (a given plan, :meth:`RecoveryPlanner.evaluate_plan`).
     feasible : bool
     plan : Plan or None
     objective : float or None
@@ -728,6 +729,40 @@ class RecoveryPlanner:
             None,
             msg,
             t_start,
+        )
+
+    def evaluate_plan(self, plan: Plan, method: str = "given") -> PlanResult:
+        """A given plan on its own trajectory, as a :class:`PlanResult` (no optimisation).
+
+        ``status`` is ``"evaluated"``; ``feasible`` says whether the plan is stable with the
+        margin at every sample of its flown segments (the predictor's verdict). Its segments
+        carry the worst-case conditions, so :func:`planner.verify.verify_plan` can check it with
+        the full solver - e.g. the no-measure :meth:`baseline_plan`, to see whether the danger
+        the predictor sees there is real.
+        """
+        t0 = time.perf_counter()
+        traj, cond, pred = self._evaluate(plan)
+        stable = bool(self._plan_is_stable(plan, self._unsafe(pred)))
+        msg = (
+            f"{method}: the plan is {'stable' if stable else 'NOT stable'} with the margin on "
+            "its own trajectory (predictor)"
+        )
+        return self._result(
+            method,
+            "evaluated",
+            stable,
+            plan,
+            None,
+            0,
+            False,
+            False,
+            [plan.key],
+            traj,
+            cond,
+            pred,
+            None,
+            msg,
+            t0,
         )
 
     def _plan_is_stable(self, plan: Plan, unsafe) -> bool:

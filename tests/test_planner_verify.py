@@ -324,3 +324,18 @@ def test_closed_loop_compares_the_full_solver_with_the_verify_predictor():
         # the truth is the un-shifted stand-in's or differs from it; either way the shifted ROM
         # disagrees with the full solver by more than the margin somewhere, or is unstable
     assert not ver.verified
+
+
+def test_evaluate_plan_reproduces_the_planned_result():
+    """evaluate_plan(plan) of the optimiser's own plan = the same plan, costs and segments."""
+    pl = make_planner(Rom())
+    res = pl.plan("combined")
+    ev = pl.evaluate_plan(res.plan, method="check")
+    assert ev.status == "evaluated" and ev.feasible and ev.plan == res.plan
+    assert ev.costs == pytest.approx(res.costs)
+    assert plan_conditions(ev) == plan_conditions(res)
+    # the no-measure baseline flies the high-alpha zone the stand-in ROM misses: stable by the
+    # ROM, and its conditions are those of the natural attitude at tau 1
+    base = pl.evaluate_plan(pl.baseline_plan(), method="none")
+    conds = plan_conditions(base)
+    assert conds and all(c["alpha_deg"] == 90.0 and c["tau"] == 1.0 for c in conds)

@@ -68,6 +68,7 @@ states the duration used. ``--verify-duration`` fixes it. The first sizing is st
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import logging
@@ -148,9 +149,12 @@ class Stages:
                     flush=True,
                 )
                 self.t0 = time.perf_counter()
+                self.quiet = counted_extrapolation(name)
+                self.quiet.__enter__()
                 return self
 
             def __exit__(self, *exc):
+                self.quiet.__exit__(*exc)
                 dt = time.perf_counter() - self.t0
                 stages.seconds[name] = stages.seconds.get(name, 0.0) + dt
                 if exc[0] is None:
@@ -162,6 +166,32 @@ class Stages:
 
 def say(text: str) -> None:
     print(f"    {text}", flush=True)
+
+
+@contextlib.contextmanager
+def counted_extrapolation(what: str):
+    """Count the ROM's extrapolation warnings in a block instead of printing each one.
+
+    The planner evaluates the ROM on its whole candidate grid, and conditions outside the
+    training hull are expected there: the predictor marks them untrusted and the planner
+    forbids them (``PlannerConfig.untrusted``). Other warnings pass through unchanged.
+    """
+    from rom import ExtrapolationWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ExtrapolationWarning)
+        yield
+    n = 0
+    for w in caught:
+        if issubclass(w.category, ExtrapolationWarning):
+            n += 1
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if n:
+        say(
+            f"{what}: {n} ROM evaluation(s) reached conditions outside the training hull "
+            "(untrusted: the planner does not use them)"
+        )
 
 
 # ---------------------------------------------------------------------------

@@ -89,7 +89,8 @@ def danger_map(
     Returns
     -------
     dict with ``mach`` (nM,), ``alpha_deg`` (nA,), ``q_dyn`` (nM,), ``tau``,
-    ``delta`` (nM, nA) = max over the judged modes, ``classes`` (nM, nA),
+    ``delta`` (nM, nA) = max over the judged modes (NaN where a mode could not be judged and
+    none is known to diverge), ``classes`` (nM, nA),
     ``trusted`` (nM, nA).
     """
     edges = np.asarray(result.mach_edges)
@@ -107,7 +108,11 @@ def danger_map(
     d, _ = predictor.predict_delta(mm, aa, qq, np.full(mm.shape, tau))
     d = np.asarray(d, dtype=float)
     idx = list(modes) if len(modes) else list(range(d.shape[-1]))
-    dmax = np.max(d[..., idx], axis=-1)
+    dj = d[..., idx]
+    # the worst judged mode; a mode known to diverge makes the point divergent even when another
+    # mode could not be judged (NaN), otherwise an unjudged mode makes it unknown
+    known = np.where(np.isnan(dj), -np.inf, dj).max(axis=-1)
+    dmax = np.where(np.isnan(dj).any(axis=-1) & ~(known > critical_band), np.nan, known)
     trusted = np.asarray(predictor.trusted(mm, aa), dtype=bool)
     return {
         "mach": mach_grid,
@@ -322,7 +327,8 @@ def plot_danger_map(dmap: dict, result: PlanResult, path: Path) -> Path:
             lw=1.5,
             label=f"chute, Mach {result.plan.chute_mach:g}",
         )
-    handles = [Patch(color=_CLASS_COLORS[n], alpha=0.55, label=n) for n in names[:3]]
+    shown = names[:3] + (["unknown"] if np.any(code == 3) else [])
+    handles = [Patch(color=_CLASS_COLORS[n], alpha=0.55, label=n) for n in shown]
     if not dmap["trusted"].all():
         handles.append(Patch(facecolor="none", hatch="//", label="outside trusted hull"))
     ax.legend(handles=handles + ax.get_legend_handles_labels()[0], loc="upper left", fontsize=8)

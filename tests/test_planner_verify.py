@@ -339,3 +339,24 @@ def test_evaluate_plan_reproduces_the_planned_result():
     base = pl.evaluate_plan(pl.baseline_plan(), method="none")
     conds = plan_conditions(base)
     assert conds and all(c["alpha_deg"] == 90.0 and c["tau"] == 1.0 for c in conds)
+
+
+def test_danger_map_classes_with_unjudged_modes():
+    """A mode known to diverge makes a point divergent even if another mode is NaN (not judged);
+    a NaN mode with the others convergent makes it unknown."""
+
+    class TwoModes:
+        n_modes = 2
+
+        def predict_delta(self, mach, alpha_deg, q_dyn, tau):
+            m = np.asarray(mach, dtype=float)
+            d = np.stack([np.where(m > 0.5, np.inf, -0.05), np.where(m > 0.3, np.nan, -0.02)], -1)
+            return d, np.zeros_like(d)
+
+        def trusted(self, mach, alpha_deg):
+            return np.ones(np.broadcast_shapes(np.shape(mach), np.shape(alpha_deg)), dtype=bool)
+
+    comb = make_planner(Rom()).plan("combined")
+    dm = danger_map(TwoModes(), comb, mach_grid=[0.25, 0.4, 0.6], alpha_grid=[0.0, 45.0])
+    assert dm["classes"][:, 0].tolist() == ["convergent", "unknown", "divergent"]
+    assert dm["delta"][0, 0] == pytest.approx(-0.02) and np.isnan(dm["delta"][1, 0])

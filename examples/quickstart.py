@@ -70,6 +70,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
+import importlib.resources
 import json
 import logging
 import math
@@ -86,8 +87,19 @@ log = logging.getLogger("quickstart")
 
 #: The repository root (this file is ``<root>/examples/quickstart.py``).
 REPO_ROOT = Path(__file__).resolve().parent.parent
-#: The shipped reference dataset (coarse mesh), relative to the repository, not the CWD.
-DEFAULT_DATASET = REPO_ROOT / "data" / "reference"
+
+
+def _reference_dataset() -> Path:
+    """The shipped reference dataset: ``reference/`` of the ``data`` package
+    (``importlib.resources``, so neither the working directory nor this file's place matters)."""
+    try:
+        return Path(str(importlib.resources.files("data") / "reference")).resolve()
+    except ModuleNotFoundError:  # pragma: no cover - the project is not installed
+        return REPO_ROOT / "data" / "reference"
+
+
+#: The shipped reference dataset (coarse mesh).
+DEFAULT_DATASET = _reference_dataset()
 
 #: The quickstart's Mach band: the paper's 0.85 -> 0.2 in 4 segments (module docstring).
 MACH_EDGES = (0.85, 0.7, 0.55, 0.4, 0.2)

@@ -45,6 +45,7 @@ from _common import figure_path, write_result  # noqa: E402
 from rom import ROMStabilityPredictor, modal_model_from_record  # noqa: E402
 from rom.validation import (  # noqa: E402
     TARGETS,
+    dynamic_pressure_check,
     evaluate_family,
     load_records,
     split_by_condition,
@@ -235,6 +236,13 @@ def main(argv=None):
     )
     ap.add_argument("--quick", action="store_true", help="smaller models (and synthetic grid)")
     ap.add_argument("--held-out-fraction", type=float, default=0.25)
+    ap.add_argument(
+        "--gaf-holdout",
+        type=int,
+        default=1,
+        help="forced-motion conditions held out for the GAF error when the free responses "
+        "have conditions of their own (the reference dataset)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
@@ -269,7 +277,8 @@ def main(argv=None):
         name = NAME
         dataset = {"synthetic": False, "path": str(args.dataset), "n_runs": len(records)}
     train, test_forced, test_free, held = split_by_condition(
-        records, held_out_fraction=args.held_out_fraction, seed=args.seed
+        records, held_out_fraction=args.held_out_fraction, seed=args.seed,
+        gaf_holdout=args.gaf_holdout,
     )
     _say(
         f"{len(records)} runs; held-out conditions {held}; "
@@ -322,8 +331,12 @@ def main(argv=None):
             r["speedup_batched"] = (
                 r["full_wall_s"] / per if np.isfinite(r["full_wall_s"]) else float("nan")
             )
+    scaling = dynamic_pressure_check(records, models)
     payload.update(
         {
+            "dynamic_pressure_scaling": scaling,
+            "n_forced_runs": sum(r.kind == "forced_motion" for r in records),
+            "n_free_runs": sum(r.kind == "free_response" for r in records),
             "dataset": dataset,
             "held_out_conditions": [list(h) for h in held],
             "targets": TARGETS,
@@ -353,6 +366,19 @@ def main(argv=None):
             f"{r['class_agreement']:>8.1%}{r['speedup']:>10.3g}"
             f"{r.get('speedup_batched', np.nan):>9.3g}{r['n_train_runs']:>7d}{r['n_test_runs']:>6d}"
             f"{r['fit_s']:>8.1f}"
+        )
+    for e in scaling:
+        c = e["collapse"]
+        _say(
+            f"dynamic-pressure scaling at Mach {e['condition'][0]:g}, alpha {e['condition'][1]:g}: "
+            f"q {e['q_dyn'][0]:g} vs {e['q_dyn'][1]:g} Pa: full-solver coefficient NRMSE "
+            f"{c['coeff_nrmse']:.4f} (input mismatch {c['eta_mismatch']:.2e}, static offset "
+            f"{c['mean_offset']:.4f}); ROM GAF NRMSE at the two q: "
+            + ", ".join(
+                f"{f} {v['gaf_nrmse'][0]:.3f} / {v['gaf_nrmse'][1]:.3f}"
+                f"{' (in training)' if all(v['in_training']) else ''}"
+                for f, v in e["models"].items()
+            )
         )
     _say(f"wrote {path}")
     return payload

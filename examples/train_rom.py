@@ -63,6 +63,13 @@ def main(argv=None) -> int:
         help="after validating, refit on every condition and save those models",
     )
     ap.add_argument("--held-out-fraction", type=float, default=0.25)
+    ap.add_argument(
+        "--gaf-holdout",
+        type=int,
+        default=1,
+        help="forced-motion conditions held out for the GAF error when the free responses "
+        "have conditions of their own (the reference dataset)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -78,7 +85,8 @@ def main(argv=None) -> int:
     else:
         records = load_records(args.dataset)
     train, test_forced, test_free, held = split_by_condition(
-        records, held_out_fraction=args.held_out_fraction, seed=args.seed
+        records, held_out_fraction=args.held_out_fraction, seed=args.seed,
+        gaf_holdout=args.gaf_holdout,
     )
     say(
         f"{len(records)} runs ({time.perf_counter() - t0:.0f} s); held-out conditions {held}: "

@@ -38,7 +38,14 @@ chosen per output by generalized cross-validation (Golub, Heath & Wahba 1979:
 evaluated through one SVD of the design matrix), from all runs at a condition
 pooled (any dynamic pressure and thickness: :mod:`rom.scaling`). The basis
 pole, common to all conditions so that the kernels can be interpolated, is
-chosen from ``pole_grid`` by the summed normalised GCV score.
+chosen from ``pole_grid`` (with or without the apparent-mass term, with
+``acceleration="auto"``) by leave-one-condition-out cross-validation of the
+interpolated kernels (``interpolation_cv_``), or by the summed normalised GCV
+score where no condition lies inside the hull of the others. (GCV alone
+favours slow poles on full-solver runs: their states fit the flow's own slow
+start-up transient in-sample with large, cancelling coefficients that blow
+up at another Mach number, where the same physical time scale is another
+reduced one.)
 
 Parametric use: the coefficients identified at the training conditions are
 interpolated over (Mach, alpha) with :mod:`rom.hull` (Delaunay-linear,
@@ -202,8 +209,9 @@ class VolterraGAF(GAFModel):
         Basis functions (besides the instantaneous term) in the second-order kernel.
     velocity : bool
         Include the ``eta'`` (quasi-steady damping) term.
-    acceleration : bool
-        Include the ``eta''`` (apparent mass) term.
+    acceleration : bool or "auto"
+        Include the ``eta''`` (apparent mass) term; "auto" (default) decides
+        with the pole, by the same criterion (``acceleration_``).
     ridge_grid : sequence of float or None
         Relative ridge penalties ``r`` (``lambda = r N`` on unit-variance features).
     n_bootstrap : int
@@ -234,7 +242,7 @@ class VolterraGAF(GAFModel):
         quadratic=True,
         n_basis2=1,
         velocity=True,
-        acceleration=True,
+        acceleration="auto",
         ridge_grid=None,
         n_bootstrap=0,
         bootstrap_blocks=4,
@@ -290,11 +298,13 @@ class VolterraGAF(GAFModel):
             bad("bootstrap_blocks", "must be an integer >= 2")
         if self.interpolation != "auto" and self.interpolation not in condition_interpolators:
             bad("interpolation", f"must be 'auto' or one of {condition_interpolators.names()}")
+        if not (isinstance(self.acceleration, (bool, np.bool_)) or self.acceleration == "auto"):
+            bad("acceleration", "must be True, False or 'auto'")
         return grid, rg
 
     # -- features -------------------------------------------------------------------
     def _n_linear(self, m: int) -> int:
-        return m * (1 + int(bool(self.velocity)) + int(bool(self.acceleration)) + self.n_basis)
+        return m * (1 + int(bool(self.velocity)) + int(bool(self.acceleration_)) + self.n_basis)
 
     def _n_features(self, m: int) -> int:
         p2 = m * (1 + self.n_basis2)
@@ -306,7 +316,7 @@ class VolterraGAF(GAFModel):
         names = [f"eta[{j}]" for j in range(m)]
         if self.velocity:
             names += [f"eta'[{j}]" for j in range(m)]
-        if self.acceleration:
+        if self.acceleration_:
             names += [f"eta''[{j}]" for j in range(m)]
         names += [f"x[{j},{k}]" for j in range(m) for k in range(n)]
         if self.quadratic:
@@ -322,7 +332,7 @@ class VolterraGAF(GAFModel):
         parts = [eta]
         if self.velocity:
             parts.append(etad)
-        if self.acceleration:
+        if self.acceleration_:
             parts.append(etadd)
         lead = eta.shape[:-1]
         m = eta.shape[-1]
@@ -360,9 +370,11 @@ class VolterraGAF(GAFModel):
         grid, rgrid = self._validate_params()
         conds, groups = group_by_condition(seqs)
         poles = [self.pole] if (self.pole is not None or self.n_basis == 0) else list(grid)
-        n_first = self._n_linear(self.n_modes_)
+        accs = (True, False) if self.acceleration == "auto" else (bool(self.acceleration),)
         best = None
-        for pole in poles:
+        for acc, pole in ((a, p) for a in accs for p in poles):
+            self.acceleration_ = acc  # the feature layout of this candidate
+            n_first = self._n_linear(self.n_modes_)
             A, B = make_basis(self.basis, self.n_basis, pole if pole is not None else 1.0)
             feats = [self._seq_features(sq, A, B) for sq in seqs]
             fits, score = [], 0.0
@@ -378,9 +390,20 @@ class VolterraGAF(GAFModel):
                 )
                 fits.append(fit)
                 score += float(np.sum(fit[3])) * X.shape[0]
-            if best is None or score < best[0]:
-                best = (score, pole, feats, fits, (A, B))
-        score, pole, feats, fits, (A, B) = best
+            # the pole (and the apparent-mass term) are shared so that the kernels can be
+            # interpolated: chosen by how well the interpolated kernels predict left-out
+            # conditions where some can be left out, else by the summed GCV score of the
+            # conditions' own fits
+            cv = self._interpolation_cv(
+                seqs, feats, groups, np.stack([f[0] for f in fits]), np.stack([f[1] for f in fits])
+            )
+            finite = [v for v in cv.values() if np.isfinite(v)]
+            key = (0, min(finite)) if finite else (1, score)
+            if best is None or key < best[0]:
+                best = (key, pole, feats, fits, (A, B), score, acc)
+        _, pole, feats, fits, (A, B), score, acc = best
+        self.acceleration_ = acc
+        n_first = self._n_linear(self.n_modes_)
         m, P = self.n_modes_, feats[0].shape[1]
         K = 1 + self.n_bootstrap
         coef = np.empty((K, len(groups), m, P))
@@ -403,19 +426,20 @@ class VolterraGAF(GAFModel):
         self.ridge_penalty_ = rel
         self.gcv_score_ = float(score / sum(sq.n_samples for sq in seqs))
         self.n_features_ = P
-        self.interpolation_cv_ = self._interpolation_cv(seqs, feats, groups)
+        self.interpolation_cv_ = self._interpolation_cv(seqs, feats, groups, coef[0], icpt[0])
         if self.interpolation == "auto":
             cv = {k: v for k, v in self.interpolation_cv_.items() if np.isfinite(v)}
             self.interpolation_ = min(cv, key=cv.get) if cv else "rbf"
         else:
             self.interpolation_ = self.interpolation
 
-    def _interpolation_cv(self, seqs, feats, groups) -> dict:
+    def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0) -> dict:
         """Leave-one-condition-out error of each candidate interpolator.
 
         For every training condition inside the hull of the others, its
-        kernels are predicted from the other conditions' kernels and used on
-        its own training runs; the score is the mean GAF NRMSE there (the static part
+        kernels are predicted from the other conditions' kernels (``coef0``
+        (n_cond, m, P), ``icpt0`` (n_cond, m)) and used on its own training
+        runs; the score is the mean GAF NRMSE there (the static part
         included). NaN when no condition can be left out.
         """
         conds = self.conditions_
@@ -434,8 +458,8 @@ class VolterraGAF(GAFModel):
                 keep = np.delete(np.arange(conds.shape[0]), c)
                 h = ConditionHull(conds[keep])
                 w = interpolation_weights(h, conds[c, 0], conds[c, 1], meth)[0]
-                coef = np.tensordot(w, self.coef_[0, keep], axes=(0, 0))
-                icpt = w @ self.intercept_[0, keep]
+                coef = np.tensordot(w, coef0[keep], axes=(0, 0))
+                icpt = w @ icpt0[keep]
                 for i in groups[c]:
                     pred = icpt + feats[i] @ coef.T
                     errs.append(float(nrmse(pred, seqs[i].coeff).mean()))
@@ -517,7 +541,7 @@ class VolterraGAF(GAFModel):
         if self.velocity:
             E = c[:, off : off + m]
             off += m
-        if self.acceleration:
+        if self.acceleration_:
             M = c[:, off : off + m]
             off += m
         H = D[None].astype(complex) + 1j * k[:, None, None] * E[None] - (k**2)[:, None, None] * M[None]
@@ -535,6 +559,7 @@ class VolterraGAF(GAFModel):
     def _get_state(self):
         meta = {
             "pole": self.pole_,
+            "acceleration": bool(self.acceleration_),
             "gcv_score": self.gcv_score_,
             "n_features": self.n_features_,
             "interpolation": self.interpolation_,
@@ -549,6 +574,7 @@ class VolterraGAF(GAFModel):
     def _set_state(self, meta, arrays):
         self._validate_params()
         self.pole_ = None if meta["pole"] is None else float(meta["pole"])
+        self.acceleration_ = bool(meta["acceleration"])
         self.gcv_score_ = float(meta["gcv_score"])
         self.n_features_ = int(meta["n_features"])
         self.interpolation_ = str(meta["interpolation"])
@@ -598,7 +624,7 @@ class _VolterraStepper:
             *plan.structure_args(),
             np.ascontiguousarray(self.coef), np.ascontiguousarray(self.icpt),
             self.phi, self.g0, self.g1, np.ascontiguousarray(self.gain, dtype=float),
-            bool(mdl.velocity), bool(mdl.acceleration), np.ascontiguousarray(self.inv_ds2),
+            bool(mdl.velocity), bool(mdl.acceleration_), np.ascontiguousarray(self.inv_ds2),
             bool(mdl.quadratic), int(mdl.n_basis2) if mdl.quadratic else 0,
             plan.hold_linear, plan.nt, *plan.output_args(),
         )

@@ -599,6 +599,12 @@ def run(settings: Settings) -> dict:
     # 5. verify -------------------------------------------------------------------------
     with stages.run("verify", "full-solver re-verification, closed loop"):
         settings_file = work / "verification_settings.json"
+        # a stored sizing is reused only for the same training runs (dataset, mesh, step)
+        sizing_key = {
+            "dataset": str(td.path.resolve()),
+            "mesh": td.reference.config.get("mesh"),
+            "dt": td.dt,
+        }
         n_first = len(plan_conditions(first)) if first.feasible and first.plan is not None else 0
         base_res, n_target = None, n_first
         if n_first == 0 and s.check_baseline:
@@ -610,8 +616,8 @@ def run(settings: Settings) -> dict:
         time_left = s.budget_s - stages.elapsed() - reserve_s
         if s.verify_duration_s is not None:
             n_steps, fits, how = int(round(s.verify_duration_s / td.dt)), True, "--verify-duration"
-        elif settings_file.exists():
-            n_steps = int(json.loads(settings_file.read_text())["n_steps"])
+        elif _stored_sizing(settings_file, sizing_key) is not None:
+            n_steps = _stored_sizing(settings_file, sizing_key)
             fits, how = True, f"reused from {settings_file}"
         else:
             n_steps, fits = size_verification(
@@ -630,7 +636,7 @@ def run(settings: Settings) -> dict:
                 n_steps,
                 td.min_steps,
             )
-        settings_file.write_text(json.dumps({"n_steps": n_steps, "dt": td.dt}) + "\n")
+        settings_file.write_text(json.dumps({"n_steps": n_steps, **sizing_key}) + "\n")
         duration = n_steps * td.dt
         est = math.ceil(n_target / s.workers) * td.cost.seconds(n_steps)
         what = (
@@ -789,6 +795,19 @@ def run(settings: Settings) -> dict:
         f"{loop.stop_reason} after {loop.n_rounds} round(s); report: {folder}/report.md"
     )
     return summary
+
+
+def _stored_sizing(path: Path, key: dict) -> int | None:
+    """Released steps stored by an earlier run with the same ``key``, else None."""
+    if not path.exists():
+        return None
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if any(stored.get(k) != v for k, v in json.loads(json.dumps(key)).items()):
+        return None
+    return int(stored["n_steps"])
 
 
 def _rewrite_timings(md_path: Path, stage_seconds: dict) -> None:

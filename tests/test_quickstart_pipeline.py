@@ -208,3 +208,15 @@ def test_quickstart_pipeline_on_the_tiny_problem(tmp_path, monkeypatch):
     assert len(data.Dataset(out / "work" / "verification").runs) == len(runs)
     assert again["stage_seconds"]["verify"] < st["verify"]
     assert os.path.exists(out / "work" / "verification_settings.json")
+
+
+def test_stored_sizing_is_reused_only_for_the_same_training_runs(tmp_path):
+    f = tmp_path / "verification_settings.json"
+    key = {"dataset": "/a/b", "mesh": {"preset": "coarse", "surface_size": 0.3}, "dt": 0.005}
+    assert qs._stored_sizing(f, key) is None
+    f.write_text(json.dumps({"n_steps": 850, **key}))
+    assert qs._stored_sizing(f, key) == 850
+    assert qs._stored_sizing(f, dict(key, dataset="/other")) is None
+    assert qs._stored_sizing(f, dict(key, mesh={"preset": "tiny"})) is None
+    f.write_text("not json")
+    assert qs._stored_sizing(f, key) is None

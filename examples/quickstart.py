@@ -56,8 +56,9 @@ budget (``--budget-min``, default 18): from the per-step cost the training runs 
 (their summaries' ``cost`` and ``wall_s``), the number of runs and workers and the time left
 after the earlier stages, the longest duration (a multiple of 0.25 s, at most the training
 runs' 5 s) that fits is used, but never less than the shortest record whose judging window
-(after the first quarter, as the full solver judges) still holds ``min_cycles + 0.5`` cycles
-of the lowest mode (about 2.25 s for the fairing's 2.23 Hz torsion mode); if even that does
+(after the first quarter, as the full solver judges) holds the ``min_cycles + 2`` cycles the
+decay analysis needs of the lowest mode, allowing 10 % aerodynamic softening (3.5 s for the
+fairing's 2.23 Hz torsion mode: a 2.25 s coarse run left it undetermined); if even that does
 not fit it runs anyway and says the budget is exceeded. The ROM's delta that is compared
 with the full solver's is simulated over the same duration (like with like); the planning
 itself uses the training runs' 5 s. A delta from a shorter window is less certain: the report
@@ -250,14 +251,24 @@ class RunCost:
         return self.fixed_s + self.per_step_s * int(n_steps)
 
 
+#: Lowest response frequency assumed, as a fraction of the lowest structural one (the flow's
+#: aerodynamic stiffness may soften a mode; the coarse runs showed +12 % at 90 deg).
+SOFTENING = 0.9
+
+
 def min_judgeable_steps(record, dt: float, quantum: int = DURATION_QUANTUM) -> int:
-    """Shortest record (released steps, a multiple of ``quantum``) whose judging window holds
-    ``min_cycles + 0.5`` cycles of the lowest mode, judged as the full solver judges (after
-    ``transient_fraction`` of the record)."""
+    """Shortest record (released steps, a multiple of ``quantum``) in which the full solver's
+    decay analysis can judge the lowest mode.
+
+    :func:`fsi_core.analysis.decay_rate` refuses a window shorter than ``min_cycles + 2``
+    periods of the response frequency (one period goes to the running mean, about one to the
+    per-cycle fits), and the window starts after ``transient_fraction`` of the record. The
+    response frequency is taken as :data:`SOFTENING` times the lowest structural frequency.
+    """
     an = record.config.get("analysis") or {}
     frac = float(an.get("transient_fraction", 0.25))
-    cycles = float(an.get("min_cycles", 3)) + 0.5
-    f_low = float(np.min(record.summary["mode_frequencies_hz"]))
+    cycles = float(an.get("min_cycles", 3)) + 2.0
+    f_low = SOFTENING * float(np.min(record.summary["mode_frequencies_hz"]))
     n = cycles / (f_low * (1.0 - frac)) / dt
     return int(math.ceil(n / quantum) * quantum)
 

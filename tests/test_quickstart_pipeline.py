@@ -84,15 +84,16 @@ def test_size_verification_fits_the_budget_exactly():
 
 
 def test_min_judgeable_steps_holds_the_cycles_of_the_lowest_mode():
+    """The decay analysis needs min_cycles + 2 periods in the window after the first quarter."""
     rec = fake_record(wall_s=1.0, n_steps=1000, cfd=0.1, coupling=0.0)
     n = qs.min_judgeable_steps(rec, 0.005)
     assert n % qs.DURATION_QUANTUM == 0
 
-    def cycles(k):  # cycles of the 2.233 Hz mode in the judging window of k steps
-        return (1 - 0.25) * k * 0.005 * 2.233
+    def cycles(k):  # cycles of the (softened) 2.233 Hz mode in the judging window of k steps
+        return (1 - 0.25) * k * 0.005 * qs.SOFTENING * 2.233
 
-    assert cycles(n) >= 3.5 > cycles(n - qs.DURATION_QUANTUM)
-    assert n == 450
+    assert cycles(n) >= 3 + 2 > cycles(n - qs.DURATION_QUANTUM)
+    assert n == 700
 
 
 def test_verification_config_is_the_training_solver_on_a_free_response():

@@ -33,7 +33,9 @@ each run's mean; the loss is the mean squared error in units of
 :math:`\sigma_\mathrm{dyn}`.
 
 Training: first a linear model per training condition on the projected
-windows (ridge, GCV penalty): its kernel is where the hypernetwork's output
+windows (ridge; the penalty by leave-one-condition-out cross-validation
+through the hypernetwork where enough conditions allow it, else by GCV:
+:meth:`NeuralGAF._condition_fits`): its kernel is where the hypernetwork's output
 layer starts (solved by least squares through every condition's kernel) and
 its response at rest is what the static head is fitted to; then everything
 but the static head is trained with Adam (mini-batches, gradient-norm
@@ -70,6 +72,11 @@ from .base import GAFModel, families
 from .scaling import AeroSequence, group_by_condition
 
 __all__ = ["NeuralGAF"]
+
+#: Fewest training conditions inside the hull of the others for a
+#: cross-validated choice of the linear kernels' penalty: one left-out
+#: condition is a single interpolation, too noisy an estimate to choose by.
+MIN_CV_CONDITIONS = 2
 
 log = logging.getLogger(__name__)
 
@@ -449,24 +456,69 @@ class NeuralGAF(GAFModel):
         )
 
     @staticmethod
-    def _condition_fits(z, Y, cid, n_cond):
-        """Per-condition linear models ``Y ~ W_c z + b_c`` (ridge, penalty by GCV, float64).
+    def _condition_fits(z, Y, cid, ucond, hc):
+        """Per-condition linear models ``Y ~ W_c z + b_c`` (ridge, float64).
 
         ``z`` are the windows projected on the lag basis; a window of
         2 m n_lags raw inputs from a few runs per condition would over-fit, the
-        projection and the GCV penalty keep the fit well posed. ``b_c`` is the
+        projection and the ridge penalty keep the fit well posed. ``b_c`` is the
         response at rest (``eta = 0`` over the whole window): the static part.
+
+        The kernels are used between conditions through the hypernetwork
+        (least squares in the condition code ``hc``). Where at least
+        :data:`MIN_CV_CONDITIONS` training conditions lie inside the hull of
+        the others (``ucond``), the penalty (one per output, common to all
+        conditions) is chosen by leave-one-condition-out cross-validation:
+        each such condition gets its kernel from the others' through ``hc``
+        and is scored by the NRMSE of its fluctuating GAFs. GCV per condition
+        picks tiny penalties on full-solver runs, whose large, cancelling
+        kernels are exact at their own condition and blow up between
+        conditions (10-30 x the GAF on the reference data). Otherwise
+        (too few conditions for a cross-validated choice) GCV per condition
+        decides.
         """
-        from .volterra import DEFAULT_RIDGE_GRID, ridge_gcv
+        from .hull import ConditionHull
+        from .volterra import DEFAULT_RIDGE_GRID, _ridge_fixed, ridge_gcv
 
         zf = z.reshape(z.shape[0], -1)
-        W, b = [], []
+        n_cond, m, P = ucond.shape[0], Y.shape[1], zf.shape[1]
+        inner = []
+        if n_cond >= 3:
+            for c in range(n_cond):
+                rest = np.delete(ucond, c, axis=0)
+                if ConditionHull(rest).contains(ucond[c, 0], ucond[c, 1], tol=1e-6):
+                    inner.append(c)
+        if len(inner) < MIN_CV_CONDITIONS:
+            W, b = [], []
+            for c in range(n_cond):
+                sel = cid == c
+                Wc, bc, _, _ = ridge_gcv(zf[sel], Y[sel], DEFAULT_RIDGE_GRID)
+                W.append(Wc.ravel())
+                b.append(bc)
+            return np.array(W), np.array(b)
+        grid = DEFAULT_RIDGE_GRID
+        Wr = np.empty((len(grid), n_cond, m, P))
+        br = np.empty((len(grid), n_cond, m))
         for c in range(n_cond):
             sel = cid == c
-            Wc, bc, _, _ = ridge_gcv(zf[sel], Y[sel], DEFAULT_RIDGE_GRID)
-            W.append(Wc.ravel())
-            b.append(bc)
-        return np.array(W), np.array(b)
+            for k, r in enumerate(grid):
+                Wr[k, c], br[k, c] = _ridge_fixed(zf[sel], Y[sel], [(r, 1.0)] * m, P)
+        H = np.column_stack([hc, np.ones(n_cond)])
+        err = np.zeros((len(grid), m))
+        for c in inner:
+            keep = np.delete(np.arange(n_cond), c)
+            sel = cid == c
+            yc = Y[sel] - Y[sel].mean(axis=0)
+            sd = np.where(yc.std(axis=0) > 0, yc.std(axis=0), 1.0)
+            for k in range(len(grid)):
+                sol = np.linalg.lstsq(H[keep], Wr[k, keep].reshape(keep.size, -1), rcond=None)[0]
+                pred = zf[sel] @ (H[c] @ sol).reshape(m, P).T
+                pred -= pred.mean(axis=0)
+                err[k] += np.sqrt(np.mean((pred - yc) ** 2, axis=0)) / sd
+        kb = np.argmin(err, axis=0)  # per output
+        W = np.stack([Wr[kb[i], :, i] for i in range(m)], axis=1)  # (n_cond, m, P)
+        b = np.stack([br[kb[i], :, i] for i in range(m)], axis=1)
+        return W.reshape(n_cond, -1), b
 
     def _fit_static(self, net, ucond, target, weight):
         """Fit the static head to per-condition targets (L-BFGS, float64), then freeze it.
@@ -525,14 +577,14 @@ class NeuralGAF(GAFModel):
             z = np.einsum(
                 "ncl,lk->nck", Xtr.numpy().astype(np.float64), net.lag_basis.double().numpy()
             )
-            W, b = self._condition_fits(z, Y, cid, n_cond)
+            with torch.no_grad():
+                hc = net.cond(ucond).double().numpy()
+            W, b = self._condition_fits(z, Y, cid, ucond.double().numpy(), hc)
             # 2. static head through b_c (the response at rest)
             static_loss = self._fit_static(net, ucond, b / r, counts / counts.sum())
             # 3. hypernetwork output layer through W_c: linear in the condition code h_c, so the
             #    minimum-norm least-squares solution reproduces every W_c exactly when there are
             #    at most cond_hidden + 1 training conditions
-            with torch.no_grad():
-                hc = net.cond(ucond).double().numpy()
             sol = np.linalg.lstsq(np.column_stack([hc, np.ones(n_cond)]), W, rcond=None)[0]
             with torch.no_grad():
                 net.skip.weight.copy_(torch.as_tensor(sol[:-1].T, dtype=torch.float32))

@@ -59,6 +59,17 @@ __all__ = ["ROMStabilityPredictor", "stability_map"]
 log = logging.getLogger(__name__)
 
 
+def _nan_spread(x):
+    """Standard deviation (ddof 1) over axis 0 ignoring NaN members; NaN where fewer than two
+    are left (``np.nanstd`` without its degrees-of-freedom warning)."""
+    ok = ~np.isnan(x)
+    n = ok.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(ok, x, 0.0).sum(axis=0) / np.maximum(n, 1)
+        var = (np.where(ok, x - mean, 0.0) ** 2).sum(axis=0) / np.maximum(n - 1, 1)
+    return np.where(n >= 2, np.sqrt(var), np.nan)
+
+
 class ROMStabilityPredictor:
     """Stability predictor backed by ROM-coupled simulations (see the module docstring).
 
@@ -247,10 +258,7 @@ class ROMStabilityPredictor:
             d, c = self._deltas(rom, mach_, alpha_, q_, tau_, temp, t, show_progress)
             centre = d.mean(axis=0) if rom.central == "mean" else d[0]
             boot = d if rom.central == "mean" else d[1:]
-            with np.errstate(invalid="ignore"):
-                sig = (
-                    np.nanstd(boot, axis=0, ddof=1) if boot.shape[0] >= 2 else np.zeros_like(centre)
-                )
+            sig = _nan_spread(boot) if boot.shape[0] >= 2 else np.zeros_like(centre)
             fam_delta.append(centre)
             fam_sigma.append(sig)
             if rom.central == "mean":

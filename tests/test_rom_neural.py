@@ -87,3 +87,38 @@ def test_window_is_resampled_at_any_step():
     pf, pc = nn.predict_coefficients(fine), nn.predict_coefficients(coarse)
     # float32 network: 1e-5 of the signal
     np.testing.assert_allclose(pf[::2], pc, rtol=0, atol=1e-5 * np.abs(pc).max())
+
+
+def _kernel_problem(transferable, seed=0):
+    """Windows and targets at a 3 x 3 grid of conditions: one shared kernel (a GAF that
+    carries over between conditions) or an unrelated kernel per condition."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(-1.0, 1.0, 3)
+    ucond = np.array([(a, b) for a in g for b in g])
+    hc = np.tanh(ucond @ rng.normal(size=(2, 8)) + rng.normal(size=8))
+    n, m, P = 400, 2, 6
+    z = rng.normal(size=(ucond.shape[0] * n, 1, P))
+    cid = np.repeat(np.arange(ucond.shape[0]), n)
+    shared = rng.normal(size=(m, P))
+    Wc = shared[None] if transferable else 5.0 * rng.normal(size=(ucond.shape[0], m, P))
+    W = np.broadcast_to(Wc, (ucond.shape[0], m, P))[cid]
+    Y = np.einsum("np,nmp->nm", z[:, 0], W) + 0.1 * rng.normal(size=(cid.size, m))
+    return z, Y, cid, ucond, hc, np.broadcast_to(Wc, (ucond.shape[0], m, P))
+
+
+def test_linear_kernels_are_kept_where_they_carry_over_and_shrunk_where_not():
+    """Leave-one-condition-out choice of the kernels' penalty (NeuralGAF._condition_fits):
+    a kernel shared by all conditions is recovered to the noise level (noise 0.1 on
+    unit-variance windows, 400 samples: measured 0.6 % of the kernel; asserted 2 %);
+    unrelated per-condition kernels (not predictable from the neighbours) are shrunk far
+    below the exact per-condition ones (measured norm ratio 0.09; asserted < 0.5), which
+    would blow up between conditions."""
+    from rom.neural import NeuralGAF
+
+    z, Y, cid, ucond, hc, true = _kernel_problem(True)
+    W, _ = NeuralGAF._condition_fits(z, Y, cid, ucond, hc)
+    W = W.reshape(true.shape)
+    assert np.max(np.linalg.norm(W - true, axis=(1, 2))) < 0.02 * np.linalg.norm(true[0])
+    z, Y, cid, ucond, hc, true = _kernel_problem(False)
+    W, _ = NeuralGAF._condition_fits(z, Y, cid, ucond, hc)
+    assert np.linalg.norm(W) < 0.5 * np.linalg.norm(true)

@@ -292,8 +292,11 @@ class DragModel:
 
     The data are "Mach levels": at each Mach a set of (alpha, Cd) points. At a
     query ``(alpha, M)`` each level is interpolated linearly in alpha, then the
-    levels linearly in Mach; on a complete grid this is bilinear interpolation,
-    and levels with different alpha sets (an incomplete sweep) still work. Outside
+    levels linearly in Mach; on a complete grid this is bilinear interpolation.
+    Levels with different alpha sets (an incomplete sweep) still work: only the
+    levels whose alpha range covers the query angle take part in the Mach
+    interpolation (a level measured at 0 deg alone says nothing about 90 deg),
+    unless none does, when all levels are used with their edge values. Outside
     the data the value is held at the nearest edge (no extrapolation) and
     :meth:`extrapolated` says so.
 
@@ -490,15 +493,26 @@ class DragModel:
         if mach is None:
             raise ConfigError("DragModel.cd: this model depends on Mach; pass mach")
         alpha_b, mach_b = np.broadcast_arrays(alpha, np.asarray(mach, dtype=float))
-        vals = np.stack([np.interp(alpha_b, a, c) for _, a, c in self._levels], axis=-1)
-        # linear in Mach between levels (held outside)
-        ml = self.mach_levels
-        x = np.clip(mach_b, ml[0], ml[-1])
-        j = np.clip(np.searchsorted(ml, x, side="right") - 1, 0, len(ml) - 2)
-        w = (x - ml[j]) / (ml[j + 1] - ml[j])
-        lo = np.take_along_axis(vals, j[..., None], axis=-1)[..., 0]
-        hi = np.take_along_axis(vals, (j + 1)[..., None], axis=-1)[..., 0]
-        return lo + w * (hi - lo)
+        out = np.empty(alpha_b.shape)
+        a_u, inv = np.unique(alpha_b, return_inverse=True)
+        inv = inv.reshape(alpha_b.shape)
+        for k, av in enumerate(a_u):  # one Mach profile per distinct angle (few in practice)
+            ml, vals = self._mach_profile(float(av))
+            sel = inv == k
+            out[sel] = np.interp(mach_b[sel], ml, vals)  # linear in Mach, held outside
+        return out
+
+    def _mach_profile(self, alpha: float):
+        """(Mach levels, Cd at ``alpha``) of the levels whose alpha range covers ``alpha``
+        (all levels if none does)."""
+        cover = [
+            (m, np.interp(alpha, a, c))
+            for m, a, c in self._levels
+            if a[0] - 1e-9 <= alpha <= a[-1] + 1e-9
+        ]
+        if not cover:
+            cover = [(m, np.interp(alpha, a, c)) for m, a, c in self._levels]
+        return np.array([m for m, _ in cover]), np.array([v for _, v in cover])
 
     def at_alpha(self, alpha_deg: float):
         """Fast scalar ``cd(mach)`` at a fixed angle (exact restriction of :meth:`cd`)."""
@@ -506,7 +520,7 @@ class DragModel:
         if not self.mach_dependent:
             c0 = float(vals[0])
             return lambda mach: c0
-        ml = self.mach_levels
+        ml, vals = self._mach_profile(float(alpha_deg))
         return lambda mach: float(np.interp(mach, ml, vals))
 
     def extrapolated(self, alpha_deg, mach=None):

@@ -223,6 +223,13 @@ def test_drag_from_points_averages_repeats_and_handles_incomplete_grids():
     assert dm.cd(45.0, 0.6) == pytest.approx(0.5 * (0.9 + 0.95))
     alpha_only = DragModel.from_points(a, c)  # averaged over Mach
     assert alpha_only.cd(0.0) == pytest.approx(0.35) and not alpha_only.mach_dependent
+    # a level measured at one angle only (Mach 0.85, 0 deg) does not vote at other angles:
+    # 90 deg at Mach 0.85 is held from the levels that know 90 deg, not set to its 0 deg value
+    dm2 = DragModel.from_points(a + [0.0], c + [0.2], m + [0.85])
+    assert dm2.cd(90.0, 0.85) == pytest.approx(1.5) and dm2.cd(0.0, 0.85) == pytest.approx(0.2)
+    assert dm2.cd(0.0, 0.775) == pytest.approx(0.3)  # halfway between 0.4 (0.7) and 0.2 (0.85)
+    assert dm2.at_alpha(90.0)(0.85) == pytest.approx(1.5)
+    assert dm2.cd(np.array([90.0, 0.0]), np.array([0.85, 0.85])) == pytest.approx([1.5, 0.2])
 
 
 class _FakeRecord:

@@ -250,6 +250,16 @@ class RunCost:
     def seconds(self, n_steps: int) -> float:
         return self.fixed_s + self.per_step_s * int(n_steps)
 
+    def scaled(self, factor: float) -> "RunCost":
+        """The same runs on a machine ``factor`` times slower (e.g. shared with other jobs)."""
+        return RunCost(self.fixed_s * factor, self.per_step_s * factor, self.n_records)
+
+
+def load_factor(load_1min: float, workers: int, cores: int) -> float:
+    """Expected slow-down of ``workers`` single-threaded runs on ``cores`` cores already running
+    ``load_1min`` processes: ``max(1, (load + workers) / cores)`` (fair time-sharing)."""
+    return max(1.0, (float(load_1min) + int(workers)) / max(1, int(cores)))
+
 
 #: Lowest response frequency assumed, as a fraction of the lowest structural one (the flow's
 #: aerodynamic stiffness may soften a mode; the coarse runs showed +12 % at 90 deg).
@@ -567,10 +577,13 @@ def run(settings: Settings) -> dict:
             f"vehicle (structural model of the runs): {veh.mass_kg:.1f} kg, skins "
             f"{veh.shell_mass_kg:.1f} kg scale with tau (+{veh.added_mass(1.5):.0f} kg at 1.5)"
         )
+        factor = load_factor(load_start[0], s.workers, os.cpu_count() or 1)
+        cost = td.cost.scaled(factor)
         say(
             f"full-solver cost from {td.cost.n_records} runs: {td.cost.fixed_s:.0f} s + "
             f"{td.cost.per_step_s:.3f} s per released step ({td.cost.seconds(td.full_steps):.0f} "
-            f"s for the training runs' {td.full_steps} steps)"
+            f"s for the training runs' {td.full_steps} steps); x {factor:.2f} for the machine's "
+            f"load ({load_start[0]:.1f} processes on {os.cpu_count()} cores before this run)"
         )
 
     # 2. train --------------------------------------------------------------------------
@@ -635,7 +648,7 @@ def run(settings: Settings) -> dict:
                 n_target,
                 s.workers,
                 time_left,
-                td.cost,
+                cost,
                 full_steps=td.full_steps,
                 min_steps=td.min_steps,
             )
@@ -649,7 +662,7 @@ def run(settings: Settings) -> dict:
             )
         settings_file.write_text(json.dumps({"n_steps": n_steps, **sizing_key}) + "\n")
         duration = n_steps * td.dt
-        est = math.ceil(n_target / s.workers) * td.cost.seconds(n_steps)
+        est = math.ceil(n_target / s.workers) * cost.seconds(n_steps)
         what = (
             f"{n_first} flown segment(s) to check"
             if base_res is None
@@ -680,7 +693,7 @@ def run(settings: Settings) -> dict:
         )
 
         def can_verify(round_index, todo):
-            need = math.ceil(len(todo) / s.workers) * td.cost.seconds(n_steps)
+            need = math.ceil(len(todo) / s.workers) * cost.seconds(n_steps)
             left = s.budget_s - stages.elapsed() - reserve_s
             say(
                 f"round {round_index}: {len(todo)} new run(s) need ~{need / 60:.1f} min, "
@@ -710,7 +723,7 @@ def run(settings: Settings) -> dict:
         baseline = None
         if base_res is not None and n_target:
             todo = plan_conditions(base_res)
-            need = math.ceil(len(todo) / s.workers) * td.cost.seconds(n_steps)
+            need = math.ceil(len(todo) / s.workers) * cost.seconds(n_steps)
             left = s.budget_s - stages.elapsed() - reserve_s
             if need <= left or s.verify_duration_s is not None or not fits:
                 say(
@@ -762,7 +775,19 @@ def run(settings: Settings) -> dict:
             extra_fig["delta_path_baseline"] = "delta_path_baseline.png"
         stage_seconds = dict(stages.seconds)
         qs = quickstart_section(
-            s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig
+            s,
+            td,
+            rom_info,
+            check,
+            loop,
+            n_steps,
+            how,
+            fits,
+            n_new,
+            after,
+            load_start,
+            extra_fig,
+            factor,
         )
         qs["baseline_check"] = (
             None
@@ -837,7 +862,7 @@ def _rewrite_timings(md_path: Path, stage_seconds: dict) -> None:
 
 
 def quickstart_section(
-    s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig
+    s, td, rom_info, check, loop, n_steps, how, fits, n_new, after, load_start, extra_fig, factor
 ) -> dict:
     """The ``quickstart`` entry of summary.json."""
     veh = td.vehicle
@@ -884,6 +909,7 @@ def quickstart_section(
             "fits_budget": fits,
             "min_judgeable_steps": td.min_steps,
             "cost_model": asdict(td.cost),
+            "load_factor": factor,
             "workers": s.workers,
             "backend": s.backend,
             "dataset": str(Path(s.out) / "work" / "verification"),
@@ -991,6 +1017,13 @@ def quickstart_markdown(qs: dict, loop) -> str:
         f"{v['how']}; the ROM delta compared with the full solver's is simulated over the "
         "same duration. A delta judged on a shorter window is less certain than one "
         "from the full 5 s."
+    )
+    cm = v["cost_model"]
+    L.append(
+        f"- cost model of one run (budget and estimates): the training runs' "
+        f"{cm['fixed_s']:.0f} s + "
+        f"{cm['per_step_s']:.3f} s per released step, x {v['load_factor']:.2f} for the load of "
+        f"the machine at the start (load average {qs['load_average_start'][0]:.1f})."
     )
     if not v["fits_budget"]:
         L.append(

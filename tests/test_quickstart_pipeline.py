@@ -221,3 +221,11 @@ def test_stored_sizing_is_reused_only_for_the_same_training_runs(tmp_path):
     assert qs._stored_sizing(f, dict(key, mesh={"preset": "tiny"})) is None
     f.write_text("not json")
     assert qs._stored_sizing(f, key) is None
+
+
+def test_load_factor_is_fair_time_sharing():
+    assert qs.load_factor(0.0, 2, 2) == 1.0  # an idle 2-core machine runs 2 workers at speed
+    assert qs.load_factor(2.0, 2, 2) == 2.0  # two other busy processes: half speed each
+    assert qs.load_factor(0.5, 1, 4) == 1.0
+    slow = qs.RunCost(10.0, 0.5, 3).scaled(2.0)
+    assert (slow.fixed_s, slow.per_step_s) == (20.0, 1.0)

@@ -332,9 +332,29 @@ def main(argv=None):
                 r["full_wall_s"] / per if np.isfinite(r["full_wall_s"]) else float("nan")
             )
     scaling = dynamic_pressure_check(records, models)
+    # per held-out free response: full-solver and ROM delta / class per mode
+    fams = ("volterra", "neural", "quasi_steady")
+    free_table = [
+        {
+            "run_id": d["run_id"],
+            "mach": d["condition"][0],
+            "alpha_deg": d["condition"][1],
+            "q_dyn": d["q_dyn"],
+            "tau": d["tau"],
+            "delta_full": d["delta_full"],
+            "class_full": d["class_full"],
+            **{
+                f: {"delta": results[f]["free"][k]["delta_rom"],
+                    "class": results[f]["free"][k]["class_rom"]}
+                for f in fams
+            },
+        }
+        for k, d in enumerate(results["volterra"]["free"])
+    ]
     payload.update(
         {
             "dynamic_pressure_scaling": scaling,
+            "free_responses": free_table,
             "n_forced_runs": sum(r.kind == "forced_motion" for r in records),
             "n_free_runs": sum(r.kind == "free_response" for r in records),
             "dataset": dataset,

@@ -271,6 +271,8 @@ def evaluate_family(rom, test_forced, test_free, *, keep_histories: bool = True)
                     "q_full": rec.histories["q"],
                     "delta_rom": d,
                     "delta_full": d_full[-1],
+                    "class_rom": c_rom[-1],
+                    "class_full": c_full[-1],
                 }
             )
     res = {

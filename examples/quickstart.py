@@ -133,6 +133,7 @@ class Settings:
     quick: bool = False
     show_progress: bool | None = None
     check_baseline: bool = True
+    scheduler: str | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -682,14 +683,17 @@ def run(settings: Settings) -> dict:
         vds_path = work / "verification"
         verify_ds = data.Dataset.create(vds_path, exist_ok=True)
         before = set(verify_ds.runs["run_id"]) if len(verify_ds.runs) else set()
+        backend_options = {"n_workers": s.workers}
+        if s.scheduler:
+            backend_options = {"scheduler": s.scheduler}
         run_conditions = sweep_run_conditions(
             verify_ds,
             base,
             runner=runner,
             backend=s.backend,
-            n_workers=s.workers,
             name="quickstart_verification",
             show_progress=s.show_progress,
+            **backend_options,
         )
 
         def can_verify(round_index, todo):
@@ -1089,7 +1093,15 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--workers", type=int, default=2, help="full-solver runs in parallel")
     ap.add_argument("--backend", default="local", help="sweep backend: local | serial | dask")
+    ap.add_argument(
+        "--scheduler", default=None, help="Dask scheduler address (backend dask), tcp://HOST:PORT"
+    )
     ap.add_argument("--rounds", type=int, default=2, help="closed-loop rounds at most")
+    ap.add_argument(
+        "--no-baseline-check",
+        action="store_true",
+        help="when the plan flies no segment, do not check the no-measure path instead",
+    )
     ap.add_argument("--families", default="volterra,neural", help="ROM families, comma-separated")
     ap.add_argument("--no-compare", action="store_true", help="skip the single methods (Table 4)")
     ap.add_argument(
@@ -1119,6 +1131,8 @@ def main(argv=None) -> int:
         rounds=args.rounds,
         families=tuple(f.strip() for f in args.families.split(",") if f.strip()),
         compare=not args.no_compare,
+        check_baseline=not args.no_baseline_check,
+        scheduler=args.scheduler,
         verify_duration_s=args.verify_duration,
     )
     if args.quick:

@@ -53,8 +53,9 @@ A 5 s full-solver run of the coarse mesh costs ~8 min of one core (150 steady it
 60 frozen steps, 1000 released steps at dt = 0.005 s), so re-verifying every segment at the
 full 5 s does not fit 20 minutes on 2 cores. The released duration is therefore sized to the
 budget (``--budget-min``, default 18): from the per-step cost the training runs recorded
-(their summaries' ``cost`` and ``wall_s``), the number of runs and workers and the time left
-after the earlier stages, the longest duration (a multiple of 0.25 s, at most the training
+(their summaries' ``cost`` and ``wall_s``; scaled by ``max(1, (load + workers) / cores)``
+for a machine already running ``load`` processes when the quickstart starts), the number of
+runs and workers and the time left after the earlier stages, the longest duration (a multiple of 0.25 s, at most the training
 runs' 5 s) that fits is used, but never less than the shortest record whose judging window
 (after the first quarter, as the full solver judges) holds the ``min_cycles + 2`` cycles the
 decay analysis needs of the lowest mode, allowing 10 % aerodynamic softening (3.5 s for the

@@ -42,6 +42,8 @@ __all__ = [
     "check_trusted",
     "condition_interpolators",
     "interpolation_weights",
+    "left_out_conditions",
+    "MIN_CV_CONDITIONS",
 ]
 
 #: Tolerance, in unit-box coordinates, for "on the hull" (round-off only).
@@ -237,6 +239,25 @@ def interpolation_weights(
     """Weights (n_query, n_cond) of registered ``method`` at the flattened query points."""
     _, p = ConditionHull._stack(mach, alpha_deg)
     return condition_interpolators.get(method)(hull, p)
+
+
+#: Fewest conditions that can be left out (inside the hull of the others) for a
+#: choice by leave-one-condition-out cross-validation: one left-out condition is
+#: a single interpolation, too noisy an estimate to choose model settings by.
+MIN_CV_CONDITIONS = 2
+
+
+def left_out_conditions(conds) -> list[int]:
+    """Indices of the conditions (n, 2) inside the hull of the others (within 1e-6)."""
+    conds = np.asarray(conds, dtype=float)
+    out = []
+    if conds.shape[0] < 3:
+        return out
+    for c in range(conds.shape[0]):
+        rest = np.delete(conds, c, axis=0)
+        if ConditionHull(rest).contains(conds[c, 0], conds[c, 1], tol=1e-6):
+            out.append(c)
+    return out
 
 
 def check_trusted(

@@ -73,11 +73,6 @@ from .scaling import AeroSequence, group_by_condition
 
 __all__ = ["NeuralGAF"]
 
-#: Fewest training conditions inside the hull of the others for a
-#: cross-validated choice of the linear kernels' penalty: one left-out
-#: condition is a single interpolation, too noisy an estimate to choose by.
-MIN_CV_CONDITIONS = 2
-
 log = logging.getLogger(__name__)
 
 
@@ -466,7 +461,7 @@ class NeuralGAF(GAFModel):
 
         The kernels are used between conditions through the hypernetwork
         (least squares in the condition code ``hc``). Where at least
-        :data:`MIN_CV_CONDITIONS` training conditions lie inside the hull of
+        :data:`rom.hull.MIN_CV_CONDITIONS` training conditions lie inside the hull of
         the others (``ucond``), the penalty (one per output, common to all
         conditions) is chosen by leave-one-condition-out cross-validation:
         each such condition gets its kernel from the others' through ``hc``
@@ -477,17 +472,12 @@ class NeuralGAF(GAFModel):
         (too few conditions for a cross-validated choice) GCV per condition
         decides.
         """
-        from .hull import ConditionHull
+        from .hull import MIN_CV_CONDITIONS, left_out_conditions
         from .volterra import DEFAULT_RIDGE_GRID, _ridge_fixed, ridge_gcv
 
         zf = z.reshape(z.shape[0], -1)
         n_cond, m, P = ucond.shape[0], Y.shape[1], zf.shape[1]
-        inner = []
-        if n_cond >= 3:
-            for c in range(n_cond):
-                rest = np.delete(ucond, c, axis=0)
-                if ConditionHull(rest).contains(ucond[c, 0], ucond[c, 1], tol=1e-6):
-                    inner.append(c)
+        inner = left_out_conditions(ucond)
         if len(inner) < MIN_CV_CONDITIONS:
             W, b = [], []
             for c in range(n_cond):

@@ -38,10 +38,11 @@ chosen per output by generalized cross-validation (Golub, Heath & Wahba 1979:
 evaluated through one SVD of the design matrix), from all runs at a condition
 pooled (any dynamic pressure and thickness: :mod:`rom.scaling`). The basis
 pole, common to all conditions so that the kernels can be interpolated, is
-chosen from ``pole_grid`` (with or without the apparent-mass term, with
-``acceleration="auto"``) by leave-one-condition-out cross-validation of the
-interpolated kernels (``interpolation_cv_``), or by the summed normalised GCV
-score where no condition lies inside the hull of the others. (GCV alone
+chosen from ``pole_grid`` (with or without the apparent-mass term and the
+second-order kernels, with ``acceleration="auto"`` / ``quadratic="auto"``) by leave-one-condition-out cross-validation of the
+interpolated kernels (``interpolation_cv_``) where at least
+:data:`rom.hull.MIN_CV_CONDITIONS` conditions lie inside the hull of the
+others, else by the summed normalised GCV score. (GCV alone
 favours slow poles on full-solver runs: their states fit the flow's own slow
 start-up transient in-sample with large, cancelling coefficients that blow
 up at another Mach number, where the same physical time scale is another
@@ -77,7 +78,13 @@ from .basis import (
     make_basis,
     steady_state_gain,
 )
-from .hull import ConditionHull, condition_interpolators, interpolation_weights
+from .hull import (
+    MIN_CV_CONDITIONS,
+    ConditionHull,
+    condition_interpolators,
+    interpolation_weights,
+    left_out_conditions,
+)
 from .kernels import filter_sequence, march_volterra
 from .metrics import nrmse
 from .scaling import AeroSequence, group_by_condition
@@ -203,8 +210,9 @@ class VolterraGAF(GAFModel):
         Basis time scale (reduced frequency); None selects it from ``pole_grid`` by GCV.
     pole_grid : sequence of float or None
         Candidates for ``pole`` (default :data:`DEFAULT_POLE_GRID`).
-    quadratic : bool
-        Include the second-order kernels.
+    quadratic : bool or "auto"
+        Include the second-order kernels; "auto" (default) decides with the
+        pole, by the same criterion (``quadratic_``).
     n_basis2 : int
         Basis functions (besides the instantaneous term) in the second-order kernel.
     velocity : bool
@@ -239,7 +247,7 @@ class VolterraGAF(GAFModel):
         basis="laguerre",
         pole=None,
         pole_grid=None,
-        quadratic=True,
+        quadratic="auto",
         n_basis2=1,
         velocity=True,
         acceleration="auto",
@@ -298,8 +306,10 @@ class VolterraGAF(GAFModel):
             bad("bootstrap_blocks", "must be an integer >= 2")
         if self.interpolation != "auto" and self.interpolation not in condition_interpolators:
             bad("interpolation", f"must be 'auto' or one of {condition_interpolators.names()}")
-        if not (isinstance(self.acceleration, (bool, np.bool_)) or self.acceleration == "auto"):
-            bad("acceleration", "must be True, False or 'auto'")
+        for name in ("acceleration", "quadratic"):
+            v = getattr(self, name)
+            if not (isinstance(v, (bool, np.bool_)) or v == "auto"):
+                bad(name, "must be True, False or 'auto'")
         return grid, rg
 
     # -- features -------------------------------------------------------------------
@@ -308,7 +318,7 @@ class VolterraGAF(GAFModel):
 
     def _n_features(self, m: int) -> int:
         p2 = m * (1 + self.n_basis2)
-        return self._n_linear(m) + (p2 * (p2 + 1) // 2 if self.quadratic else 0)
+        return self._n_linear(m) + (p2 * (p2 + 1) // 2 if self.quadratic_ else 0)
 
     def feature_names(self) -> list[str]:
         """Names of the regression features, in coefficient order."""
@@ -319,7 +329,7 @@ class VolterraGAF(GAFModel):
         if self.acceleration_:
             names += [f"eta''[{j}]" for j in range(m)]
         names += [f"x[{j},{k}]" for j in range(m) for k in range(n)]
-        if self.quadratic:
+        if self.quadratic_:
             z = [f"eta[{j}]" for j in range(m)] + [
                 f"x[{j},{k}]" for j in range(m) for k in range(n2)
             ]
@@ -338,7 +348,7 @@ class VolterraGAF(GAFModel):
         m = eta.shape[-1]
         if self.n_basis:
             parts.append(x.reshape(lead + (m * self.n_basis,)))
-        if self.quadratic:
+        if self.quadratic_:
             z = [eta]
             if self.n_basis2:
                 z.append(x[..., : self.n_basis2].reshape(lead + (m * self.n_basis2,)))
@@ -371,9 +381,11 @@ class VolterraGAF(GAFModel):
         conds, groups = group_by_condition(seqs)
         poles = [self.pole] if (self.pole is not None or self.n_basis == 0) else list(grid)
         accs = (True, False) if self.acceleration == "auto" else (bool(self.acceleration),)
+        quads = (True, False) if self.quadratic == "auto" else (bool(self.quadratic),)
+        use_cv = len(left_out_conditions(self.conditions_)) >= MIN_CV_CONDITIONS
         best = None
-        for acc, pole in ((a, p) for a in accs for p in poles):
-            self.acceleration_ = acc  # the feature layout of this candidate
+        for acc, quad, pole in ((a, b, p) for a in accs for b in quads for p in poles):
+            self.acceleration_, self.quadratic_ = acc, quad  # this candidate's feature layout
             n_first = self._n_linear(self.n_modes_)
             A, B = make_basis(self.basis, self.n_basis, pole if pole is not None else 1.0)
             feats = [self._seq_features(sq, A, B) for sq in seqs]
@@ -386,23 +398,26 @@ class VolterraGAF(GAFModel):
                     Y,
                     rgrid,
                     n_first=n_first,
-                    block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic else (1.0,),
+                    block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic_ else (1.0,),
                 )
                 fits.append(fit)
                 score += float(np.sum(fit[3])) * X.shape[0]
-            # the pole (and the apparent-mass term) are shared so that the kernels can be
-            # interpolated: chosen by how well the interpolated kernels predict left-out
-            # conditions where some can be left out, else by the summed GCV score of the
-            # conditions' own fits
-            cv = self._interpolation_cv(
-                seqs, feats, groups, np.stack([f[0] for f in fits]), np.stack([f[1] for f in fits])
-            )
-            finite = [v for v in cv.values() if np.isfinite(v)]
-            key = (0, min(finite)) if finite else (1, score)
+            # the pole (and the apparent-mass and quadratic terms) are shared so that the
+            # kernels can be interpolated: chosen by how well the interpolated kernels predict
+            # left-out conditions where enough can be left out, else by the summed GCV score
+            # of the conditions' own fits
+            key = (1, score)
+            if use_cv:
+                cv = self._interpolation_cv(
+                    seqs, feats, groups, np.stack([f[0] for f in fits]),
+                    np.stack([f[1] for f in fits]),
+                )
+                finite = [v for v in cv.values() if np.isfinite(v)]
+                key = (0, min(finite)) if finite else key
             if best is None or key < best[0]:
-                best = (key, pole, feats, fits, (A, B), score, acc)
-        _, pole, feats, fits, (A, B), score, acc = best
-        self.acceleration_ = acc
+                best = (key, pole, feats, fits, (A, B), score, acc, quad)
+        _, pole, feats, fits, (A, B), score, acc, quad = best
+        self.acceleration_, self.quadratic_ = acc, quad
         n_first = self._n_linear(self.n_modes_)
         m, P = self.n_modes_, feats[0].shape[1]
         K = 1 + self.n_bootstrap
@@ -443,13 +458,7 @@ class VolterraGAF(GAFModel):
         included). NaN when no condition can be left out.
         """
         conds = self.conditions_
-        inner = []
-        for c in range(conds.shape[0]):
-            rest = np.delete(conds, c, axis=0)
-            if rest.shape[0] >= 2 and ConditionHull(rest).contains(
-                conds[c, 0], conds[c, 1], tol=1e-6
-            ):
-                inner.append(c)
+        inner = left_out_conditions(conds)
         methods = AUTO_INTERPOLATORS if self.interpolation == "auto" else (self.interpolation,)
         out = {}
         for meth in methods:
@@ -560,6 +569,7 @@ class VolterraGAF(GAFModel):
         meta = {
             "pole": self.pole_,
             "acceleration": bool(self.acceleration_),
+            "quadratic": bool(self.quadratic_),
             "gcv_score": self.gcv_score_,
             "n_features": self.n_features_,
             "interpolation": self.interpolation_,
@@ -575,6 +585,7 @@ class VolterraGAF(GAFModel):
         self._validate_params()
         self.pole_ = None if meta["pole"] is None else float(meta["pole"])
         self.acceleration_ = bool(meta["acceleration"])
+        self.quadratic_ = bool(meta["quadratic"])
         self.gcv_score_ = float(meta["gcv_score"])
         self.n_features_ = int(meta["n_features"])
         self.interpolation_ = str(meta["interpolation"])
@@ -625,7 +636,7 @@ class _VolterraStepper:
             np.ascontiguousarray(self.coef), np.ascontiguousarray(self.icpt),
             self.phi, self.g0, self.g1, np.ascontiguousarray(self.gain, dtype=float),
             bool(mdl.velocity), bool(mdl.acceleration_), np.ascontiguousarray(self.inv_ds2),
-            bool(mdl.quadratic), int(mdl.n_basis2) if mdl.quadratic else 0,
+            bool(mdl.quadratic_), int(mdl.n_basis2) if mdl.quadratic_ else 0,
             plan.hold_linear, plan.nt, *plan.output_args(),
         )
 

@@ -16,7 +16,13 @@ Network (one per ensemble member), conditioned on the flight condition
 * static head :math:`b(c)`, its own small MLP (the GAF at rest, ``eta = 0``),
   fitted by full-batch L-BFGS (float64) to the training conditions' static
   parts and then frozen: the static part is one to two orders larger than
-  the fluctuations and must be exact at the training conditions;
+  the fluctuations and must be exact at the training conditions. Between
+  them the MLP's exact interpolant of a few points overshoots (on the
+  reference runs by several times the GAF's fluctuations at a held-out
+  condition), so a fitted model evaluates the static part with the hull
+  interpolator (:mod:`rom.hull`) of the per-condition values that has the
+  least leave-one-condition-out error (``static_interpolation_``), which
+  equals the head at the training conditions;
 * linear skip :math:`L(h_c)\,(u\,\Phi)` with the weight matrix generated
   from :math:`h_c` (a hypernetwork) acting on the window projected on a few
   smooth lag functions :math:`\Phi` (:func:`lag_basis`: the current sample
@@ -411,13 +417,38 @@ class NeuralGAF(GAFModel):
                 else torch.as_tensor(a, dtype=torch.float32)
                 for a in (Xtr, Ctr, Ytr, Xva, Cva, Yva)
             ] + [torch.as_tensor(ucond, dtype=torch.float32)]
+            statics = []
             for k in range(self.n_members):
-                sd, h = self._train_member(self.seed + k, data, torch.as_tensor(ratio), m)
+                sd, h, st = self._train_member(self.seed + k, data, torch.as_tensor(ratio), m)
                 members.append(sd)
                 hist.append(h)
+                statics.append(st)
         self.members_ = members
         self.training_history_ = hist
+        self.static_conditions_ = np.array(statics)  # (K, n_cond, m), the heads' targets
+        self.static_interpolation_ = self._static_interpolator()
         self._nets = None
+
+    def _static_interpolator(self) -> str:
+        """Hull interpolator of the static part with the least leave-one-condition-out error."""
+        from .hull import ConditionHull, interpolation_weights, left_out_conditions
+        from .volterra import AUTO_INTERPOLATORS
+
+        conds = self.conditions_
+        inner = left_out_conditions(conds)
+        if not inner:
+            return "rbf"
+        err = {}
+        for meth in AUTO_INTERPOLATORS:
+            e = []
+            for c in inner:
+                keep = np.delete(np.arange(conds.shape[0]), c)
+                w = interpolation_weights(ConditionHull(conds[keep]), conds[c, 0], conds[c, 1],
+                                          meth)[0]
+                pred = np.einsum("j,kjm->km", w, self.static_conditions_[:, keep])
+                e.append(float(np.mean(np.abs(pred - self.static_conditions_[:, c]))))
+            err[meth] = float(np.mean(e))
+        return min(err, key=err.get)
 
     def _validation_runs(self, cid_of, rng) -> set:
         """Runs held out for early stopping, never the last run of a condition.
@@ -571,7 +602,8 @@ class NeuralGAF(GAFModel):
                 hc = net.cond(ucond).double().numpy()
             W, b = self._condition_fits(z, Y, cid, ucond.double().numpy(), hc)
             # 2. static head through b_c (the response at rest)
-            static_loss = self._fit_static(net, ucond, b / r, counts / counts.sum())
+            static_target = b / r
+            static_loss = self._fit_static(net, ucond, static_target, counts / counts.sum())
             # 3. hypernetwork output layer through W_c: linear in the condition code h_c, so the
             #    minimum-norm least-squares solution reproduces every W_c exactly when there are
             #    at most cond_hidden + 1 training conditions
@@ -583,9 +615,8 @@ class NeuralGAF(GAFModel):
             # no linear skip: the static head takes each condition's mean
             mean = np.zeros((n_cond, m))
             np.add.at(mean, cid, Y)
-            static_loss = self._fit_static(
-                net, ucond, mean / counts[:, None] / r, counts / counts.sum()
-            )
+            static_target = mean / counts[:, None] / r
+            static_loss = self._fit_static(net, ucond, static_target, counts / counts.sum())
         params = [p for p in net.parameters() if p.requires_grad]
         skip = [
             p for p in (net.skip.parameters() if net.skip is not None else ()) if p.requires_grad
@@ -677,7 +708,7 @@ class NeuralGAF(GAFModel):
             best,
             hist["stopped"],
         )
-        return best_state, hist
+        return best_state, hist, static_target
 
     # -- evaluation --------------------------------------------------------------------
     def _n_members(self) -> int:
@@ -719,12 +750,18 @@ class NeuralGAF(GAFModel):
         return w
 
     def _condition_parts(self, k: int, mach, alpha_deg) -> dict:
-        """Member k's condition-dependent parts for conditions (B,), computed once."""
+        """Member k's condition-dependent parts for conditions (B,), computed once; the
+        static part interpolated from the training conditions' (see the module docstring)."""
+        from .hull import interpolation_weights
+
         torch = _torch()
         with torch.no_grad():
-            return self._networks()[k].condition(
+            cc = self._networks()[k].condition(
                 torch.as_tensor(self._cond(mach, alpha_deg), dtype=torch.float32)
             )
+        w = interpolation_weights(self.hull_, mach, alpha_deg, self.static_interpolation_)
+        cc["static"] = torch.as_tensor(w @ self.static_conditions_[k], dtype=torch.float32)
+        return cc
 
     def _forward_member(self, k: int, win: np.ndarray, cc: dict) -> np.ndarray:
         """Coefficients (N, m) of member k for windows (N, 2m, W) and condition parts of N rows.
@@ -770,8 +807,10 @@ class NeuralGAF(GAFModel):
             "lag_step": self.lag_step_,
             "validation_run_ids": self.validation_run_ids_,
             "training_history": self.training_history_,
+            "static_interpolation": self.static_interpolation_,
         }
-        return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_}
+        return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_,
+                      "static_conditions": self.static_conditions_}
 
     def _write(self, path, meta, arrays):
         m2, a2 = self._get_state()
@@ -790,6 +829,12 @@ class NeuralGAF(GAFModel):
         obj.training_history_ = meta["training_history"]
         obj.coeff_mean_ = arrays["coeff_mean"]
         obj.static_scale_ = arrays["static_scale"]
+        obj.static_conditions_ = arrays["static_conditions"]
+        obj.static_interpolation_ = str(meta["static_interpolation"])
+        want = (len(members), obj.conditions_.shape[0], obj.n_modes_)
+        if obj.static_conditions_.shape != want:
+            raise ConfigError(f"ROM file {str(path)!r}: static_conditions has shape "
+                              f"{obj.static_conditions_.shape}, expected {want}")
         if not members:
             raise ConfigError(f"ROM file {str(path)!r}: no network members")
         obj.members_ = members

@@ -122,3 +122,26 @@ def test_linear_kernels_are_kept_where_they_carry_over_and_shrunk_where_not():
     z, Y, cid, ucond, hc, true = _kernel_problem(False)
     W, _ = NeuralGAF._condition_fits(z, Y, cid, ucond, hc)
     assert np.linalg.norm(W) < 0.5 * np.linalg.norm(true)
+
+
+def test_static_part_is_the_head_at_training_conditions_and_interpolated_between():
+    """The fitted static part is the hull interpolant of the heads' per-condition values:
+    at the training conditions it equals the static head (fitted to 1e-8 in loss, i.e.
+    ~1e-4 of the spread; float32), between them it is the interpolant, bounded by the
+    training values for the barycentric ('linear') choice."""
+    import torch
+
+    nn = T.tiny_model("neural")
+    conds = nn.conditions_
+    for k in range(nn.n_members_):
+        cc = nn._condition_parts(k, conds[:, 0], conds[:, 1])
+        with torch.no_grad():
+            head = nn._networks()[k].static(torch.as_tensor(nn._cond(conds[:, 0], conds[:, 1]),
+                                                            dtype=torch.float32))
+        np.testing.assert_allclose(cc["static"].numpy(), head.numpy(), rtol=0, atol=1e-3)
+    assert nn.static_interpolation_ in ("linear", "rbf", "quintic")
+    mid = nn._condition_parts(0, [0.5], [20.0])["static"].numpy()[0]
+    lo, hi = nn.static_conditions_[0].min(axis=0), nn.static_conditions_[0].max(axis=0)
+    if nn.static_interpolation_ == "linear":
+        assert np.all((mid >= lo - 1e-9) & (mid <= hi + 1e-9))
+    assert np.all(np.isfinite(mid))

@@ -58,6 +58,7 @@ __all__ = [
     "closed_loop",
     "normalise_full_result",
     "sweep_run_conditions",
+    "row_result",
 ]
 
 log = logging.getLogger(__name__)
@@ -526,32 +527,39 @@ def sweep_run_conditions(
             spec, dataset, backend=backend, show_progress=show_progress, **backend_options
         )
         rows = res.runs.set_index("run_id")
-        out = []
-        for rid in res.run_ids:
-            row = rows.loc[rid]
-            dcols = sorted(
-                (k for k in row.index if k.startswith("delta_") and k[6:].isdigit()),
-                key=lambda k: int(k[6:]),
-            )
-            ccols = sorted(
-                (k for k in row.index if k.startswith("class_") and k[6:].isdigit()),
-                key=lambda k: int(k[6:]),
-            )
-            delta = [float(row[k]) if row[k] is not None else math.nan for k in dcols]
-            cls = [str(row[k]) for k in ccols if isinstance(row[k], str)]
-            if not cls and bool(row.get("divergent", False)):
-                cls = ["divergent"] * max(len(delta), 1)
-            out.append(
-                {
-                    "delta": delta,
-                    "class": cls or None,
-                    "status": str(row.get("status", "")),
-                    "run_id": rid,
-                }
-            )
-        return out
+        return [dict(row_result(rows.loc[rid]), run_id=rid) for rid in res.run_ids]
 
     return run_conditions
+
+
+def row_result(row) -> dict:
+    """A ``run_conditions`` result (module docstring) from one row of a dataset's runs table.
+
+    ``delta_i`` / ``class_i`` columns give delta and class per mode. A run the data layer marks
+    ``divergent`` (e.g. stopped at the displacement limit, status ``mesh_inverted``) is a
+    divergent *result* even when the decay analysis could judge no mode: its modes without a
+    class of their own are "divergent".
+    """
+    dcols = sorted(
+        (k for k in row.index if k.startswith("delta_") and k[6:].isdigit()),
+        key=lambda k: int(k[6:]),
+    )
+    ccols = sorted(
+        (k for k in row.index if k.startswith("class_") and k[6:].isdigit()),
+        key=lambda k: int(k[6:]),
+    )
+    delta = [float(row[k]) if row[k] is not None else math.nan for k in dcols]
+    cls = [str(row[k]) if isinstance(row[k], str) else None for k in ccols]
+    flag = row.get("divergent")
+    divergent = (
+        flag is not None and not (isinstance(flag, float) and math.isnan(flag)) and bool(flag)
+    )
+    if divergent:
+        n = max(len(delta), len(cls), 1)
+        cls = cls + [None] * (n - len(cls))
+        cls = ["divergent" if c in (None, "undetermined", "unknown") else c for c in cls]
+    cls = [c for c in cls if c is not None]
+    return {"delta": delta, "class": cls or None, "status": str(row.get("status", ""))}
 
 
 def _say(progress, r, text):

@@ -360,3 +360,45 @@ def test_danger_map_classes_with_unjudged_modes():
     dm = danger_map(TwoModes(), comb, mach_grid=[0.25, 0.4, 0.6], alpha_grid=[0.0, 45.0])
     assert dm["classes"][:, 0].tolist() == ["convergent", "unknown", "divergent"]
     assert dm["delta"][0, 0] == pytest.approx(-0.02) and np.isnan(dm["delta"][1, 0])
+
+
+def test_row_result_counts_a_divergent_run_as_divergent():
+    """A run stopped at the displacement limit (divergent, no mode judged) is a divergent
+    result: verify_plan fails the segment as unstable, and the closed loop learns from it."""
+    import pandas as pd
+
+    from planner.verify import row_result
+
+    stopped = pd.Series(
+        {
+            "status": "mesh_inverted",
+            "divergent": True,
+            "delta_1": np.nan,
+            "delta_2": np.nan,
+            "class_1": "undetermined",
+            "class_2": "undetermined",
+        }
+    )
+    res = row_result(stopped)
+    assert res["class"] == ["divergent", "divergent"] and res["status"] == "mesh_inverted"
+    d, cls = normalise_full_result(res, 2)
+    assert np.all(np.isnan(d)) and cls == ["divergent", "divergent"]
+    fine = pd.Series(
+        {
+            "status": "completed",
+            "divergent": False,
+            "delta_1": -0.02,
+            "delta_2": np.nan,
+            "class_1": "convergent",
+            "class_2": "undetermined",
+        }
+    )
+    res = row_result(fine)
+    assert res["delta"][0] == -0.02 and np.isnan(res["delta"][1])
+    assert res["class"] == ["convergent", "undetermined"]
+    # in a verification, the divergent run fails its segment as unstable
+    pl = make_planner(Rom())
+    comb = pl.plan("combined")
+    n = len(plan_conditions(comb))
+    ver = verify_plan(comb, lambda conds: [row_result(stopped)] * len(conds), planner=pl)
+    assert n and not ver.verified and all("unstable" in c.reason for c in ver.checks)

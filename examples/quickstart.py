@@ -52,18 +52,19 @@ Time budget and the verification duration
 A 5 s full-solver run of the coarse mesh costs ~8 min of one core (150 steady iterations,
 60 frozen steps, 1000 released steps at dt = 0.005 s), so re-verifying every segment at the
 full 5 s does not fit 20 minutes on 2 cores. The released duration is therefore sized to the
-budget (``--budget-min``, default 18): from the per-step cost the training runs recorded
-(their summaries' ``cost`` and ``wall_s``; scaled by ``max(1, (load + workers) / cores)``
-for a machine already running ``load`` processes when the quickstart starts), the number of
-runs and workers and the time left after the earlier stages, the longest duration (a multiple of 0.25 s, at most the training
-runs' 5 s) that fits is used, but never less than the shortest record whose judging window
-(after the first quarter, as the full solver judges) holds the ``min_cycles + 2`` cycles the
-decay analysis needs of the lowest mode, allowing 10 % aerodynamic softening (3.5 s for the
-fairing's 2.23 Hz torsion mode: a 2.25 s coarse run left it undetermined); if even that does
-not fit it runs anyway and says the budget is exceeded. The ROM's delta that is compared
-with the full solver's is simulated over the same duration (like with like); the planning
-itself uses the training runs' 5 s. A delta from a shorter window is less certain: the report
-states the duration used. ``--verify-duration`` fixes it. The first sizing is stored in
+budget (``--budget-min``, default 18). The cost of a run comes from the per-step cost the
+training runs recorded (their summaries' ``cost`` and ``wall_s``), scaled by
+``max(1, (load + workers) / cores)`` for a machine already running ``load`` processes when the
+quickstart starts. With the number of runs and workers and the time left after the earlier
+stages, the longest duration that fits is used (a multiple of 0.25 s, at most the training
+runs' 5 s), but never less than the shortest record whose judging window (after the first
+quarter, as the full solver judges) holds the ``min_cycles + 2`` cycles the decay analysis
+needs of the lowest mode, allowing 10 % aerodynamic softening (3.5 s for the fairing's
+2.23 Hz torsion mode: a 2.25 s coarse run left it undetermined); if even that does not fit,
+it runs anyway and says the budget is exceeded. The ROM's delta that is compared with the
+full solver's is simulated over the same duration (like with like); the planning itself uses
+the training runs' 5 s. A delta from a shorter window is less certain: the report states the
+duration used. ``--verify-duration`` fixes it. The first sizing is stored in
 ``<out>/work/verification_settings.json`` and reused by a re-run (so its runs are found).
 """
 
@@ -955,11 +956,13 @@ def baseline_markdown(qs: dict) -> str:
     for ch in b["checks"]:
         c = ch["condition"]
         full = ch["full_delta"]
-        verdict = (
-            "no delta"
-            if full is None
-            else ("unstable" if any(x is not None and x >= 0 for x in full) else "stable")
-        )
+        divergent = "divergent" in (ch["full_class"] or [])
+        if divergent or any(x is not None and x >= 0 for x in (full or [])):
+            verdict = "unstable"
+        elif full is None:
+            verdict = "no delta"
+        else:
+            verdict = "stable"
         L.append(
             f"| {ch['segment']} | {c['mach']:.3f}, {c['q_dyn']:.0f}, {c['alpha_deg']:g} | "
             f"{f(ch['rom_delta'])} | {f(full)} | {', '.join(ch['full_class'] or []) or '-'} | "

@@ -767,7 +767,12 @@ def run(settings: Settings) -> dict:
             last = verified_rounds[-1]
             name = f"delta_path_round{last['round']}.png"
             plot_delta_path(
-                last["plan"], last["verification"], out / name, k_sigma=s.k_sigma, margin=s.margin
+                last["plan"],
+                last["verification"],
+                out / name,
+                k_sigma=s.k_sigma,
+                margin=s.margin,
+                title=f"Plan of round {last['round']}: ROM vs full solver",
             )
             extra_fig[f"delta_path_round{last['round']}"] = name
         if baseline is not None:
@@ -777,6 +782,7 @@ def run(settings: Settings) -> dict:
                 out / "delta_path_baseline.png",
                 k_sigma=s.k_sigma,
                 margin=s.margin,
+                title="No-measure path (baseline check): ROM vs full solver",
             )
             extra_fig["delta_path_baseline"] = "delta_path_baseline.png"
         stage_seconds = dict(stages.seconds)

@@ -349,52 +349,94 @@ def plot_delta_path(
     *,
     k_sigma: float = 0.0,
     margin: float = 0.0,
+    title: str = "Stability along the plan: ROM vs full solver",
 ) -> Path:
     """Fig. 26: ROM and full-solver delta per flown segment (worst-case condition) for each judged
     mode.
+
+    One colour per mode: ROM filled circles (with ``k_sigma`` bars), full solver open squares.
+    A divergent value off the scale (ROM ``+inf``: the amplitude guard stopped its response; a
+    full-solver run stopped at the displacement limit, class "divergent" without a delta) is
+    drawn as a triangle at the top edge.
     """
     plt = _plt()
     segs = _segments_summary(result, verification)
     segs = [s for s in segs if s.get("flown") and s.get("rom_delta") is not None]
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, ax = plt.subplots(figsize=(9.5, 4.5))
+    off_rom, off_full = [], []  # (mach, mode) drawn at the top edge
     if segs:
         mach = np.array([s["condition"]["mach"] for s in segs])
-        rom = np.array([s["rom_delta"] for s in segs], dtype=float)
-        sig = np.array([s["rom_sigma"] for s in segs], dtype=float)
-        for j in range(rom.shape[1]):
+        rom = np.array(
+            [[np.nan if v is None else v for v in s["rom_delta"]] for s in segs], dtype=float
+        )
+        sig = np.array(
+            [[np.nan if v is None else v for v in s["rom_sigma"]] for s in segs], dtype=float
+        )
+        m = rom.shape[1]
+        for j in range(m):
+            c = f"C{j}"
+            fin = np.isfinite(rom[:, j])
             ax.errorbar(
-                mach,
-                rom[:, j],
-                yerr=k_sigma * sig[:, j] if k_sigma else None,
+                mach[fin],
+                rom[fin, j],
+                yerr=k_sigma * np.nan_to_num(sig[fin, j]) if k_sigma else None,
                 marker="o",
                 ls="-",
+                color=c,
                 capsize=3,
                 label=f"ROM, mode {j + 1}",
             )
+            off_rom += [(x, j) for x in mach[np.isposinf(rom[:, j])]]
         full = [s["full_delta"] for s in segs]
-        if any(f is not None for f in full):
-            fm = np.array(
-                [f if f is not None else [np.nan] * rom.shape[1] for f in full], dtype=float
-            )
-            for j in range(fm.shape[1]):
+        fm = np.array(
+            [
+                [np.nan if v is None else v for v in f] if f is not None else [np.nan] * m
+                for f in full
+            ],
+            dtype=float,
+        )
+        for j in range(m):
+            if np.any(np.isfinite(fm[:, j])):
                 ax.plot(
                     mach,
                     fm[:, j],
                     marker="s",
                     ls="--",
                     mfc="none",
+                    color=f"C{j}",
                     label=f"full solver, mode {j + 1}",
                 )
+        for k, s in enumerate(segs):
+            cls = s.get("full_class") or []
+            for j in range(m):
+                if j < len(cls) and cls[j] == "divergent" and not np.isfinite(fm[k, j]):
+                    off_full.append((mach[k], j))
     ax.axhline(0.0, color="k", lw=0.8)
     if margin:
         ax.axhline(-margin, color="tab:red", lw=0.8, ls=":", label=f"-margin ({margin:g})")
+    if off_rom or off_full:
+        top = ax.get_ylim()[1]
+        for pts, mk, lab in ((off_rom, "^", "ROM"), (off_full, "v", "full solver")):
+            for n, (x, j) in enumerate(pts):
+                ax.plot(
+                    x,
+                    top,
+                    marker=mk,
+                    ms=9,
+                    color=f"C{j}",
+                    mfc="none" if mk == "v" else f"C{j}",
+                    clip_on=False,
+                    ls="none",
+                    label=f"{lab}: divergent, off scale" if n == 0 else None,
+                )
+        ax.set_ylim(top=top)
     ax.invert_xaxis()
     ax.set_xlabel("Mach of the segment's checked condition")
     ax.set_ylabel("log decay rate delta (per cycle)")
-    ax.set_title("Stability along the plan: ROM vs full solver")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -13,9 +13,11 @@ reported separately as ``first_call_s``):
 * the full solver's cost per run, from the run records of the dataset
   (``summary["cpu_s"]`` where recorded, else ``summary["wall_s"]``; which one
   is stated), median over completed runs;
-* ``speedup`` = full-solver seconds per run / ROM seconds per condition
-  (single call and batched; CPU-based where the records carry CPU seconds,
-  since the machine may be shared), against issue 7's target 1e4;
+* ``speedup`` = full-solver CPU seconds per run (median over the runs that
+  record them) / ROM CPU seconds per condition, like for like on a shared
+  machine; ``speedup_wall`` the same with wall seconds on both sides (the
+  issue's definition; inflated on both sides when the machine is
+  oversubscribed); single call and batched, against issue 7's target 1e4;
 * ``decay_fast_vs_reference``: the compiled decay analysis
   (:func:`fsi_core.analysis.decay_rate`) against the original SciPy one
   (:func:`fsi_core.analysis._reference.decay_rate_reference`) on the ROM's own
@@ -106,8 +108,7 @@ def main(argv=None):
         raise SystemExit(f"{args.dataset}: no completed runs")
     full = full_solver_cost(records)
     per_run = full["all"]
-    basis = "cpu_s" if per_run["n_with_cpu_s"] == per_run["n_runs"] else "wall_s"
-    full_s = per_run[basis]
+    full_cpu, full_wall = per_run["cpu_s"], per_run["wall_s"]
     models = _models(args, records)
     # the structure and time grid of a full-solver run (a free response where there is one)
     struct_rec = next((r for r in records if r.kind == "free_response"), records[0])
@@ -174,18 +175,23 @@ def main(argv=None):
                 if isinstance(a, float) and isinstance(b, float)]
         same_refusals = all(isinstance(a, float) == isinstance(b, float)
                             for a, b in zip(d_fast, d_ref, strict=True))
-        rom_s = single["cpu_s"] if basis == "cpu_s" else single["wall_s"]
-        rom_b = per_cond["cpu_s"] if basis == "cpu_s" else per_cond["wall_s"]
+        def ratio(full_s, rom_s):
+            return None if full_s is None else full_s / rom_s
+
         out[fam] = {
             "n_members": int(rom.n_members_),
             "first_call_s": first,
             "single": single,
             "batched": {**batched, "n_conditions": n_map, "per_condition": per_cond},
             "batch_split": {"n_rows": int(K * nb), "march": t_march, "decay_analysis": t_judge},
-            "speedup": full_s / rom_s,
-            "speedup_batched": full_s / rom_b,
-            "meets_target": bool(full_s / rom_s >= TARGETS["speedup"]),
-            "meets_target_batched": bool(full_s / rom_b >= TARGETS["speedup"]),
+            "speedup": ratio(full_cpu, single["cpu_s"]),
+            "speedup_batched": ratio(full_cpu, per_cond["cpu_s"]),
+            "speedup_wall": ratio(full_wall, single["wall_s"]),
+            "speedup_wall_batched": ratio(full_wall, per_cond["wall_s"]),
+            "meets_target": bool((ratio(full_cpu, single["cpu_s"]) or 0) >= TARGETS["speedup"]),
+            "meets_target_batched": bool(
+                (ratio(full_cpu, per_cond["cpu_s"]) or 0) >= TARGETS["speedup"]
+            ),
             "decay_fast_vs_reference": {
                 "n_signals": len(sig),
                 "cpu_s_fast": c_fast,
@@ -197,17 +203,19 @@ def main(argv=None):
                 "same_refusals": same_refusals,
             },
         }
+        o = out[fam]
         print(
-            f"{fam}: single {single['wall_s'] * 1e3:.1f} ms wall / {single['cpu_s'] * 1e3:.1f} ms CPU; "
-            f"map {n_map} conditions {batched['wall_s']:.2f} s ({per_cond['wall_s'] * 1e3:.2f} ms "
-            f"per condition); speed-up {out[fam]['speedup']:.3g} (batched "
-            f"{out[fam]['speedup_batched']:.3g}) on {basis}; decay fast/reference CPU ratio "
-            f"{out[fam]['decay_fast_vs_reference']['ratio']:.3g}",
+            f"{fam}: single {single['wall_s'] * 1e3:.1f} ms wall / {single['cpu_s'] * 1e3:.1f} ms "
+            f"CPU; map {n_map} conditions {batched['wall_s']:.2f} s "
+            f"({per_cond['cpu_s'] * 1e3:.2f} ms CPU per condition); speed-up on CPU "
+            f"{o['speedup'] or float('nan'):.3g} (batched {o['speedup_batched'] or float('nan'):.3g}),"
+            f" on wall {o['speedup_wall']:.3g} (batched {o['speedup_wall_batched']:.3g}); decay "
+            f"fast/reference CPU ratio {o['decay_fast_vs_reference']['ratio']:.3g}",
             flush=True,
         )
     payload = {
         **out,
-        "full_solver": {**full, "basis": basis, "per_run_s": full_s},
+        "full_solver": {**full, "per_run_cpu_s": full_cpu, "per_run_wall_s": full_wall},
         "target_speedup": TARGETS["speedup"],
         "setup": {
             "dataset": str(args.dataset),
@@ -221,7 +229,7 @@ def main(argv=None):
         "notes": (
             "Timings on a shared 2-core machine while the full-solver sweep ran on both cores "
             "(loaded): medians; ROM CPU seconds of this process. The full-solver cost is per "
-            f"run, from the records' summary['{basis}']."
+            "run, from the records' summary['cpu_s'] (runs that record it) and summary['wall_s']."
         ),
     }
     path = write_result(NAME, payload)

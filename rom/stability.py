@@ -100,9 +100,9 @@ class ROMStabilityPredictor:
     batch_size : int
         Conditions marched together.
     n_jobs : int
-        Processes for the decay analysis (a third to a half of the cost of
-        a dense map, ``benchmarks/rom_speed.py``: one decay analysis per
-        condition, member and mode); 1 (default) analyses in this process.
+        Processes for the decay analysis (a third to three quarters of the
+        cost of a dense map, ``benchmarks/rom_speed.py``: one decay analysis
+        per condition, member and mode); 1 (default) analyses in this process.
     """
 
     def __init__(

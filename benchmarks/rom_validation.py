@@ -161,7 +161,7 @@ def _plots(name, results, held, records, models, synthetic, label, q_map, tau_ma
     t0 = time.perf_counter()
     dmap = pred.predict_delta(M, A, q_map, tau_map if synthetic else 1.0)[0].max(axis=-1)
     map_s = time.perf_counter() - t0
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True, sharey=True)
     lim = max(0.05, float(np.nanmax(np.abs(dmap))))
     cs = axes[0].contourf(M, A, dmap, levels=np.linspace(-lim, lim, 21), cmap="RdBu_r")
     axes[0].contour(M, A, dmap, levels=[0.0], colors="k")

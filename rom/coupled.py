@@ -609,9 +609,11 @@ def simulate_like(
 
     Same flight condition and velocity (summary ``reference``), same structure
     (``model`` at the run's thickness factor, or :func:`modal_model_from_record`),
-    same release (the state at ``summary["t_release"]``, else the first
-    sample), same time grid, and delta judged from the same window start
-    (``summary["window"][0]``, else a quarter of the record).
+    same release (the state at the first sample: a run record's clock starts
+    at the release, :meth:`fsi_core.coupling.run.CoupledSimulation.release`;
+    ``summary["t_release"]`` is the CFD clock's time then, frozen phase
+    included, not a record time), same time grid, and delta judged from the
+    same window start (``summary["window"][0]``, else a quarter of the record).
 
     Returns ``{"t", "q" (nt, K, m), "delta", "class", "result"}`` with
     ``delta``/``class`` of shape (K, m) over the ROM's members.
@@ -622,9 +624,7 @@ def simulate_like(
     h = rec.histories
     t_all = np.asarray(h["t"], dtype=float)
     i0 = 0
-    if rec.summary.get("t_release") is not None:
-        i0 = int(np.searchsorted(t_all, float(rec.summary["t_release"]) - 1e-9))
-    t = t_all[i0:] - t_all[i0]
+    t = t_all - t_all[0]
     mm = modal_model_from_record(rec) if model is None else model
     res = simulate_rom(
         rom,

@@ -197,3 +197,19 @@ def test_replay_of_a_free_response_record():
     # same tolerance as the predictor comparison: the decay estimator's accuracy
     assert np.max(np.abs(out["delta"][0] - np.array(rec.summary["delta"]))) < 1e-3
     assert list(out["class"][0]) == rec.summary["class"]
+
+
+def test_replay_starts_at_the_records_first_sample():
+    """A run record's clock starts at the release; summary['t_release'] is the CFD clock
+    then (frozen phase included) and must not shift the replay."""
+    import copy
+
+    from rom import simulate_like
+
+    rec = T.free_response(0.55, 45.0, 700.0, 1.2)
+    shifted = copy.deepcopy(rec)
+    shifted.summary["t_release"] = 0.3
+    a = simulate_like(T.tiny_model("volterra"), rec)
+    b = simulate_like(T.tiny_model("volterra"), shifted)
+    np.testing.assert_array_equal(a["q"], b["q"])
+    assert a["t"][0] == 0.0 and a["t"].shape == rec.histories["t"].shape

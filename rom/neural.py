@@ -829,6 +829,9 @@ class NeuralGAF(GAFModel):
         obj.training_history_ = meta["training_history"]
         obj.coeff_mean_ = arrays["coeff_mean"]
         obj.static_scale_ = arrays["static_scale"]
+        if "static_conditions" not in arrays or "static_interpolation" not in meta:
+            raise ConfigError(f"ROM file {str(path)!r}: no static_conditions (written by an older "
+                              "version of rom); refit the model")
         obj.static_conditions_ = arrays["static_conditions"]
         obj.static_interpolation_ = str(meta["static_interpolation"])
         want = (len(members), obj.conditions_.shape[0], obj.n_modes_)

@@ -584,6 +584,12 @@ class VolterraGAF(GAFModel):
     def _set_state(self, meta, arrays):
         self._validate_params()
         self.pole_ = None if meta["pole"] is None else float(meta["pole"])
+        missing = [k for k in ("acceleration", "quadratic") if k not in meta]
+        if missing:
+            raise ConfigError(
+                f"Volterra ROM file: no {missing} entries (written by an older version of rom); "
+                "refit the model"
+            )
         self.acceleration_ = bool(meta["acceleration"])
         self.quadratic_ = bool(meta["quadratic"])
         self.gcv_score_ = float(meta["gcv_score"])

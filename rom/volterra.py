@@ -40,7 +40,8 @@ pooled (any dynamic pressure and thickness: :mod:`rom.scaling`). The basis
 pole, common to all conditions so that the kernels can be interpolated, is
 chosen from ``pole_grid`` (with or without the apparent-mass term and the
 second-order kernels, with ``acceleration="auto"`` / ``quadratic="auto"``) by leave-one-condition-out cross-validation of the
-interpolated kernels (``interpolation_cv_``) where at least
+interpolated kernels (their fluctuating GAF error: the static part does not
+depend on these choices) where at least
 :data:`rom.hull.MIN_CV_CONDITIONS` conditions lie inside the hull of the
 others, else by the summed normalised GCV score. (GCV alone
 favours slow poles on full-solver runs: their states fit the flow's own slow
@@ -410,7 +411,7 @@ class VolterraGAF(GAFModel):
             if use_cv:
                 cv = self._interpolation_cv(
                     seqs, feats, groups, np.stack([f[0] for f in fits]),
-                    np.stack([f[1] for f in fits]),
+                    np.stack([f[1] for f in fits]), fluctuating=True,
                 )
                 finite = [v for v in cv.values() if np.isfinite(v)]
                 key = (0, min(finite)) if finite else key
@@ -448,14 +449,18 @@ class VolterraGAF(GAFModel):
         else:
             self.interpolation_ = self.interpolation
 
-    def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0) -> dict:
+    def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0, *,
+                          fluctuating: bool = False) -> dict:
         """Leave-one-condition-out error of each candidate interpolator.
 
         For every training condition inside the hull of the others, its
         kernels are predicted from the other conditions' kernels (``coef0``
         (n_cond, m, P), ``icpt0`` (n_cond, m)) and used on its own training
         runs; the score is the mean GAF NRMSE there (the static part
-        included). NaN when no condition can be left out.
+        included; with ``fluctuating``, of the fluctuations about each run's
+        mean: the score of the dynamic settings, which the static part does
+        not depend on and whose interpolation error would swamp it). NaN
+        when no condition can be left out.
         """
         conds = self.conditions_
         inner = left_out_conditions(conds)
@@ -471,7 +476,10 @@ class VolterraGAF(GAFModel):
                 icpt = w @ icpt0[keep]
                 for i in groups[c]:
                     pred = icpt + feats[i] @ coef.T
-                    errs.append(float(nrmse(pred, seqs[i].coeff).mean()))
+                    true = seqs[i].coeff
+                    if fluctuating:
+                        pred, true = pred - pred.mean(axis=0), true - true.mean(axis=0)
+                    errs.append(float(nrmse(pred, true).mean()))
             out[meth] = float(np.mean(errs)) if errs else float("nan")
         return out
 

@@ -39,7 +39,8 @@ evaluated through one SVD of the design matrix), from all runs at a condition
 pooled (any dynamic pressure and thickness: :mod:`rom.scaling`). The basis
 pole, common to all conditions so that the kernels can be interpolated, is
 chosen from ``pole_grid`` (with or without the apparent-mass term and the
-second-order kernels, with ``acceleration="auto"`` / ``quadratic="auto"``) by leave-one-condition-out cross-validation of the
+second-order kernels, with ``acceleration="auto"`` / ``quadratic="auto"``, and
+with 0, ``n_basis // 2`` or ``n_basis`` basis functions) by leave-one-condition-out cross-validation of the
 interpolated kernels (their fluctuating GAF error: the static part does not
 depend on these choices) where at least
 :data:`rom.hull.MIN_CV_CONDITIONS` conditions lie inside the hull of the
@@ -204,7 +205,9 @@ class VolterraGAF(GAFModel):
     Parameters
     ----------
     n_basis : int
-        Basis functions per input for the first-order kernel (0: quasi-steady).
+        Basis functions per input for the first-order kernel (0: quasi-steady);
+        where cross-validation can choose (see the module docstring), the
+        best of 0, ``n_basis // 2`` and ``n_basis`` (``n_basis_``).
     basis : str
         Key of :data:`rom.basis.kernel_bases` ("laguerre" or "exponential").
     pole : float or None
@@ -315,15 +318,15 @@ class VolterraGAF(GAFModel):
 
     # -- features -------------------------------------------------------------------
     def _n_linear(self, m: int) -> int:
-        return m * (1 + int(bool(self.velocity)) + int(bool(self.acceleration_)) + self.n_basis)
+        return m * (1 + int(bool(self.velocity)) + int(bool(self.acceleration_)) + self.n_basis_)
 
     def _n_features(self, m: int) -> int:
-        p2 = m * (1 + self.n_basis2)
+        p2 = m * (1 + self.n_basis2_)
         return self._n_linear(m) + (p2 * (p2 + 1) // 2 if self.quadratic_ else 0)
 
     def feature_names(self) -> list[str]:
         """Names of the regression features, in coefficient order."""
-        m, n, n2 = self.n_modes_, self.n_basis, self.n_basis2
+        m, n, n2 = self.n_modes_, self.n_basis_, self.n_basis2_
         names = [f"eta[{j}]" for j in range(m)]
         if self.velocity:
             names += [f"eta'[{j}]" for j in range(m)]
@@ -347,12 +350,12 @@ class VolterraGAF(GAFModel):
             parts.append(etadd)
         lead = eta.shape[:-1]
         m = eta.shape[-1]
-        if self.n_basis:
-            parts.append(x.reshape(lead + (m * self.n_basis,)))
+        if self.n_basis_:
+            parts.append(x.reshape(lead + (m * self.n_basis_,)))
         if self.quadratic_:
             z = [eta]
-            if self.n_basis2:
-                z.append(x[..., : self.n_basis2].reshape(lead + (m * self.n_basis2,)))
+            if self.n_basis2_:
+                z.append(x[..., : self.n_basis2_].reshape(lead + (m * self.n_basis2_,)))
             z = np.concatenate(z, axis=-1)
             a, b = np.triu_indices(z.shape[-1])
             parts.append(z[..., a] * z[..., b])
@@ -380,15 +383,27 @@ class VolterraGAF(GAFModel):
     def _fit_single_thread(self, seqs):
         grid, rgrid = self._validate_params()
         conds, groups = group_by_condition(seqs)
-        poles = [self.pole] if (self.pole is not None or self.n_basis == 0) else list(grid)
         accs = (True, False) if self.acceleration == "auto" else (bool(self.acceleration),)
         quads = (True, False) if self.quadratic == "auto" else (bool(self.quadratic),)
         use_cv = len(left_out_conditions(self.conditions_)) >= MIN_CV_CONDITIONS
+        # the memory length too, where cross-validation can choose it
+        nbs = sorted({0, self.n_basis // 2, self.n_basis}) if use_cv else [self.n_basis]
+
+        def candidates():
+            for nb in nbs:
+                poles = [self.pole] if (self.pole is not None or nb == 0) else list(grid)
+                for a in accs:
+                    for b in quads:
+                        for p in poles:
+                            yield nb, a, b, p
+
         best = None
-        for acc, quad, pole in ((a, b, p) for a in accs for b in quads for p in poles):
-            self.acceleration_, self.quadratic_ = acc, quad  # this candidate's feature layout
+        for nb, acc, quad, pole in candidates():
+            # this candidate's feature layout
+            self.n_basis_, self.n_basis2_ = nb, min(self.n_basis2, nb)
+            self.acceleration_, self.quadratic_ = acc, quad
             n_first = self._n_linear(self.n_modes_)
-            A, B = make_basis(self.basis, self.n_basis, pole if pole is not None else 1.0)
+            A, B = make_basis(self.basis, nb, pole if pole is not None else 1.0)
             feats = [self._seq_features(sq, A, B) for sq in seqs]
             fits, score = [], 0.0
             for g in groups:
@@ -416,9 +431,10 @@ class VolterraGAF(GAFModel):
                 finite = [v for v in cv.values() if np.isfinite(v)]
                 key = (0, min(finite)) if finite else key
             if best is None or key < best[0]:
-                best = (key, pole, feats, fits, (A, B), score, acc, quad)
-        _, pole, feats, fits, (A, B), score, acc, quad = best
+                best = (key, pole, feats, fits, (A, B), score, acc, quad, nb)
+        _, pole, feats, fits, (A, B), score, acc, quad, nb = best
         self.acceleration_, self.quadratic_ = acc, quad
+        self.n_basis_, self.n_basis2_ = nb, min(self.n_basis2, nb)
         n_first = self._n_linear(self.n_modes_)
         m, P = self.n_modes_, feats[0].shape[1]
         K = 1 + self.n_bootstrap
@@ -436,7 +452,7 @@ class VolterraGAF(GAFModel):
                 pick = rng.integers(0, len(units), size=len(units))
                 rows = np.concatenate([units[u] for u in pick])
                 coef[b, c], icpt[b, c] = _ridge_fixed(X[rows], Y[rows], rel[c], n_first)
-        self.pole_ = None if self.n_basis == 0 else float(pole)
+        self.pole_ = None if self.n_basis_ == 0 else float(pole)
         self.coef_ = coef
         self.intercept_ = icpt
         self.ridge_penalty_ = rel
@@ -500,7 +516,7 @@ class VolterraGAF(GAFModel):
         return self.coef_.shape[0]
 
     def _basis(self):
-        return make_basis(self.basis, self.n_basis, self.pole_ if self.pole_ is not None else 1.0)
+        return make_basis(self.basis, self.n_basis_, self.pole_ if self.pole_ is not None else 1.0)
 
     def coefficients_at(self, mach, alpha_deg):
         """Interpolated coefficients at B conditions: (K, B, m, P) and intercepts (K, B, m)."""
@@ -549,7 +565,7 @@ class VolterraGAF(GAFModel):
         self._check_conditions(mach, alpha_deg)
         coef, _ = self.coefficients_at(mach, alpha_deg)
         c = coef[member, 0]
-        m, n = self.n_modes_, self.n_basis
+        m, n = self.n_modes_, self.n_basis_
         k = np.atleast_1d(np.asarray(k, dtype=float))
         D = c[:, :m]
         off = m
@@ -578,6 +594,7 @@ class VolterraGAF(GAFModel):
             "pole": self.pole_,
             "acceleration": bool(self.acceleration_),
             "quadratic": bool(self.quadratic_),
+            "n_basis": int(self.n_basis_),
             "gcv_score": self.gcv_score_,
             "n_features": self.n_features_,
             "interpolation": self.interpolation_,
@@ -592,7 +609,7 @@ class VolterraGAF(GAFModel):
     def _set_state(self, meta, arrays):
         self._validate_params()
         self.pole_ = None if meta["pole"] is None else float(meta["pole"])
-        missing = [k for k in ("acceleration", "quadratic") if k not in meta]
+        missing = [k for k in ("acceleration", "quadratic", "n_basis") if k not in meta]
         if missing:
             raise ConfigError(
                 f"Volterra ROM file: no {missing} entries (written by an older version of rom); "
@@ -600,6 +617,8 @@ class VolterraGAF(GAFModel):
             )
         self.acceleration_ = bool(meta["acceleration"])
         self.quadratic_ = bool(meta["quadratic"])
+        self.n_basis_ = int(meta["n_basis"])
+        self.n_basis2_ = min(int(self.n_basis2), self.n_basis_)
         self.gcv_score_ = float(meta["gcv_score"])
         self.n_features_ = int(meta["n_features"])
         self.interpolation_ = str(meta["interpolation"])
@@ -650,7 +669,7 @@ class _VolterraStepper:
             np.ascontiguousarray(self.coef), np.ascontiguousarray(self.icpt),
             self.phi, self.g0, self.g1, np.ascontiguousarray(self.gain, dtype=float),
             bool(mdl.velocity), bool(mdl.acceleration_), np.ascontiguousarray(self.inv_ds2),
-            bool(mdl.quadratic_), int(mdl.n_basis2) if mdl.quadratic_ else 0,
+            bool(mdl.quadratic_), int(mdl.n_basis2_) if mdl.quadratic_ else 0,
             plan.hold_linear, plan.nt, *plan.output_args(),
         )
 

@@ -1069,6 +1069,12 @@ def quickstart_markdown(qs: dict, loop) -> str:
         "no_new_data": "the failing segments gave no full-solver delta to learn from",
         "budget": "the next round's full-solver runs did not fit the time budget",
     }.get(loop.stop_reason, loop.stop_reason)
+    if (
+        loop.stop_reason == "verified"
+        and loop.verification is not None
+        and not (loop.verification.checks)
+    ):
+        reason = "no segment of the band is flown before the chute opens: nothing to verify"
     L.append(f"Closed loop stopped: **{loop.stop_reason}** ({reason}).")
     for key, name in qs["extra_figures"].items():
         if key == "delta_path_baseline":

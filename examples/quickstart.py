@@ -699,7 +699,7 @@ def run(settings: Settings) -> dict:
         )
 
         def can_verify(round_index, todo):
-            need = math.ceil(len(todo) / s.workers) * cost.seconds(n_steps)
+            need = math.ceil(run_conditions.pending(todo) / s.workers) * cost.seconds(n_steps)
             left = s.budget_s - stages.elapsed() - reserve_s
             say(
                 f"round {round_index}: {len(todo)} new run(s) need ~{need / 60:.1f} min, "
@@ -729,7 +729,7 @@ def run(settings: Settings) -> dict:
         baseline = None
         if base_res is not None and n_target:
             todo = plan_conditions(base_res)
-            need = math.ceil(len(todo) / s.workers) * cost.seconds(n_steps)
+            need = math.ceil(run_conditions.pending(todo) / s.workers) * cost.seconds(n_steps)
             left = s.budget_s - stages.elapsed() - reserve_s
             if need <= left or s.verify_duration_s is not None or not fits:
                 say(

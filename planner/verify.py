@@ -490,6 +490,8 @@ def sweep_run_conditions(
     ...) with ``flight.mach/q_dyn/temperature/alpha_deg/beta_deg`` and ``structure.tau`` set; the
     runs go through :func:`data.run_sweep` (local pool, serial or Dask backend, resumable: runs
     already in ``dataset`` are not repeated) and the deltas and classes are read from the index.
+    The callable's attribute ``pending(conditions) -> int`` counts the conditions the dataset
+    lacks (a dry run), for time estimates.
 
     Parameters
     ----------
@@ -505,7 +507,23 @@ def sweep_run_conditions(
 
     import data
 
+    def pending(conditions) -> int:
+        """How many of ``conditions`` the dataset lacks (would run): a dry run of the sweep."""
+        if not conditions:
+            return 0
+        spec = data.SweepSpec.from_configs(configs_of(conditions), name=name, runner=runner)
+        res = data.run_sweep(spec, dataset, backend="serial", dry_run=True, show_progress=False)
+        return len(res.run_ids) - res.n_skipped
+
     def run_conditions(conditions):
+        spec = data.SweepSpec.from_configs(configs_of(conditions), name=name, runner=runner)
+        res = data.run_sweep(
+            spec, dataset, backend=backend, show_progress=show_progress, **backend_options
+        )
+        rows = res.runs.set_index("run_id")
+        return [dict(row_result(rows.loc[rid]), run_id=rid) for rid in res.run_ids]
+
+    def configs_of(conditions):
         configs = []
         for c in conditions:
             cfg = copy.deepcopy(base_config)
@@ -522,13 +540,9 @@ def sweep_run_conditions(
             st["tau"] = float(c["tau"])
             cfg["structure"] = st
             configs.append(cfg)
-        spec = data.SweepSpec.from_configs(configs, name=name, runner=runner)
-        res = data.run_sweep(
-            spec, dataset, backend=backend, show_progress=show_progress, **backend_options
-        )
-        rows = res.runs.set_index("run_id")
-        return [dict(row_result(rows.loc[rid]), run_id=rid) for rid in res.run_ids]
+        return configs
 
+    run_conditions.pending = pending
     return run_conditions
 
 

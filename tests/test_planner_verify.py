@@ -253,6 +253,12 @@ def test_sweep_run_conditions_through_the_data_layer(tmp_path):
     run = sweep_run_conditions(
         tmp_path / "ds", base, runner="modal_in_vacuo", backend="serial", show_progress=False
     )
+    assert (
+        run.pending(
+            [{"mach": 0.6, "q_dyn": 700.0, "temperature": 220.0, "alpha_deg": 45.0, "tau": 1.0}]
+        )
+        == 1
+    )
     conds = [
         {"mach": 0.6, "q_dyn": 700.0, "temperature": 220.0, "alpha_deg": 45.0, "tau": 1.0},
         {"mach": 0.4, "q_dyn": 600.0, "temperature": 216.0, "alpha_deg": 90.0, "tau": 1.5},
@@ -262,6 +268,9 @@ def test_sweep_run_conditions_through_the_data_layer(tmp_path):
     assert len(out) == 2 and all(o["status"] == "completed" for o in out)
     for o in out:
         assert np.allclose(o["delta"], [exact, exact], rtol=1e-6)
+    assert run.pending(conds) == 0 and run.pending([]) == 0  # both stored now
+    new = dict(conds[0], mach=0.5)
+    assert run.pending(conds + [new]) == 1
     again = run(conds)  # resumable: the same runs, not re-executed
     assert [o["run_id"] for o in again] == [o["run_id"] for o in out]
 

@@ -156,8 +156,8 @@ class LocalBackend(Backend):
         Number of worker processes (default: ``os.cpu_count()``).
     threads_per_worker : int, optional
         Threads for numba / OpenMP / BLAS in each worker (default:
-        ``max(1, cpu_count // n_workers)`` unless ``NUMBA_NUM_THREADS`` is
-        already set in the environment).
+        ``max(1, cpu_count // n_workers)`` unless ``NUMBA_NUM_THREADS`` or
+        ``FSI_NUM_THREADS`` is already set in the environment).
     mp_context : {"spawn", "forkserver", "fork"}
         Start method; ``spawn`` (default) is safe with threaded libraries.
     max_tasks_per_child : int, optional

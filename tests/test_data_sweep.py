@@ -143,6 +143,13 @@ def test_ship_records_instead_of_worker_writes(tmp_path):
     spec = _spec(tmp_path)
     a = run_sweep(spec, tmp_path / "a", backend="serial")
     b = run_sweep(spec, tmp_path / "b", backend="serial", worker_writes=False)
+    # the coordinator wrote every record it was shipped: the same mix of outcomes ...
+    assert b.counts == a.counts == {"completed": 6, "mesh_inverted": 2, "failed": 2}
+    assert len(b.dataset.runs) == 10
+    # one record file per run, failed ones included (bad runs are recorded, not dropped)
+    assert len(list(b.dataset.records_dir.glob("*.h5"))) == 10
+    _check_mixed(b.dataset)
+    # ... and the same table and histories as when the workers write their own records
     _same_datasets(a.dataset, b.dataset)
 
 

@@ -80,7 +80,8 @@ log = logging.getLogger(__name__)
 #: Registry of sweep backends (classes; ``backends.get(name)(**options)``).
 backends = Registry("sweep backend")
 
-_THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: Thread-count variables of OpenMP / BLAS set in each worker (numba is handled apart).
+_BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def lost_outcome(task: dict, reason: str) -> dict:
@@ -134,9 +135,8 @@ def _init_worker(threads: int | None) -> None:
     """
     if threads is None:
         return
-    for var in _THREAD_VARS:
-        if var != "NUMBA_NUM_THREADS":
-            os.environ[var] = str(threads)
+    for var in _BLAS_THREAD_VARS:
+        os.environ[var] = str(threads)
     os.environ["FSI_NUM_THREADS"] = str(threads)
     if "numba" in sys.modules:
         import numba

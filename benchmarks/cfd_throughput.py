@@ -188,7 +188,9 @@ def openfoam_available() -> bool:
 def to_msh22(src: Path, dst: Path) -> None:
     import gmsh
 
-    gmsh.initialize()
+    from fsi_core.mesh.gmsh_api import initialize
+
+    initialize()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.open(str(src))

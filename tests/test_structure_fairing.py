@@ -8,6 +8,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import subspace_angles
 
 from fsi_core.config import ConfigError
+from fsi_core.mesh.gmsh_api import initialize as initialize_gmsh
 from fsi_core.structure.beam import frame_element_matrices, rectangle_section
 from fsi_core.structure.classify import mode_measures
 from fsi_core.structure.eigen import ModalError, solve_modes
@@ -79,7 +80,7 @@ def test_add_half_shell_exposes_regions_for_a_second_mesh():
 
     from fsi_core.structure.geometry import add_half_shell
 
-    gmsh.initialize(readConfigFiles=False)
+    assert initialize_gmsh()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("cfd-like")
@@ -100,7 +101,7 @@ def test_half_shell_embeds_as_a_baffle_in_a_far_field_volume():
 
     from fsi_core.structure.geometry import add_half_shell
 
-    gmsh.initialize(readConfigFiles=False)
+    assert initialize_gmsh()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("baffle")

@@ -34,6 +34,7 @@ import numpy as np
 
 from fsi_core.config import ConfigError
 
+from .gmsh_api import initialize as initialize_gmsh
 from .io import read
 from .mesh import Mesh
 
@@ -49,9 +50,7 @@ def gmsh_session(name: str = "fsi", threads: int = 1):
     """
     import gmsh
 
-    owner = not gmsh.isInitialized()
-    if owner:
-        gmsh.initialize(readConfigFiles=False)
+    owner = initialize_gmsh()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.Verbosity", 2)

@@ -513,10 +513,10 @@ def mesh_half_shell(geometry: FairingGeometry, mesh_size: float, *, algorithm: i
     if mesh_size > geometry.shell_radius:
         raise ConfigError(f"mesh_size = {mesh_size!r}: larger than the shell radius "
                           f"{geometry.shell_radius!r}; the mesh would not represent the curvature")
+    from ..mesh.gmsh_api import initialize
+
     gmsh = _gmsh()
-    own = not gmsh.isInitialized()
-    if own:
-        gmsh.initialize(readConfigFiles=False)
+    own = initialize()
     prev_model = gmsh.model.getCurrent() if not own else None
     name = f"fairing_half_shell_{id(geometry)}"
     try:

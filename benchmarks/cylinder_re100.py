@@ -17,13 +17,18 @@ asymmetric velocity blob in the near wake starts the shedding. Statistics as the
 periods, mean Cd over the same periods, Cl amplitude = mean over periods of
 (max - min)/2.
 
-Runs (``--only`` picks some):
+Runs (``--only GROUPS`` or ``--runs LABELS`` picks some; ``--t-end`` convective times
+each, default 120, statistics over the last 10 shedding periods):
 
-* ``peer``   -- the peer's 36k mesh (``cylinder_2d()`` defaults), dt 0.05, t = 150: the
-  headline numbers and ``wall_s_per_convective_time``;
+* ``peer``   -- the peer's 36k mesh (``cylinder_2d()`` defaults), dt 0.05: the headline
+  numbers and ``wall_s_per_convective_time``;
 * ``grid``   -- coarse / medium / peer mesh at dt 0.05 (grid sensitivity);
 * ``domain`` -- coarse mesh in domains of half, default and double size;
 * ``dt``     -- coarse mesh at dt 0.1, 0.05, 0.025.
+
+The coarse mesh at dt 0.05 in the default domain is one run shared by the three groups.
+A finished run leaves ``result.json`` in its cache folder; ``--resume`` reuses it, so
+groups run in separate processes can be gathered into one JSON afterwards.
 
 ``--quick``: the coarse mesh, dt 0.08, t = 90, plus a short timing run on the peer's
 mesh (t = 0..12, timed over 6..12) for ``wall_s_per_convective_time``. Long runs
@@ -73,6 +78,25 @@ MESHES = {
     "peer": dict(),  # the defaults rebuild the peer's 36,466-cell mesh
 }
 DOMAIN = (-20.0, 40.0, -20.0, 20.0)
+#: label -> (mesh, dt, domain) of the full (non --quick) runs
+RUNS = {
+    "peer": ("peer", 0.05, DOMAIN),
+    "grid_coarse": ("coarse", 0.05, DOMAIN),
+    "grid_medium": ("medium", 0.05, DOMAIN),
+    "domain_half": ("coarse", 0.05, (-10.0, 20.0, -10.0, 10.0)),
+    "domain_default": ("coarse", 0.05, DOMAIN),
+    "domain_double": ("coarse", 0.05, (-40.0, 80.0, -40.0, 40.0)),
+    "dt_0.1": ("coarse", 0.1, DOMAIN),
+    "dt_0.05": ("coarse", 0.05, DOMAIN),
+    "dt_0.025": ("coarse", 0.025, DOMAIN),
+}
+#: sensitivity groups; a run shared by several (the coarse mesh at dt 0.05) is solved once
+GROUPS = {
+    "peer": ["peer"],
+    "grid": ["grid_coarse", "grid_medium", "peer"],
+    "domain": ["domain_half", "domain_default", "domain_double"],
+    "dt": ["dt_0.1", "dt_0.05", "dt_0.025"],
+}
 
 
 def settings(mach, dt, riemann, span):
@@ -160,6 +184,14 @@ def run_case(
     work = CACHE / f"cylinder_{label}"
     ck = work / "checkpoint.npz"
     hist = {"t": [], "cd": [], "cl": [], "inner": [], "wall": []}
+    params = {"mesh": mesh_name, "dt": dt, "t_end": t_end, "mach": mach, "riemann": riemann,
+              "domain": list(domain), "n_periods": n_periods, "timing_from": timing_from}
+    done_file = work / "result.json"
+    if resume and done_file.exists():
+        saved = json.loads(done_file.read_text())
+        if saved["params"] == params:
+            print(f"[{label}] finished earlier; result read from {done_file}", flush=True)
+            return saved["result"], saved["history"]
     if resume and ck.exists():
         sol.load_checkpoint(ck)
         hist = json.loads((work / "history.json").read_text())
@@ -190,6 +222,9 @@ def run_case(
                 f"{r.wall_s:.2f} s/step",
                 flush=True,
             )
+    work.mkdir(parents=True, exist_ok=True)
+    sol.save_checkpoint(ck)
+    (work / "history.json").write_text(json.dumps(hist))
     res = analyse(hist["t"], hist["cd"], hist["cl"], n_periods)
     t = np.asarray(hist["t"])
     wall = np.asarray(hist["wall"])
@@ -223,13 +258,18 @@ def run_case(
         f"{res['cl_amplitude']:.4f}, {res['wall_s_per_convective_time']:.1f} s per D/U",
         flush=True,
     )
+    tmp = done_file.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"params": params, "result": res, "history": hist}))
+    tmp.replace(done_file)
     return res, hist
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", default=None, help="comma list of peer,grid,domain,dt")
+    ap.add_argument("--only", default=None, help="comma list of groups: peer,grid,domain,dt")
+    ap.add_argument("--runs", default=None, help="comma list of run labels (overrides --only)")
+    ap.add_argument("--t-end", type=float, default=120.0, help="convective times per run")
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--riemann", default="roe_lm")
     ap.add_argument(
@@ -268,50 +308,34 @@ def main(argv=None):
             main_res["wall_s_per_convective_time"] = res_t["wall_s_per_convective_time"]
             main_res["label"] = "quick (St, Cd, Cl) + peer_timing (wall s per D/U)"
     else:
-        only = set(args.only.split(",")) if args.only else {"peer", "grid", "domain", "dt"}
-        main_res = None
-        if "peer" in only or "grid" in only:
-            res, hist_main = run_case(
-                "peer", "peer", dt=0.05, t_end=150.0, riemann=args.riemann, resume=args.resume
-            )
-            runs["peer"] = main_res = res
-        if "grid" in only:
-            for mname in ("coarse", "medium"):
-                runs[f"grid_{mname}"], _ = run_case(
-                    f"grid_{mname}",
-                    mname,
-                    dt=0.05,
-                    t_end=150.0,
-                    riemann=args.riemann,
-                    resume=args.resume,
+        groups = set(args.only.split(",")) if args.only else set(GROUPS)
+        bad = groups - set(GROUPS)
+        if bad:
+            ap.error(f"--only {args.only!r}: unknown group(s) {sorted(bad)}; use {sorted(GROUPS)}")
+        wanted = args.runs.split(",") if args.runs else [
+            lab for g in GROUPS if g in groups for lab in GROUPS[g]
+        ]
+        for lab in wanted:
+            if lab not in RUNS:
+                ap.error(f"--runs: unknown run {lab!r}; use {sorted(RUNS)}")
+        done = {}  # one solver run per distinct (mesh, dt, domain): the shared baseline
+        hists = {}
+        for lab in dict.fromkeys(wanted):
+            mesh_name, dt, dom = RUNS[lab]
+            key = (mesh_name, dt, dom)
+            if key not in done:
+                done[key] = run_case(
+                    lab, mesh_name, dt=dt, t_end=args.t_end, domain=dom,
+                    riemann=args.riemann, resume=args.resume,
                 )
-        if "domain" in only:
-            for lab, dom in (
-                ("half", (-10.0, 20.0, -10.0, 10.0)),
-                ("default", DOMAIN),
-                ("double", (-40.0, 80.0, -40.0, 40.0)),
-            ):
-                runs[f"domain_{lab}"], _ = run_case(
-                    f"domain_{lab}",
-                    "coarse",
-                    dt=0.05,
-                    t_end=150.0,
-                    domain=dom,
-                    riemann=args.riemann,
-                    resume=args.resume,
-                )
-        if "dt" in only:
-            for dt in (0.1, 0.05, 0.025):
-                runs[f"dt_{dt}"], _ = run_case(
-                    f"dt_{dt}",
-                    "coarse",
-                    dt=dt,
-                    t_end=150.0,
-                    riemann=args.riemann,
-                    resume=args.resume,
-                )
-        if main_res is None:
-            main_res = next(iter(runs.values()))
+            res, hists[lab] = done[key]
+            if res["label"] != lab:
+                res = dict(res, label=lab, same_run_as=res["label"])
+            runs[lab] = res
+        head = "peer" if "peer" in runs else next(iter(runs))
+        main_res, hist_main = dict(runs[head]), hists[head]
+        if head != "peer":
+            main_res["label"] = f"{head} (the peer mesh was not run)"
     payload = {
         "strouhal": main_res["strouhal"],
         "cd_mean": main_res["cd_mean"],

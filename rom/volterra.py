@@ -73,6 +73,7 @@ from threadpoolctl import threadpool_limits
 from fsi_core.config import ConfigError
 
 from .base import GAFModel, families
+from .drift import DEFAULT_DRIFT_ORDERS, remove_drift
 from .basis import (
     basis_frequency_response,
     discretize_foh,
@@ -261,6 +262,8 @@ class VolterraGAF(GAFModel):
         interpolation="auto",
         random_state=0,
         extrapolation="warn",
+        drift_order="auto",
+        static_interpolation="auto",
     ):
         self.n_basis = n_basis
         self.basis = basis
@@ -276,6 +279,8 @@ class VolterraGAF(GAFModel):
         self.interpolation = interpolation
         self.random_state = random_state
         self.extrapolation = extrapolation
+        self.drift_order = drift_order
+        self.static_interpolation = static_interpolation
 
     # -- hyper-parameter validation ------------------------------------------------
     def _validate_params(self):
@@ -314,6 +319,14 @@ class VolterraGAF(GAFModel):
             v = getattr(self, name)
             if not (isinstance(v, (bool, np.bool_)) or v == "auto"):
                 bad(name, "must be True, False or 'auto'")
+        d = self.drift_order
+        if not (d == "auto" or (isinstance(d, (int, np.integer)) and not isinstance(d, bool)
+                                and 0 <= d <= 8)):
+            bad("drift_order", "must be 'auto' or an integer in [0, 8]")
+        si = self.static_interpolation
+        if si != "auto" and si not in condition_interpolators:
+            bad("static_interpolation",
+                f"must be 'auto' or one of {condition_interpolators.names()}")
         return grid, rg
 
     # -- features -------------------------------------------------------------------
@@ -388,6 +401,15 @@ class VolterraGAF(GAFModel):
         use_cv = len(left_out_conditions(self.conditions_)) >= MIN_CV_CONDITIONS
         # the memory length too, where cross-validation can choose it
         nbs = sorted({0, self.n_basis // 2, self.n_basis}) if use_cv else [self.n_basis]
+        if self.drift_order == "auto":
+            # without a cross-validated choice, the largest order: the safe side (the drift
+            # is then never explained by spurious kernels; rom.drift)
+            drifts = DEFAULT_DRIFT_ORDERS if use_cv else (max(DEFAULT_DRIFT_ORDERS),)
+        else:
+            drifts = (int(self.drift_order),)
+        # every candidate is scored on the same part of the signals: the drift space of the
+        # largest candidate order projected out of prediction and truth (rom.drift)
+        self.cv_drift_order_ = max(drifts)
 
         def candidates():
             for nb in nbs:
@@ -405,36 +427,42 @@ class VolterraGAF(GAFModel):
             n_first = self._n_linear(self.n_modes_)
             A, B = make_basis(self.basis, nb, pole if pole is not None else 1.0)
             feats = [self._seq_features(sq, A, B) for sq in seqs]
-            fits, score = [], 0.0
-            for g in groups:
-                X = np.concatenate([feats[i] for i in g])
-                Y = np.concatenate([seqs[i].coeff for i in g])
-                fit = ridge_gcv(
-                    X,
-                    Y,
-                    rgrid,
-                    n_first=n_first,
-                    block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic_ else (1.0,),
-                )
-                fits.append(fit)
-                score += float(np.sum(fit[3])) * X.shape[0]
-            # the pole (and the apparent-mass and quadratic terms) are shared so that the
-            # kernels can be interpolated: chosen by how well the interpolated kernels predict
-            # left-out conditions where enough can be left out, else by the summed GCV score
-            # of the conditions' own fits
-            key = (1, score)
-            if use_cv:
-                cv = self._interpolation_cv(
-                    seqs, feats, groups, np.stack([f[0] for f in fits]),
-                    np.stack([f[1] for f in fits]), fluctuating=True,
-                )
-                finite = [v for v in cv.values() if np.isfinite(v)]
-                key = (0, min(finite)) if finite else key
-            if best is None or key < best[0]:
-                best = (key, pole, feats, fits, (A, B), score, acc, quad, nb)
-        _, pole, feats, fits, (A, B), score, acc, quad, nb = best
+            for dr in drifts:
+                # Frisch-Waugh-Lovell: the per-run drift terms projected out of both sides
+                Xd = [remove_drift(f, dr) for f in feats]
+                Yd = [remove_drift(sq.coeff, dr) for sq in seqs]
+                fits, score = [], 0.0
+                for g in groups:
+                    X = np.concatenate([Xd[i] for i in g])
+                    Y = np.concatenate([Yd[i] for i in g])
+                    fit = ridge_gcv(
+                        X,
+                        Y,
+                        rgrid,
+                        n_first=n_first,
+                        block_scales=QUADRATIC_PENALTY_SCALES if self.quadratic_ else (1.0,),
+                    )
+                    fits.append(fit)
+                    score += float(np.sum(fit[3])) * X.shape[0]
+                # the pole (and the apparent-mass and quadratic terms, the memory length and
+                # the drift order) are shared so that the kernels can be interpolated: chosen
+                # by how well the interpolated kernels predict left-out conditions where
+                # enough can be left out, else by the summed GCV score of the conditions' own
+                # fits
+                key = (1, score)
+                if use_cv:
+                    cv = self._interpolation_cv(
+                        seqs, feats, groups, np.stack([f[0] for f in fits]),
+                        np.stack([f[1] for f in fits]),
+                    )
+                    finite = [v for v in cv.values() if np.isfinite(v)]
+                    key = (0, min(finite)) if finite else key
+                if best is None or key < best[0]:
+                    best = (key, pole, feats, Xd, Yd, fits, score, acc, quad, nb, dr)
+        _, pole, feats, Xd, Yd, fits, score, acc, quad, nb, dr = best
         self.acceleration_, self.quadratic_ = acc, quad
         self.n_basis_, self.n_basis2_ = nb, min(self.n_basis2, nb)
+        self.drift_order_ = int(dr)
         n_first = self._n_linear(self.n_modes_)
         m, P = self.n_modes_, feats[0].shape[1]
         K = 1 + self.n_bootstrap
@@ -445,8 +473,8 @@ class VolterraGAF(GAFModel):
             coef[0, c], icpt[0, c], rel[c] = fit[0], fit[1], fit[2]
         rng = np.random.default_rng(self.random_state)
         for c, g in enumerate(groups):
-            X = np.concatenate([feats[i] for i in g])
-            Y = np.concatenate([seqs[i].coeff for i in g])
+            X = np.concatenate([Xd[i] for i in g])
+            Y = np.concatenate([Yd[i] for i in g])
             units = self._bootstrap_units([seqs[i].n_samples for i in g])
             for b in range(1, K):
                 pick = rng.integers(0, len(units), size=len(units))
@@ -458,29 +486,64 @@ class VolterraGAF(GAFModel):
         self.ridge_penalty_ = rel
         self.gcv_score_ = float(score / sum(sq.n_samples for sq in seqs))
         self.n_features_ = P
+        # the dynamic part (kernels) and the static part (intercepts) are interpolated
+        # separately, each by the interpolator with the least leave-one-condition-out error
+        # of its own: the fluctuating GAFs (drift removed) for the kernels, the static values
+        # for the intercepts (the static error would swamp the kernels' score)
         self.interpolation_cv_ = self._interpolation_cv(seqs, feats, groups, coef[0], icpt[0])
         if self.interpolation == "auto":
             cv = {k: v for k, v in self.interpolation_cv_.items() if np.isfinite(v)}
             self.interpolation_ = min(cv, key=cv.get) if cv else "rbf"
         else:
             self.interpolation_ = self.interpolation
+        self.static_interpolation_cv_ = self._static_cv(icpt[0])
+        if self.static_interpolation == "auto":
+            cv = {k: v for k, v in self.static_interpolation_cv_.items() if np.isfinite(v)}
+            self.static_interpolation_ = min(cv, key=cv.get) if cv else self.interpolation_
+        else:
+            self.static_interpolation_ = self.static_interpolation
 
-    def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0, *,
-                          fluctuating: bool = False) -> dict:
-        """Leave-one-condition-out error of each candidate interpolator.
+    def _static_cv(self, icpt0) -> dict:
+        """Leave-one-condition-out error of each interpolator of the static part.
+
+        For every training condition inside the hull of the others, its
+        intercepts ``icpt0`` (n_cond, m) are predicted from the others'; the
+        score is the mean absolute error in units of the fluctuations' scale
+        ``coeff_scale_`` (so that every mode weighs alike). NaN when no
+        condition can be left out.
+        """
+        conds = self.conditions_
+        inner = left_out_conditions(conds)
+        methods = (AUTO_INTERPOLATORS if self.static_interpolation == "auto"
+                   else (self.static_interpolation,))
+        out = {}
+        for meth in methods:
+            errs = []
+            for c in inner:
+                keep = np.delete(np.arange(conds.shape[0]), c)
+                w = interpolation_weights(ConditionHull(conds[keep]), conds[c, 0], conds[c, 1],
+                                          meth)[0]
+                errs.append(float(np.mean(np.abs(w @ icpt0[keep] - icpt0[c]) / self.coeff_scale_)))
+            out[meth] = float(np.mean(errs)) if errs else float("nan")
+        return out
+
+    def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0) -> dict:
+        """Leave-one-condition-out error of each candidate interpolator of the kernels.
 
         For every training condition inside the hull of the others, its
         kernels are predicted from the other conditions' kernels (``coef0``
         (n_cond, m, P), ``icpt0`` (n_cond, m)) and used on its own training
-        runs; the score is the mean GAF NRMSE there (the static part
-        included; with ``fluctuating``, of the fluctuations about each run's
-        mean: the score of the dynamic settings, which the static part does
-        not depend on and whose interpolation error would swamp it). NaN
-        when no condition can be left out.
+        runs; the score is the mean NRMSE of the fluctuating GAFs: each run's
+        mean and its drift space of order ``cv_drift_order_``
+        (:func:`rom.drift.remove_drift`) removed from prediction and truth
+        alike (the score of the dynamic settings: the static part does not
+        depend on them and its interpolation error would swamp it; the drift
+        is no function of the motion). NaN when no condition can be left out.
         """
         conds = self.conditions_
         inner = left_out_conditions(conds)
         methods = AUTO_INTERPOLATORS if self.interpolation == "auto" else (self.interpolation,)
+        order = int(getattr(self, "cv_drift_order_", 0))
         out = {}
         for meth in methods:
             errs = []
@@ -489,12 +552,11 @@ class VolterraGAF(GAFModel):
                 h = ConditionHull(conds[keep])
                 w = interpolation_weights(h, conds[c, 0], conds[c, 1], meth)[0]
                 coef = np.tensordot(w, coef0[keep], axes=(0, 0))
-                icpt = w @ icpt0[keep]
                 for i in groups[c]:
-                    pred = icpt + feats[i] @ coef.T
+                    pred = feats[i] @ coef.T
                     true = seqs[i].coeff
-                    if fluctuating:
-                        pred, true = pred - pred.mean(axis=0), true - true.mean(axis=0)
+                    pred = remove_drift(pred - pred.mean(axis=0), order)
+                    true = remove_drift(true - true.mean(axis=0), order)
                     errs.append(float(nrmse(pred, true).mean()))
             out[meth] = float(np.mean(errs)) if errs else float("nan")
         return out
@@ -521,9 +583,13 @@ class VolterraGAF(GAFModel):
     def coefficients_at(self, mach, alpha_deg):
         """Interpolated coefficients at B conditions: (K, B, m, P) and intercepts (K, B, m)."""
         w = interpolation_weights(self.hull_, mach, alpha_deg, self.interpolation_)  # (B, n_cond)
+        if self.static_interpolation_ == self.interpolation_:
+            ws = w
+        else:
+            ws = interpolation_weights(self.hull_, mach, alpha_deg, self.static_interpolation_)
         return (
             np.einsum("bc,kcmp->kbmp", w, self.coef_),
-            np.einsum("bc,kcm->kbm", w, self.intercept_),
+            np.einsum("bc,kcm->kbm", ws, self.intercept_),
         )
 
     def _predict(self, sq: AeroSequence) -> np.ndarray:
@@ -599,6 +665,10 @@ class VolterraGAF(GAFModel):
             "n_features": self.n_features_,
             "interpolation": self.interpolation_,
             "interpolation_cv": self.interpolation_cv_,
+            "static_interpolation": self.static_interpolation_,
+            "static_interpolation_cv": self.static_interpolation_cv_,
+            "drift_order": int(self.drift_order_),
+            "cv_drift_order": int(self.cv_drift_order_),
         }
         return meta, {
             "coef": self.coef_,
@@ -626,6 +696,15 @@ class VolterraGAF(GAFModel):
             k: float(v) if v is not None else float("nan")
             for k, v in meta["interpolation_cv"].items()
         }
+        # files of the version before the drift terms and the separate static interpolator
+        # (rom.drift): no drift terms, one interpolator for both parts
+        self.static_interpolation_ = str(meta.get("static_interpolation", self.interpolation_))
+        self.static_interpolation_cv_ = {
+            k: float(v) if v is not None else float("nan")
+            for k, v in (meta.get("static_interpolation_cv") or {}).items()
+        }
+        self.drift_order_ = int(meta.get("drift_order", 0))
+        self.cv_drift_order_ = int(meta.get("cv_drift_order", 0))
         self.coef_ = arrays["coef"]
         self.intercept_ = arrays["intercept"]
         self.ridge_penalty_ = arrays["ridge_penalty"]
@@ -723,7 +802,10 @@ class QuasiSteadyGAF(VolterraGAF):
     bootstrap_blocks = 4
     random_state = 0
 
-    def __init__(self, ridge_grid=None, interpolation="auto", extrapolation="warn"):
+    def __init__(self, ridge_grid=None, interpolation="auto", extrapolation="warn",
+                 drift_order="auto", static_interpolation="auto"):
         self.ridge_grid = ridge_grid
         self.interpolation = interpolation
         self.extrapolation = extrapolation
+        self.drift_order = drift_order
+        self.static_interpolation = static_interpolation

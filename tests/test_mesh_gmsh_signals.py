@@ -26,13 +26,18 @@ try:
     os.write(w, b"x")
 except BrokenPipeError:
     print("broken pipe raised")
-assert signal.getsignal(signal.SIGINT) is signal.default_int_handler, "Ctrl-C no longer raises"
+# Ctrl-C still does what it did before gmsh started (raise, or nothing in a background job)
+assert signal.getsignal(signal.SIGINT) == SIGINT_BEFORE, "gmsh changed the SIGINT handler"
 print("ok")
 """
 
 
 def _run(start: str) -> subprocess.CompletedProcess:
-    code = textwrap.dedent(start) + WRITE_TO_DEAD_PIPE
+    code = (
+        "import signal\nSIGINT_BEFORE = signal.getsignal(signal.SIGINT)\n"
+        + textwrap.dedent(start)
+        + WRITE_TO_DEAD_PIPE
+    )
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
 
 

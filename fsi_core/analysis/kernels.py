@@ -630,13 +630,8 @@ def half_cycle_steps(tpk, half_period):
 
 
 @njit(cache=True)
-def ols_hac(x, y, lags):
-    """Least-squares line ``y = c + b x`` with a Newey-West (1987) standard error of ``b``.
-
-    Bartlett weights ``1 - l / (lags + 1)``, small-sample factor ``n / (n - 2)``;
-    the long-run variance is not allowed below the White (lag-0) one.
-    Returns ``(b, c, se_b, rms residual)``.
-    """
+def line_fit(x, y):
+    """Least-squares line ``y = c + b x`` by centred sums; returns ``(b, c, xbar, sxx)``."""
     n = x.shape[0]
     xbar = 0.0
     ybar = 0.0
@@ -651,7 +646,19 @@ def ols_hac(x, y, lags):
         sxx += (x[i] - xbar) * (x[i] - xbar)
         sxy += (x[i] - xbar) * (y[i] - ybar)
     b = sxy / sxx
-    c = ybar - b * xbar
+    return b, ybar - b * xbar, xbar, sxx
+
+
+@njit(cache=True)
+def ols_hac(x, y, lags):
+    """Least-squares line ``y = c + b x`` with a Newey-West (1987) standard error of ``b``.
+
+    Bartlett weights ``1 - l / (lags + 1)``, small-sample factor ``n / (n - 2)``;
+    the long-run variance is not allowed below the White (lag-0) one.
+    Returns ``(b, c, se_b, rms residual)``.
+    """
+    n = x.shape[0]
+    b, c, xbar, sxx = line_fit(x, y)
     u = np.empty(n)
     ss = 0.0
     for i in range(n):
@@ -674,20 +681,7 @@ def ols_hac(x, y, lags):
 @njit(cache=True)
 def lsq_slope(x, y):
     """Least-squares slope of ``y`` over ``x`` (centred sums)."""
-    n = x.shape[0]
-    xbar = 0.0
-    ybar = 0.0
-    for i in range(n):
-        xbar += x[i]
-        ybar += y[i]
-    xbar /= n
-    ybar /= n
-    sxx = 0.0
-    sxy = 0.0
-    for i in range(n):
-        sxx += (x[i] - xbar) * (x[i] - xbar)
-        sxy += (x[i] - xbar) * (y[i] - ybar)
-    return sxy / sxx
+    return line_fit(x, y)[0]
 
 
 @njit(cache=True)

@@ -190,7 +190,8 @@ def run(out: Path, duration: float = 12.0, dt: float = 0.005, qdot0: float = 0.0
     for i in range(model.n_modes):
         r = results[i]
         print(f"{i + 1:>4} {model.mode_names[i]:<12} {model.frequencies_hz[i]:>7.2f} "
-              f"{summary['response_frequency_hz'][i]:>7.3f} {f_static[i]:>10.4g} {summary['max_abs_q'][i]:>9.3g} "
+              f"{summary['response_frequency_hz'][i]:>7.3f} {f_static[i]:>10.4g} "
+              f"{summary['max_abs_q'][i]:>9.3g} "
               f"{r.delta:>9.4f} {r.stderr:>8.1e} {delta_expected[i]:>9.4f}  {r.cls}")
     print("expected: -2 pi zeta_net / sqrt(1 - zeta_net^2) of the continuous demo system; at dt = "
           f"{dt} s the held (weakly coupled) damping force shifts delta by O(dt)")

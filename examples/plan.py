@@ -163,26 +163,33 @@ def load_settings(path):
     return descent, planner_cfg, case
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def add_input_arguments(ap: argparse.ArgumentParser, dataset_help: str) -> None:
+    """The inputs every planning script takes: ROM file(s), modal model, dataset."""
     ap.add_argument(
         "--rom", action="append", required=True, help="saved ROM file (repeat for several families)"
     )
     ap.add_argument(
         "--modal", required=True, help="modal model file of the fairing (ModalModel.save)"
     )
-    ap.add_argument(
-        "--dataset", required=True, help="dataset folder (data.Dataset) with drag coefficients"
+    ap.add_argument("--dataset", required=True, help=dataset_help)
+
+
+def setup_logging(verbose: bool) -> None:
+    logging.basicConfig(
+        level=logging.INFO if verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
     )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    add_input_arguments(ap, "dataset folder (data.Dataset) with drag coefficients")
     ap.add_argument("--config", help="TOML file with [descent] and/or [planner] tables")
     ap.add_argument("--method", default=METHOD, help="which plan to report (default: %(default)s)")
     ap.add_argument("--out", default="plan_report", help="report folder")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.verbose)
 
     descent, planner_cfg, case = load_settings(args.config)
     descent, planner_cfg = with_structure(
@@ -224,10 +231,7 @@ def main(argv=None) -> int:
         predictor=predictor,
         comparison=results,
         stage_seconds=stages,
-        k_sigma=planner_cfg.k_sigma,
-        margin=planner_cfg.margin,
-        critical_band=planner_cfg.critical_band,
-        modes=planner_cfg.modes,
+        settings=planner_cfg,
     )
     stages["report"] = time.perf_counter() - t0
     summary = json.loads((folder / "summary.json").read_text())

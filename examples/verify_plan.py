@@ -30,7 +30,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # the planning settings of examples/plan.py
-from plan import DESCENT, PLANNER, load_drag, with_structure  # noqa: E402
+from plan import (  # noqa: E402
+    DESCENT,
+    PLANNER,
+    add_input_arguments,
+    load_drag,
+    setup_logging,
+    with_structure,
+)
 
 from planner import RecoveryPlanner, closed_loop, sweep_run_conditions, write_report  # noqa: E402
 from planner.atmosphere import StandardAtmosphere1976  # noqa: E402
@@ -48,17 +55,7 @@ BASE_CONFIG = {
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument(
-        "--rom", action="append", required=True, help="saved ROM file (repeat for several families)"
-    )
-    ap.add_argument(
-        "--modal", required=True, help="modal model file of the fairing (ModalModel.save)"
-    )
-    ap.add_argument(
-        "--dataset",
-        required=True,
-        help="training dataset (drag coefficients and ROM training runs)",
-    )
+    add_input_arguments(ap, "training dataset (drag coefficients and ROM training runs)")
     ap.add_argument(
         "--verify-dataset", default="runs/verification", help="where the verification runs go"
     )
@@ -75,10 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="verified_report")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.verbose)
 
     from sklearn.base import clone
 
@@ -141,10 +135,7 @@ def main(argv=None) -> int:
         verification=out.verification,
         stage_seconds=stages,
         closed_loop=out,
-        k_sigma=planner_cfg.k_sigma,
-        margin=planner_cfg.margin,
-        critical_band=planner_cfg.critical_band,
-        modes=planner_cfg.modes,
+        settings=planner_cfg,
         title="Fairing recovery plan, re-verified with the full solver",
     )
     print(

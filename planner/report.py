@@ -457,10 +457,11 @@ def write_report(
     comparison=None,
     stage_seconds: dict | None = None,
     closed_loop: ClosedLoopResult | None = None,
+    settings=None,
     k_sigma: float | None = None,
     margin: float | None = None,
-    critical_band: float = 0.01,
-    modes=(),
+    critical_band: float | None = None,
+    modes=None,
     map_shape=(14, 10),
     title: str = "Fairing recovery plan",
     extra_summary: dict | None = None,
@@ -481,8 +482,12 @@ def write_report(
     stage_seconds : dict, optional
         Wall time per stage, reported as given.
     closed_loop : ClosedLoopResult, optional
+    settings : PlannerConfig, optional
+        The planner settings the plan was made with: the defaults of
+        ``k_sigma``, ``margin``, ``critical_band`` and ``modes``.
     k_sigma, margin, critical_band, modes
-        Plot annotations and the danger-map class threshold.
+        Plot annotations and the danger-map class threshold (given ones win
+        over ``settings``; without either: 0, 0, 0.01 and every mode).
     map_shape : (int, int)
         Danger-map grid points in Mach (over the band) and alpha (0-90 deg).
     extra_summary : dict, optional
@@ -493,6 +498,13 @@ def write_report(
     """
     if not isinstance(result, PlanResult):
         raise ConfigError(f"write_report: result must be a PlanResult, got {type(result).__name__}")
+    if settings is not None:
+        k_sigma = settings.k_sigma if k_sigma is None else k_sigma
+        margin = settings.margin if margin is None else margin
+        critical_band = settings.critical_band if critical_band is None else critical_band
+        modes = settings.modes if modes is None else modes
+    critical_band = 0.01 if critical_band is None else critical_band
+    modes = () if modes is None else modes
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     figures = {}

@@ -230,7 +230,8 @@ class NeuralGAF(GAFModel):
         Adam with early stopping after ``patience`` epochs without a better
         validation loss (relative improvement > 1e-4).
     validation_fraction : float
-        Fraction of the runs held out for early stopping.
+        Fraction of the runs held out for early stopping (of the conditions,
+        where every condition has a single run: see the module docstring).
     n_members : int
         Ensemble size (seeds ``seed .. seed + n_members - 1``).
     seed : int
@@ -240,6 +241,12 @@ class NeuralGAF(GAFModel):
         Wall-time budget per member (training stops, keeping the best state).
     extrapolation : str
         "warn", "error" or "ignore" outside the training hull.
+    drift_order : int or "auto"
+        Order of the per-run drift polynomial removed from the targets
+        (:mod:`rom.drift`); "auto" (default) chooses it among
+        :data:`rom.drift.DEFAULT_DRIFT_ORDERS` by leave-one-condition-out
+        cross-validation of the per-condition linear models
+        (``drift_order_``, :meth:`NeuralGAF._drift_terms`).
     """
 
     name = "neural"
@@ -267,6 +274,7 @@ class NeuralGAF(GAFModel):
         n_threads=1,
         max_time_s=None,
         extrapolation="warn",
+        drift_order="auto",
     ):
         self.n_lags = n_lags
         self.window = window
@@ -287,6 +295,7 @@ class NeuralGAF(GAFModel):
         self.n_threads = n_threads
         self.max_time_s = max_time_s
         self.extrapolation = extrapolation
+        self.drift_order = drift_order
 
     # -- validation --------------------------------------------------------------
     def _validate_params(self):
@@ -330,6 +339,10 @@ class NeuralGAF(GAFModel):
             bad("max_time_s", "must be None or > 0")
         if not isinstance(self.seed, (int, np.integer)):
             bad("seed", "must be an integer")
+        d = self.drift_order
+        if not (d == "auto" or (isinstance(d, (int, np.integer)) and not isinstance(d, bool)
+                                and 0 <= d <= 8)):
+            bad("drift_order", "must be 'auto' or an integer in [0, 8]")
 
     # -- inputs ------------------------------------------------------------------
     def _cond(self, mach, alpha_deg) -> np.ndarray:
@@ -378,9 +391,55 @@ class NeuralGAF(GAFModel):
         for c, g in enumerate(groups):
             cid_of[g] = c
         conds = [np.full(sq.n_samples, cid_of[r], dtype=np.int64) for r, sq in enumerate(seqs)]
-        targets = [(sq.coeff - self.coeff_mean_) / self.coeff_scale_ for sq in seqs]
+        drift = self._drift_terms(seqs, wins, groups)
+        targets = [(sq.coeff - d - self.coeff_mean_) / self.coeff_scale_
+                   for sq, d in zip(seqs, drift, strict=True)]
         rng = np.random.default_rng(self.seed)
         val = self._validation_runs(cid_of, rng)
+        val_conds = [] if val else self._validation_conditions(rng)
+        ratio = (self.static_scale_ / self.coeff_scale_).astype(np.float32)
+        if val_conds:
+            # every condition has a single run: the number of epochs is chosen by early
+            # stopping on whole training conditions held out (inside the hull of the others:
+            # the ROM's use, interpolation between conditions), then every member is trained
+            # on all runs for that many epochs
+            self.validation_run_ids_ = [seqs[r].run_id for r in range(len(seqs))
+                                        if cid_of[r] in set(val_conds)]
+            keep = [c for c in range(len(groups)) if c not in set(val_conds)]
+            order = keep + list(val_conds)
+            new_id = np.empty(len(groups), dtype=np.int64)
+            new_id[order] = np.arange(len(order))
+            tr = [r for r in range(len(seqs)) if cid_of[r] not in set(val_conds)]
+            va = [r for r in range(len(seqs)) if cid_of[r] in set(val_conds)]
+            sub = [np.concatenate([a[r] for r in rows]) for rows in (tr, va) for a in
+                   (wins, [new_id[c] for c in conds], targets)]
+            members, hist, statics = [], [], []
+            with _deterministic(self.n_threads):
+                d1 = [torch.as_tensor(a) if a.dtype == np.int64
+                      else torch.as_tensor(a, dtype=torch.float32) for a in sub]
+                d1.append(torch.as_tensor(ucond[order], dtype=torch.float32))
+                d2 = [torch.as_tensor(a) if a.dtype == np.int64
+                      else torch.as_tensor(a, dtype=torch.float32)
+                      for a in (np.concatenate(wins), np.concatenate(conds),
+                                np.concatenate(targets))]
+                d2 += [None, None, None, torch.as_tensor(ucond, dtype=torch.float32)]
+                for k in range(self.n_members):
+                    _, h1, _ = self._train_member(self.seed + k, d1, torch.as_tensor(ratio), m,
+                                                  n_fit=len(keep), fluctuating_val=True)
+                    n_ep = h1["best_epoch"] + 1
+                    sd, h, st = self._train_member(self.seed + k, d2, torch.as_tensor(ratio), m,
+                                                   fixed_epochs=n_ep)
+                    h["condition_validation"] = {k2: h1[k2] for k2 in (
+                        "val_loss", "best_epoch", "best_val_loss", "initial_val_loss", "stopped")}
+                    members.append(sd)
+                    hist.append(h)
+                    statics.append(st)
+            self.members_ = members
+            self.training_history_ = hist
+            self.static_conditions_ = np.array(statics)
+            self.static_interpolation_ = self._static_interpolator()
+            self._nets = None
+            return
         if val:
             tr_idx = [r for r in range(len(seqs)) if r not in val]
             pick = [(tr_idx, None), (sorted(val), None)]
@@ -408,7 +467,6 @@ class NeuralGAF(GAFModel):
                 np.concatenate([a[r][c:] for r, c in enumerate(cuts)])
                 for a in (wins, conds, targets)
             )
-        ratio = (self.static_scale_ / self.coeff_scale_).astype(np.float32)
         members, hist = [], []
         with _deterministic(self.n_threads):
             data = [
@@ -449,6 +507,111 @@ class NeuralGAF(GAFModel):
                 e.append(float(np.mean(np.abs(pred - self.static_conditions_[:, c]))))
             err[meth] = float(np.mean(e))
         return min(err, key=err.get)
+
+    def _validation_conditions(self, rng) -> list[int]:
+        """Training conditions held out for early stopping when every condition has one run.
+
+        About ``validation_fraction`` of the conditions (at least one), drawn
+        in a seeded random order among those inside the hull of the others
+        (:func:`rom.hull.left_out_conditions`), each still inside the hull of
+        the conditions left for training. Empty when fewer than
+        :data:`rom.hull.MIN_CV_CONDITIONS` can be left out (then the last part
+        of each run in time is the validation set).
+        """
+        from .hull import MIN_CV_CONDITIONS, ConditionHull, left_out_conditions
+
+        conds = self.conditions_
+        inner = left_out_conditions(conds)
+        if len(inner) < MIN_CV_CONDITIONS:
+            return []
+        want = max(1, int(round(self.validation_fraction * conds.shape[0])))
+        held: list[int] = []
+        for c in rng.permutation(inner):
+            if len(held) == want:
+                break
+            trial = held + [int(c)]
+            rest = np.delete(conds, trial, axis=0)
+            if rest.shape[0] >= 3 and np.all(
+                ConditionHull(rest).contains(conds[trial, 0], conds[trial, 1], tol=1e-6)
+            ):
+                held = trial
+        return held
+
+    def _drift_terms(self, seqs, wins, groups) -> list[np.ndarray]:
+        """Per-run drift (nt, m) of the GAF coefficients, removed from the training targets.
+
+        The drift of :mod:`rom.drift` is identified jointly with a linear
+        model per condition on the windows projected on the skip's lag basis
+        (Frisch-Waugh-Lovell: ridge with GCV on drift-projected features and
+        targets), then ``d_r = Q Q^T (C_r - z_r W_c^T)``. With
+        ``drift_order="auto"`` the order is the candidate whose per-condition
+        kernels, interpolated to each left-out condition (thin-plate spline,
+        :mod:`rom.hull`), predict its fluctuating GAFs best (drift space of the
+        largest order removed from prediction and truth alike); the largest
+        candidate where too few conditions can be left out.
+        """
+        from .drift import DEFAULT_DRIFT_ORDERS, drift_basis, remove_drift
+        from .hull import MIN_CV_CONDITIONS, ConditionHull, interpolation_weights
+        from .hull import left_out_conditions
+        from .metrics import nrmse
+        from .volterra import DEFAULT_RIDGE_GRID, LOCO_RIDGE_GRID, _ridge_fixed, ridge_gcv
+
+        lb = lag_basis(self.n_lags, self.window, self.skip_basis)
+        z = [np.einsum("ncl,lk->nck", w.astype(np.float64), lb).reshape(w.shape[0], -1)
+             for w in wins]
+        inner = left_out_conditions(self.conditions_)
+        use_cv = len(inner) >= MIN_CV_CONDITIONS
+        if self.drift_order == "auto":
+            orders = DEFAULT_DRIFT_ORDERS if use_cv else (max(DEFAULT_DRIFT_ORDERS),)
+        else:
+            orders = (int(self.drift_order),)
+        top = max(orders)
+        # per-condition kernels: GCV's in-sample penalties blow up between conditions
+        # (_condition_fits), so where conditions can be left out a common penalty per order
+        # is chosen with the order, by the same leave-one-condition-out score
+        ridges = LOCO_RIDGE_GRID if (use_cv and len(orders) > 1) else (None,)
+        fits, scores = {}, {}
+        for p in orders:
+            xs = [np.concatenate([remove_drift(z[i], p) for i in g]) for g in groups]
+            ys = [np.concatenate([remove_drift(seqs[i].coeff, p) for i in g]) for g in groups]
+            for r in ridges:
+                if r is None:
+                    W = np.array([ridge_gcv(x, y, DEFAULT_RIDGE_GRID)[0]
+                                  for x, y in zip(xs, ys, strict=True)])
+                else:
+                    W = np.array([_ridge_fixed(x, y, [(r, 1.0)] * y.shape[1], x.shape[1])[0]
+                                  for x, y in zip(xs, ys, strict=True)])
+                fits[p, r] = W
+                if r is None:
+                    continue
+                errs = []
+                for c in inner:
+                    keep = np.delete(np.arange(len(groups)), c)
+                    w = interpolation_weights(ConditionHull(self.conditions_[keep]),
+                                              self.conditions_[c, 0], self.conditions_[c, 1],
+                                              "rbf")[0]
+                    Wi = np.tensordot(w, W[keep], axes=(0, 0))
+                    for i in groups[c]:
+                        pred = z[i] @ Wi.T
+                        true = seqs[i].coeff
+                        errs.append(float(nrmse(remove_drift(pred - pred.mean(0), top),
+                                                remove_drift(true - true.mean(0), top)).mean()))
+                scores[p, r] = float(np.mean(errs))
+        best = min(scores, key=scores.get) if scores else (orders[0], ridges[0])
+        self.drift_cv_ = {str(p): min(v for (q, _), v in scores.items() if q == p)
+                          for p in orders if scores}
+        p = best[0]
+        W = fits[best]
+        self.drift_order_ = int(p)
+        out = [np.zeros_like(sq.coeff) for sq in seqs]
+        if p == 0:
+            return out
+        for c, g in enumerate(groups):
+            for i in g:
+                Q = drift_basis(seqs[i].n_samples, p)
+                res = seqs[i].coeff - z[i] @ W[c].T
+                out[i] = Q @ (Q.T @ res)
+        return out
 
     def _validation_runs(self, cid_of, rng) -> set:
         """Runs held out for early stopping, never the last run of a condition.
@@ -583,12 +746,25 @@ class NeuralGAF(GAFModel):
             p.requires_grad_(False)
         return final
 
-    def _train_member(self, seed, data, ratio, m, linear_init=True):
+    def _train_member(self, seed, data, ratio, m, linear_init=True, *, n_fit=None,
+                      fixed_epochs=None, fluctuating_val=False):
+        """Train one member; ``data`` = (Xtr, Ctr, Ytr, Xva, Cva, Yva, ucond).
+
+        Only the first ``n_fit`` conditions of ``ucond`` have training data
+        (default: all; the others are validation conditions). With
+        ``fixed_epochs`` the member is trained for exactly that many epochs and
+        its final state kept (no validation data needed). With
+        ``fluctuating_val`` the validation loss is that of the fluctuations:
+        each validation condition's mean error removed (the static part is
+        frozen and fitted apart, and at a condition without training data its
+        interpolation error would swamp the score of the dynamics).
+        """
         torch = _torch()
         Xtr, Ctr, Ytr, Xva, Cva, Yva, ucond = data
         torch.manual_seed(int(seed))
         net = self._new_net(m)
         n_cond = ucond.shape[0]
+        nf = n_cond if n_fit is None else int(n_fit)
         cid = Ctr.numpy()
         counts = np.bincount(cid, minlength=n_cond).astype(float)
         Y = Ytr.double().numpy()
@@ -600,14 +776,16 @@ class NeuralGAF(GAFModel):
             )
             with torch.no_grad():
                 hc = net.cond(ucond).double().numpy()
-            W, b = self._condition_fits(z, Y, cid, ucond.double().numpy(), hc)
-            # 2. static head through b_c (the response at rest)
-            static_target = b / r
+            W, b = self._condition_fits(z, Y, cid, ucond[:nf].double().numpy(), hc[:nf])
+            # 2. static head through b_c (the response at rest); conditions without training
+            #    data (validation conditions) weigh nothing
+            static_target = np.zeros((n_cond, m))
+            static_target[:nf] = b / r
             static_loss = self._fit_static(net, ucond, static_target, counts / counts.sum())
             # 3. hypernetwork output layer through W_c: linear in the condition code h_c, so the
             #    minimum-norm least-squares solution reproduces every W_c exactly when there are
             #    at most cond_hidden + 1 training conditions
-            sol = np.linalg.lstsq(np.column_stack([hc, np.ones(n_cond)]), W, rcond=None)[0]
+            sol = np.linalg.lstsq(np.column_stack([hc[:nf], np.ones(nf)]), W, rcond=None)[0]
             with torch.no_grad():
                 net.skip.weight.copy_(torch.as_tensor(sol[:-1].T, dtype=torch.float32))
                 net.skip.bias.copy_(torch.as_tensor(sol[-1], dtype=torch.float32))
@@ -615,7 +793,7 @@ class NeuralGAF(GAFModel):
             # no linear skip: the static head takes each condition's mean
             mean = np.zeros((n_cond, m))
             np.add.at(mean, cid, Y)
-            static_target = mean / counts[:, None] / r
+            static_target = mean / np.maximum(counts, 1.0)[:, None] / r
             static_loss = self._fit_static(net, ucond, static_target, counts / counts.sum())
         params = [p for p in net.parameters() if p.requires_grad]
         skip = [
@@ -646,10 +824,20 @@ class NeuralGAF(GAFModel):
             st, dyn = net(X, ucond, C)
             return torch.mean((ratio * st + dyn - Y) ** 2)
 
+        def val_loss_of(X, C, Y):
+            if not fluctuating_val:
+                return loss_of(X, C, Y)
+            st, dyn = net(X, ucond, C)
+            res = ratio * st + dyn - Y
+            tot = torch.zeros((n_cond, res.shape[1]), dtype=res.dtype).index_add_(0, C, res)
+            cnt = torch.bincount(C, minlength=n_cond).clamp(min=1).to(res.dtype)
+            return torch.mean((res - (tot / cnt[:, None])[C]) ** 2)
+
+        has_val = fixed_epochs is None
         # the least-squares start is a candidate too: training can only improve on it
         net.eval()
         with torch.no_grad():
-            best = float(loss_of(Xva, Cva, Yva))
+            best = float(val_loss_of(Xva, Cva, Yva)) if has_val else math.inf
         best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         bad_epochs, t0 = 0, time.perf_counter()
         hist = {
@@ -663,7 +851,7 @@ class NeuralGAF(GAFModel):
         n_batches = -(-n // self.batch_size)
         warmup = 2 * n_batches  # linear learning-rate warm-up over two epochs
         step = 0
-        for epoch in range(self.max_epochs):
+        for epoch in range(self.max_epochs if has_val else int(fixed_epochs)):
             net.train()
             perm = torch.randperm(n, generator=gen)
             tot = 0.0
@@ -681,8 +869,21 @@ class NeuralGAF(GAFModel):
                 opt.step()
                 tot += loss.item() * b.shape[0]
             net.eval()
+            if not has_val:
+                # fixed epoch count (chosen on held-out conditions): the training loss drives
+                # the plateau schedule, the last state is kept
+                hist["train_loss"].append(tot / n)
+                if step >= warmup:
+                    sched.step(tot / n)
+                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+                hist["best_epoch"] = epoch
+                hist["stopped"] = "fixed_epochs"
+                if self.max_time_s is not None and time.perf_counter() - t0 > self.max_time_s:
+                    hist["stopped"] = "max_time_s"
+                    break
+                continue
             with torch.no_grad():
-                vl = float(loss_of(Xva, Cva, Yva))
+                vl = float(val_loss_of(Xva, Cva, Yva))
             if step >= warmup:
                 sched.step(vl)
             hist["train_loss"].append(tot / n)
@@ -700,7 +901,7 @@ class NeuralGAF(GAFModel):
                 hist["stopped"] = "max_time_s"
                 break
         hist["best_val_loss"] = best
-        hist["epochs"] = len(hist["val_loss"])
+        hist["epochs"] = len(hist["train_loss"])
         log.info(
             "neural member seed %d: %d epochs, best val loss %.3g (%s)",
             seed,
@@ -808,6 +1009,8 @@ class NeuralGAF(GAFModel):
             "validation_run_ids": self.validation_run_ids_,
             "training_history": self.training_history_,
             "static_interpolation": self.static_interpolation_,
+            "drift_order": int(self.drift_order_),
+            "drift_cv": self.drift_cv_,
         }
         return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_,
                       "static_conditions": self.static_conditions_}
@@ -834,6 +1037,8 @@ class NeuralGAF(GAFModel):
                               "version of rom); refit the model")
         obj.static_conditions_ = arrays["static_conditions"]
         obj.static_interpolation_ = str(meta["static_interpolation"])
+        obj.drift_order_ = int(meta.get("drift_order", 0))
+        obj.drift_cv_ = {k: float(v) for k, v in (meta.get("drift_cv") or {}).items()}
         want = (len(members), obj.conditions_.shape[0], obj.n_modes_)
         if obj.static_conditions_.shape != want:
             raise ConfigError(f"ROM file {str(path)!r}: static_conditions has shape "

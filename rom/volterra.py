@@ -99,6 +99,9 @@ __all__ = ["VolterraGAF", "QuasiSteadyGAF", "ridge_gcv", "second_difference"]
 DEFAULT_POLE_GRID = (0.1, 0.2, 0.4, 0.8, 1.6, 3.2)
 #: Default relative ridge penalties: lambda = r N on unit-variance features.
 DEFAULT_RIDGE_GRID = tuple(np.logspace(-10, 1, 23))
+#: Relative ridge penalties common to all conditions, tried against the per-condition GCV
+#: choice by leave-one-condition-out cross-validation (:meth:`VolterraGAF._fit`).
+LOCO_RIDGE_GRID = tuple(np.logspace(-6, 0, 7))
 #: Interpolators tried by ``interpolation="auto"`` (scale-free: nothing to tune).
 AUTO_INTERPOLATORS = ("linear", "rbf", "quintic")
 #: Candidate scales g of the second-order block (its penalty is lambda / g^2):
@@ -471,6 +474,33 @@ class VolterraGAF(GAFModel):
         rel = np.empty((len(groups), m, 2))
         for c, fit in enumerate(fits):
             coef[0, c], icpt[0, c], rel[c] = fit[0], fit[1], fit[2]
+        self.ridge_choice_ = "gcv"
+        if use_cv and not (self.ridge_grid is not None and len(self.ridge_grid) == 1):
+            # GCV judges each condition's fit in-sample; the kernels are used between
+            # conditions, so a penalty common to all conditions (one per output) is also
+            # tried and kept where the interpolated kernels predict left-out conditions better
+            xs = [np.concatenate([Xd[i] for i in g]) for g in groups]
+            ys = [np.concatenate([Yd[i] for i in g]) for g in groups]
+
+            def loco(cf, ic):
+                cv = self._interpolation_cv(seqs, feats, groups, cf, ic)
+                return min(v for v in cv.values() if np.isfinite(v))
+
+            best_r = (loco(coef[0], icpt[0]), "gcv", None)
+            for r in LOCO_RIDGE_GRID:
+                pen = [np.column_stack([np.full(m, r), rel[c][:, 1]]) for c in range(len(groups))]
+                cf = np.empty_like(coef[0])
+                ic = np.empty_like(icpt[0])
+                for c in range(len(groups)):
+                    cf[c], ic[c] = _ridge_fixed(xs[c], ys[c], pen[c], n_first)
+                score_r = loco(cf, ic)
+                if score_r < best_r[0]:
+                    best_r = (score_r, float(r), (cf, ic, pen))
+            if best_r[2] is not None:
+                cf, ic, pen = best_r[2]
+                coef[0], icpt[0] = cf, ic
+                rel[:] = np.stack(pen)
+                self.ridge_choice_ = best_r[1]
         rng = np.random.default_rng(self.random_state)
         for c, g in enumerate(groups):
             X = np.concatenate([Xd[i] for i in g])
@@ -668,6 +698,7 @@ class VolterraGAF(GAFModel):
             "static_interpolation": self.static_interpolation_,
             "static_interpolation_cv": self.static_interpolation_cv_,
             "drift_order": int(self.drift_order_),
+            "ridge_choice": self.ridge_choice_,
             "cv_drift_order": int(self.cv_drift_order_),
         }
         return meta, {
@@ -704,6 +735,7 @@ class VolterraGAF(GAFModel):
             for k, v in (meta.get("static_interpolation_cv") or {}).items()
         }
         self.drift_order_ = int(meta.get("drift_order", 0))
+        self.ridge_choice_ = meta.get("ridge_choice", "gcv")
         self.cv_drift_order_ = int(meta.get("cv_drift_order", 0))
         self.coef_ = arrays["coef"]
         self.intercept_ = arrays["intercept"]

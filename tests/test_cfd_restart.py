@@ -77,6 +77,33 @@ def test_unsteady_moving_restart_is_bit_identical(tmp_path):
     assert not np.array_equal(a.u, FlowSolver(_mesh(), _settings()).u)  # the flow did evolve
 
 
+def test_snapshot_restore_redoes_a_step_bit_identically():
+    # a strongly coupled sub-iteration: take the start-of-step state, try another motion,
+    # go back and take the original one; the run is the one that never tried
+    mesh_a = _mesh()
+    a = FlowSolver(mesh_a, _settings())
+    _run(a, mesh_a, 4)
+
+    mesh_b = _mesh()
+    b = FlowSolver(mesh_b, _settings())
+    _run(b, mesh_b, 2)
+    snap = b.snapshot()
+    t_next = b.time + b.settings.time.dt
+    b.step(nodes_next=2.0 * _nodes(mesh_b, t_next) - mesh_b.nodes_ref)  # a different trial motion
+    assert b.step_count == 3 and not np.array_equal(mesh_b.nodes, _nodes(mesh_b, t_next))
+    b.restore(snap)
+    assert b.step_count == 2 and len(b.history["inner_iterations"]) == 2
+    _run(b, mesh_b, 2)
+    assert b.time == a.time and np.array_equal(b.u, a.u)
+    assert np.array_equal(mesh_b.nodes, mesh_a.nodes)
+    assert np.array_equal(b.wall_loads(["wall"]).traction, a.wall_loads(["wall"]).traction)
+    # a snapshot belongs to a mesh of its shape
+    other = FlowSolver(rectangle(5, 4, names={"xmin": "far", "xmax": "far", "ymin": "wall",
+                                              "ymax": "far"}), _settings())
+    with pytest.raises(ConfigError, match="snapshot 'u' has shape"):
+        other.restore(snap)
+
+
 def test_steady_restart_is_bit_identical(tmp_path):
     s = SolverSettings(
         freestream=FreeStreamSettings(mach=0.5, nondimensional=True),

@@ -881,6 +881,56 @@ class FlowSolver:
         np.copyto(self.disc.vwall, data["vwall"])
         self._flux_valid = False
 
+    # ------------------------------------------------------------------ in-memory state
+    _SNAPSHOT_ARRAYS = ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1")
+    _SNAPSHOT_SCALARS = ("time", "step_count", "dt_prev", "iteration", "_cfl_scale", "_moving")
+
+    def snapshot(self) -> dict:
+        """Copy, in memory, of everything the next physical step depends on.
+
+        For strongly coupled sub-iterations and predictor restarts: take it at
+        the start of a step, :meth:`restore` it to redo the step with another
+        structural motion. Cheaper than :meth:`save_checkpoint` (no file, no
+        settings or history copy: the history is truncated back on restore).
+        """
+        snap = {k: getattr(self, k).copy() for k in self._SNAPSHOT_ARRAYS}
+        snap["nodes"] = self.mesh.nodes.copy()
+        snap["phi"] = self.disc.phi.copy()
+        snap["scalars"] = {k: getattr(self, k) for k in self._SNAPSHOT_SCALARS}
+        snap["limiter_frozen"] = self.disc.limiter_frozen
+        snap["history_len"] = {k: len(v) for k, v in self.history.items()}
+        return snap
+
+    @_with_threads
+    def restore(self, snap: dict) -> None:
+        """Put a :meth:`snapshot` of this solver back (the mesh returns to its nodes).
+
+        The grid speeds are zeroed: the step that follows sets them from its
+        own mesh motion.
+        """
+        for k, mine in (("u", self.u), ("nodes", self.mesh.nodes)):
+            theirs = np.shape(snap.get(k))
+            if theirs != mine.shape:
+                raise ConfigError(
+                    f"restore: snapshot {k!r} has shape {theirs}, this solver's is {mine.shape} "
+                    "(a snapshot of another mesh)"
+                )
+        self.mesh.update_geometry(snap["nodes"])
+        self.disc.update_geometry()
+        for k in self._SNAPSHOT_ARRAYS:
+            np.copyto(getattr(self, k), snap[k])
+        np.copyto(self.disc.phi, snap["phi"])
+        for k, v in snap["scalars"].items():
+            setattr(self, k, v)
+        self.disc.limiter_frozen = snap["limiter_frozen"]
+        for k, n in snap["history_len"].items():
+            del self.history[k][n:]
+        self.disc.vgn[:] = 0.0
+        self.disc.vwall[:] = 0.0
+        np.copyto(self._u_good, self.u)
+        self._nodes_at_n = None
+        self._flux_valid = False
+
 
 def _write_checkpoint(path, payload: dict) -> None:
     path = Path(path)

@@ -36,7 +36,7 @@ import numpy as np
 from ..config import ConfigError
 from ..deform import MeshInvertedError
 
-__all__ = ["FluidPartner", "Loads", "CFDPartner", "solver_snapshot", "solver_restore"]
+__all__ = ["FluidPartner", "Loads", "CFDPartner"]
 
 log = logging.getLogger(__name__)
 
@@ -83,43 +83,6 @@ class FluidPartner(Protocol):
 # side provides public ``snapshot()`` / ``restore()``, these two functions use
 # them when present and otherwise mirror ``FlowSolver._payload`` /
 # ``FlowSolver.load_checkpoint`` (same fields, no file, no hashing).
-
-_STATE_ARRAYS = ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1")
-_STATE_SCALARS = ("time", "step_count", "dt_prev", "iteration", "_cfl_scale", "_moving")
-
-
-def solver_snapshot(solver) -> dict:
-    """Copy of everything a :class:`FlowSolver` step depends on (in memory)."""
-    if hasattr(solver, "snapshot"):
-        return {"public": solver.snapshot()}
-    snap = {k: getattr(solver, k).copy() for k in _STATE_ARRAYS}
-    snap["nodes"] = solver.mesh.nodes.copy()
-    snap["phi"] = solver.disc.phi.copy()
-    snap["scalars"] = {k: getattr(solver, k) for k in _STATE_SCALARS}
-    snap["limiter_frozen"] = solver.disc.limiter_frozen
-    snap["history_len"] = {k: len(v) for k, v in solver.history.items()}
-    return snap
-
-
-def solver_restore(solver, snap: dict) -> None:
-    """Put a :func:`solver_snapshot` back (the mesh returns to the snapshot's nodes)."""
-    if "public" in snap:
-        solver.restore(snap["public"])
-        return
-    m = solver.mesh
-    m.update_geometry(snap["nodes"])
-    solver.disc.update_geometry()
-    for k in _STATE_ARRAYS:
-        np.copyto(getattr(solver, k), snap[k])
-    np.copyto(solver.disc.phi, snap["phi"])
-    for k, v in snap["scalars"].items():
-        setattr(solver, k, v)
-    solver.disc.limiter_frozen = snap["limiter_frozen"]
-    for k, n in snap["history_len"].items():
-        del solver.history[k][n:]
-    solver.disc.vgn[:] = 0.0
-    solver.disc.vwall[:] = 0.0
-
 
 class CFDPartner:
     """The finite-volume solver as the fluid partner of the coupling loop.
@@ -253,12 +216,11 @@ class CFDPartner:
 
     def snapshot(self):
         """In-memory start-of-step state (flow, mesh, deformer)."""
-        return (solver_snapshot(self.solver), self._deformer_state(), self.step_index)
+        return (self.solver.snapshot(), self._deformer_state(), self.step_index)
 
     def restore(self, snap) -> None:
         s, d, k = snap
-        with self._threads():
-            solver_restore(self.solver, s)
+        self.solver.restore(s)
         self._set_deformer_state(d)
         self.step_index = k
 

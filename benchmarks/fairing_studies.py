@@ -209,16 +209,44 @@ def plan(names=ORDER, *, dataset=None, per_run_cpu_min: float | None = None) -> 
     return out
 
 
-def run_studies(names=ORDER, *, dataset=None, backend="local", n_workers=2, **opts):
-    """Run the missing runs of the studies, one sweep per study in ``names`` order."""
+def select(spec, machs=None, alphas=None):
+    """The spec with only its points at the given Mach numbers / angles (``None``: all).
+
+    The run ids do not change (they come from each run's config), so a selected
+    sweep fills the same dataset as the whole one.
+    """
+    if machs is None and alphas is None:
+        return _copy(spec)
+    if not isinstance(spec, dict):
+        raise ValueError(f"{spec.name!r}: only the benchmark studies' point lists can be selected")
+    out = _copy(spec)
+    out["points"] = [
+        pt
+        for pt in spec["points"]
+        if (machs is None or any(abs(pt["mach"] - m) < 1e-9 for m in machs))
+        and (alphas is None or any(abs(pt["alpha_deg"] - a) < 1e-9 for a in alphas))
+    ]
+    return out
+
+
+def run_studies(
+    names=ORDER, *, dataset=None, backend="local", n_workers=2, machs=None, alphas=None, **opts
+):
+    """Run the missing runs of the studies, one sweep per study in ``names`` order.
+
+    ``machs`` / ``alphas`` restrict every study to those Mach numbers / angles.
+    """
     from data.sweep import run_sweep
 
     specs = study_specs()
     results = {}
     for name in names:
+        spec = select(specs[name], machs, alphas)
+        if isinstance(spec, dict) and not spec["points"]:
+            continue
         t0 = time.perf_counter()
         res = run_sweep(
-            _copy(specs[name]),
+            spec,
             dataset or study_dataset(),
             backend=backend,
             n_workers=n_workers,
@@ -345,6 +373,8 @@ def main(argv=None) -> int:
     p.add_argument("--dataset", default=None)
     p.add_argument("--backend", default="local")
     p.add_argument("--n-workers", type=int, default=2)
+    p.add_argument("--mach", default=None, help="run only these Mach numbers (comma list)")
+    p.add_argument("--alpha", default=None, help="run only these angles in deg (comma list)")
     p.add_argument(
         "--cpu-min-per-run",
         type=float,
@@ -365,7 +395,19 @@ def main(argv=None) -> int:
             )
         print(json.dumps({k: v for k, v in pl.items() if k != "runs"}, indent=1))
         return 0
-    run_studies(args.studies, dataset=args.dataset, backend=args.backend, n_workers=args.n_workers)
+    try:
+        machs = None if args.mach is None else [float(v) for v in args.mach.split(",")]
+        alphas = None if args.alpha is None else [float(v) for v in args.alpha.split(",")]
+    except ValueError as exc:
+        p.error(f"--mach / --alpha: {exc}")
+    run_studies(
+        args.studies,
+        dataset=args.dataset,
+        backend=args.backend,
+        n_workers=args.n_workers,
+        machs=machs,
+        alphas=alphas,
+    )
     return 0
 
 

@@ -78,7 +78,7 @@ MESHES = {
     "peer": dict(),  # the defaults rebuild the peer's 36,466-cell mesh
 }
 DOMAIN = (-20.0, 40.0, -20.0, 20.0)
-#: label -> (mesh, dt, domain) of the full (non --quick) runs
+#: label -> (mesh, dt, domain[, run_case options]) of the full (non --quick) runs
 RUNS = {
     "peer": ("peer", 0.05, DOMAIN),
     "grid_coarse": ("coarse", 0.05, DOMAIN),
@@ -89,10 +89,13 @@ RUNS = {
     "dt_0.1": ("coarse", 0.1, DOMAIN),
     "dt_0.05": ("coarse", 0.05, DOMAIN),
     "dt_0.025": ("coarse", 0.025, DOMAIN),
+    # the wall time per D/U on the peer's mesh alone: t = 0..12, timed over 6..12 (run it
+    # on an otherwise idle machine with FSI_NUM_THREADS=2, as OpenFOAM ran on 2 ranks)
+    "peer_timing": ("peer", 0.05, DOMAIN, {"t_end": 12.0, "timing_from": 6.0}),
 }
 #: sensitivity groups; a run shared by several (the coarse mesh at dt 0.05) is solved once
 GROUPS = {
-    "peer": ["peer"],
+    "peer": ["peer", "peer_timing"],
     "grid": ["grid_coarse", "grid_medium", "peer"],
     "domain": ["domain_half", "domain_default", "domain_double"],
     "dt": ["dt_0.1", "dt_0.05", "dt_0.025"],
@@ -321,12 +324,13 @@ def main(argv=None):
         done = {}  # one solver run per distinct (mesh, dt, domain): the shared baseline
         hists = {}
         for lab in dict.fromkeys(wanted):
-            mesh_name, dt, dom = RUNS[lab]
-            key = (mesh_name, dt, dom)
+            mesh_name, dt, dom, *extra = RUNS[lab]
+            opts = {"t_end": args.t_end, **(extra[0] if extra else {})}
+            key = (mesh_name, dt, dom, tuple(sorted(opts.items())))
             if key not in done:
                 done[key] = run_case(
-                    lab, mesh_name, dt=dt, t_end=args.t_end, domain=dom,
-                    riemann=args.riemann, resume=args.resume,
+                    lab, mesh_name, dt=dt, domain=dom, riemann=args.riemann,
+                    resume=args.resume, **opts,
                 )
             res, hists[lab] = done[key]
             if res["label"] != lab:
@@ -336,6 +340,12 @@ def main(argv=None):
         main_res, hist_main = dict(runs[head]), hists[head]
         if head != "peer":
             main_res["label"] = f"{head} (the peer mesh was not run)"
+        elif "peer_timing" in runs:
+            tm = runs["peer_timing"]
+            main_res["wall_s_per_convective_time"] = tm["wall_s_per_convective_time"]
+            main_res["label"] = (
+                f"peer (St, Cd, Cl) + peer_timing (wall s per D/U, {tm['threads']} threads)"
+            )
     payload = {
         "strouhal": main_res["strouhal"],
         "cd_mean": main_res["cd_mean"],

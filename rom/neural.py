@@ -49,9 +49,22 @@ clipping, a two-epoch linear learning-rate warm-up, then halving on
 plateaus; the hypernetwork at ``learning_rate`` divided by the number of
 weights it generates per output, since Adam moves each of them by about the
 rate) with early stopping on validation runs held out from training
-(``validation_fraction``, never the last run of a condition; with one run per
-condition, the last fifth of each run). The best validation state is kept,
-the least-squares start included, so training can only improve on it.
+(``validation_fraction``, never the last run of a condition). The best
+validation state is kept, the least-squares start included, so training can
+only improve on it. With one run per condition (the reference dataset) and
+enough conditions inside the hull of the others, about ``validation_fraction``
+of the *conditions* are held out instead (:meth:`NeuralGAF._validation_conditions`):
+a first pass, with the static part given exactly per condition and the
+validation loss taken on the fluctuations, finds the epoch count at which the
+model predicts unseen conditions best (what the ROM is used for); each member
+is then trained on all runs for that many epochs, keeping the least-squares
+start unless an epoch lowers the training loss. (Otherwise the last fifth of
+each run in time is the validation set: a test at the training conditions.)
+
+Drift: a slow per-run drift of the targets (:mod:`rom.drift`), identified
+jointly with linear models per condition and of the order chosen by
+leave-one-condition-out cross-validation (``drift_order_``), is removed from
+the training targets; it is not a function of the motion.
 
 Deterministic for a given ``seed``: seeded torch generator,
 ``torch.use_deterministic_algorithms(True)``, ``n_threads`` torch threads and
@@ -781,7 +794,23 @@ class NeuralGAF(GAFModel):
             #    data (validation conditions) weigh nothing
             static_target = np.zeros((n_cond, m))
             static_target[:nf] = b / r
-            static_loss = self._fit_static(net, ucond, static_target, counts / counts.sum())
+            if fluctuating_val:
+                # choosing the epoch count only: the static head is replaced by the exact
+                # per-condition offsets (what the fitted head reproduces to ~1e-6), taken out
+                # of the targets, so the costly L-BFGS fit is not needed; the validation loss
+                # of the fluctuations does not see the offsets
+                last = net.static[-1]
+                with torch.no_grad():
+                    last.weight.zero_()
+                    last.bias.zero_()
+                for p in net.static.parameters():
+                    p.requires_grad_(False)
+                Ytr = Ytr - ratio[None, :] * torch.as_tensor(static_target,
+                                                             dtype=Ytr.dtype)[Ctr]
+                static_loss = 0.0
+            else:
+                static_loss = self._fit_static(net, ucond, static_target,
+                                               counts / counts.sum())
             # 3. hypernetwork output layer through W_c: linear in the condition code h_c, so the
             #    minimum-norm least-squares solution reproduces every W_c exactly when there are
             #    at most cond_hidden + 1 training conditions
@@ -834,10 +863,12 @@ class NeuralGAF(GAFModel):
             return torch.mean((res - (tot / cnt[:, None])[C]) ** 2)
 
         has_val = fixed_epochs is None
-        # the least-squares start is a candidate too: training can only improve on it
+        # the least-squares start is a candidate too: training can only improve on it (with a
+        # fixed epoch count, the state of least full-batch training loss among the start and
+        # the epochs is kept: a disturbed early epoch never replaces a better start)
         net.eval()
         with torch.no_grad():
-            best = float(val_loss_of(Xva, Cva, Yva)) if has_val else math.inf
+            best = float(val_loss_of(Xva, Cva, Yva) if has_val else loss_of(Xtr, Ctr, Ytr))
         best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         bad_epochs, t0 = 0, time.perf_counter()
         hist = {
@@ -871,12 +902,16 @@ class NeuralGAF(GAFModel):
             net.eval()
             if not has_val:
                 # fixed epoch count (chosen on held-out conditions): the training loss drives
-                # the plateau schedule, the last state is kept
+                # the plateau schedule
+                with torch.no_grad():
+                    tl = float(loss_of(Xtr, Ctr, Ytr))
                 hist["train_loss"].append(tot / n)
                 if step >= warmup:
-                    sched.step(tot / n)
-                best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
-                hist["best_epoch"] = epoch
+                    sched.step(tl)
+                if tl < best:
+                    best = tl
+                    best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+                    hist["best_epoch"] = epoch
                 hist["stopped"] = "fixed_epochs"
                 if self.max_time_s is not None and time.perf_counter() - t0 > self.max_time_s:
                     hist["stopped"] = "max_time_s"

@@ -50,12 +50,27 @@ start-up transient in-sample with large, cancelling coefficients that blow
 up at another Mach number, where the same physical time scale is another
 reduced one.)
 
+Start-up drift (:mod:`rom.drift`): every run gets nuisance columns, a
+polynomial of order ``drift_order`` in its normalised time orthogonal to the
+constant, fitted jointly with the kernels (projected out of features and
+targets, Frisch-Waugh-Lovell) and never used in a prediction; the order is
+chosen with the other settings by the same leave-one-condition-out
+cross-validation (``drift_order_``), whose score is taken on signals with the
+largest candidate drift space removed (``cv_drift_order_``). After the
+settings, a ridge penalty common to all conditions (:data:`LOCO_RIDGE_GRID`,
+one per output) is tried against the per-condition GCV choice by the same
+score (``ridge_choice_``).
+
 Parametric use: the coefficients identified at the training conditions are
 interpolated over (Mach, alpha) with :mod:`rom.hull` (Delaunay-linear,
 thin-plate or quintic polyharmonic spline; by default the one with the least
-leave-one-condition-out error, ``interpolation_cv_``);
+leave-one-condition-out error of the fluctuating GAFs, ``interpolation_cv_``);
 because the model is linear in its coefficients this is the same as blending
-the neighbouring conditions' predictions.
+the neighbouring conditions' predictions. The static part (intercepts) is
+interpolated apart, by the interpolator with the least leave-one-condition-out
+error of the static values themselves (``static_interpolation_``,
+``static_interpolation_cv_``): the two parts vary differently over (Mach,
+alpha), and the static error would otherwise swamp the choice for the kernels.
 
 Uncertainty: ``n_bootstrap`` refits on resampled data. The resampling unit is
 the run where a condition has at least three runs, otherwise contiguous blocks
@@ -243,6 +258,15 @@ class VolterraGAF(GAFModel):
         Seed of the bootstrap.
     extrapolation : str
         "warn", "error" or "ignore" outside the training hull.
+    drift_order : int or "auto"
+        Order of the per-run drift polynomial (:mod:`rom.drift`); "auto"
+        (default): chosen among :data:`rom.drift.DEFAULT_DRIFT_ORDERS` by
+        leave-one-condition-out cross-validation where it can choose, else the
+        largest (``drift_order_``).
+    static_interpolation : str
+        Interpolator of the static part: "auto" (default, by its own
+        leave-one-condition-out error) or a key of
+        :data:`rom.hull.condition_interpolators`.
     """
 
     name = "volterra"

@@ -61,6 +61,13 @@ is then trained on all runs for that many epochs, keeping the least-squares
 start unless an epoch lowers the training loss. (Otherwise the last fifth of
 each run in time is the validation set: a test at the training conditions.)
 
+Size: the linear skip's lag functions (``skip_basis``) and the condition
+code's width (``cond_hidden``) are chosen by leave-one-condition-out
+cross-validation of the skip's least-squares start through the condition
+encoder (:meth:`NeuralGAF._choose_size`): with ten conditions the smallest
+skip (the instantaneous term) and a narrow code can generalise better than a
+larger skip fits.
+
 Drift: a slow per-run drift of the targets (:mod:`rom.drift`), identified
 jointly with linear models per condition and of the order chosen by
 leave-one-condition-out cross-validation (``drift_order_``), is removed from
@@ -220,6 +227,14 @@ def _deterministic(n_threads: int):
         torch.set_num_threads(old_threads)
 
 
+#: Candidates of ``skip_basis="auto"`` and ``cond_hidden="auto"`` (model size chosen by
+#: leave-one-condition-out cross-validation of the linear skip), and the sizes used where
+#: too few conditions can be left out.
+SKIP_BASIS_CANDIDATES = (1, 2, 4, 8)
+COND_HIDDEN_CANDIDATES = (4, 16, 48)
+FALLBACK_SIZE = (8, 48)
+
+
 @families.register("neural")
 class NeuralGAF(GAFModel):
     """Sliding-window temporal-convolution GAF model conditioned on (Mach, alpha).
@@ -232,13 +247,19 @@ class NeuralGAF(GAFModel):
         Memory of the window in reduced time: lags ``j window / (n_lags - 1)``.
     channels, kernel_size : int
         Temporal convolution width and (stride = kernel) size.
-    hidden, cond_hidden : int
-        Widths of the MLP and of the condition encoder.
+    hidden : int
+        Width of the MLP.
+    cond_hidden : int or "auto"
+        Width of the condition encoder; "auto" (default): chosen with
+        ``skip_basis`` (``cond_hidden_``, ``skip_basis_``, see :meth:`NeuralGAF._choose_size`).
     linear_skip : bool
         Condition-dependent linear skip connection (hypernetwork).
-    skip_basis : int
+    skip_basis : int or "auto"
         Lag basis functions of the linear skip (:func:`lag_basis`; 0: one
-        weight per lag).
+        weight per lag); "auto" (default): among :data:`SKIP_BASIS_CANDIDATES`
+        by leave-one-condition-out cross-validation of the linear skip, with
+        ``cond_hidden`` among :data:`COND_HIDDEN_CANDIDATES` (the former
+        defaults 8 and 48 where too few conditions can be left out).
     max_epochs, batch_size, learning_rate, weight_decay, patience : training settings
         Adam with early stopping after ``patience`` epochs without a better
         validation loss (relative improvement > 1e-4).
@@ -273,9 +294,9 @@ class NeuralGAF(GAFModel):
         channels=8,
         kernel_size=4,
         hidden=32,
-        cond_hidden=48,
+        cond_hidden="auto",
         linear_skip=True,
-        skip_basis=8,
+        skip_basis="auto",
         max_epochs=300,
         batch_size=256,
         learning_rate=1e-4,
@@ -317,12 +338,14 @@ class NeuralGAF(GAFModel):
         def bad(name, why):
             raise ConfigError(f"{cls}.{name} = {getattr(self, name)!r}: {why}")
 
+        if not (self.cond_hidden == "auto" or (isinstance(self.cond_hidden, (int, np.integer))
+                                               and self.cond_hidden >= 1)):
+            bad("cond_hidden", "must be 'auto' or an integer >= 1")
         for name in (
             "n_lags",
             "channels",
             "kernel_size",
             "hidden",
-            "cond_hidden",
             "max_epochs",
             "batch_size",
             "patience",
@@ -332,10 +355,10 @@ class NeuralGAF(GAFModel):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and v >= 1):
                 bad(name, "must be an integer >= 1")
-        if not (
+        if not (self.skip_basis == "auto" or (
             isinstance(self.skip_basis, (int, np.integer)) and 0 <= self.skip_basis <= self.n_lags
-        ):
-            bad("skip_basis", f"must be an integer in [0, n_lags = {self.n_lags}]")
+        )):
+            bad("skip_basis", f"must be 'auto' or an integer in [0, n_lags = {self.n_lags}]")
         if self.n_lags % self.kernel_size:
             bad("n_lags", f"must be a multiple of kernel_size = {self.kernel_size}")
         if self.n_lags < 2:
@@ -404,9 +427,14 @@ class NeuralGAF(GAFModel):
         for c, g in enumerate(groups):
             cid_of[g] = c
         conds = [np.full(sq.n_samples, cid_of[r], dtype=np.int64) for r, sq in enumerate(seqs)]
+        # the drift with the largest candidate lag basis (or the given one), then the size
+        sb, ch = self.skip_basis, self.cond_hidden
+        self.skip_basis_ = int(max(SKIP_BASIS_CANDIDATES) if sb == "auto" else sb)
+        self.cond_hidden_ = int(FALLBACK_SIZE[1] if ch == "auto" else ch)
         drift = self._drift_terms(seqs, wins, groups)
         targets = [(sq.coeff - d - self.coeff_mean_) / self.coeff_scale_
                    for sq, d in zip(seqs, drift, strict=True)]
+        self._choose_size(wins, conds, targets, ucond)
         rng = np.random.default_rng(self.seed)
         val = self._validation_runs(cid_of, rng)
         val_conds = [] if val else self._validation_conditions(rng)
@@ -521,6 +549,52 @@ class NeuralGAF(GAFModel):
             err[meth] = float(np.mean(e))
         return min(err, key=err.get)
 
+    def _choose_size(self, wins, conds, targets, ucond) -> None:
+        """``skip_basis_`` and ``cond_hidden_``: the given values, or chosen by cross-validation.
+
+        For each candidate pair, the per-condition linear models of the skip
+        (:meth:`_condition_fits`, penalty by leave-one-condition-out) are
+        carried to each left-out condition through the condition encoder of
+        member 0's initialisation, exactly as in training; the pair with the
+        least mean fluctuating error there (``size_cv_``) is kept: with a
+        handful of conditions a smaller skip (fewer lag functions, a narrower
+        code) generalises better than a larger one fits. Where fewer than
+        :data:`rom.hull.MIN_CV_CONDITIONS` conditions can be left out, the
+        fallback sizes :data:`FALLBACK_SIZE`.
+        """
+        from .hull import MIN_CV_CONDITIONS, left_out_conditions
+
+        torch = _torch()
+        auto_sb, auto_ch = self.skip_basis == "auto", self.cond_hidden == "auto"
+        self.size_cv_ = {}
+        if not (auto_sb or auto_ch):
+            return
+        if len(left_out_conditions(ucond)) < MIN_CV_CONDITIONS or not self.linear_skip:
+            self.skip_basis_ = FALLBACK_SIZE[0] if auto_sb else int(self.skip_basis)
+            self.cond_hidden_ = FALLBACK_SIZE[1] if auto_ch else int(self.cond_hidden)
+            return
+        sbs = SKIP_BASIS_CANDIDATES if auto_sb else (int(self.skip_basis),)
+        chs = COND_HIDDEN_CANDIDATES if auto_ch else (int(self.cond_hidden),)
+        X = np.concatenate(wins).astype(np.float64)
+        cid = np.concatenate(conds)
+        Y = np.concatenate(targets)
+        uc = torch.as_tensor(ucond, dtype=torch.float32)
+        best = None
+        with _deterministic(self.n_threads):
+            for sb in sbs:
+                z = np.einsum("ncl,lk->nck", X, lag_basis(self.n_lags, self.window, sb))
+                for ch in chs:
+                    self.skip_basis_, self.cond_hidden_ = int(sb), int(ch)
+                    torch.manual_seed(int(self.seed))
+                    net = self._new_net(self.n_modes_)
+                    with torch.no_grad():
+                        hc = net.cond(uc).double().numpy()
+                    _, _, score = self._condition_fits(z, Y, cid, ucond, hc, return_score=True)
+                    self.size_cv_[f"{sb},{ch}"] = score
+                    if best is None or score < best[0]:
+                        best = (score, int(sb), int(ch))
+        _, self.skip_basis_, self.cond_hidden_ = best
+
     def _validation_conditions(self, rng) -> list[int]:
         """Training conditions held out for early stopping when every condition has one run.
 
@@ -569,7 +643,7 @@ class NeuralGAF(GAFModel):
         from .metrics import nrmse
         from .volterra import DEFAULT_RIDGE_GRID, LOCO_RIDGE_GRID, _ridge_fixed, ridge_gcv
 
-        lb = lag_basis(self.n_lags, self.window, self.skip_basis)
+        lb = lag_basis(self.n_lags, self.window, self.skip_basis_)
         z = [np.einsum("ncl,lk->nck", w.astype(np.float64), lb).reshape(w.shape[0], -1)
              for w in wins]
         inner = left_out_conditions(self.conditions_)
@@ -652,13 +726,13 @@ class NeuralGAF(GAFModel):
             self.channels,
             self.kernel_size,
             self.hidden,
-            self.cond_hidden,
+            self.cond_hidden_,
             self.linear_skip,
-            lag_basis(self.n_lags, self.window, self.skip_basis),
+            lag_basis(self.n_lags, self.window, self.skip_basis_),
         )
 
     @staticmethod
-    def _condition_fits(z, Y, cid, ucond, hc):
+    def _condition_fits(z, Y, cid, ucond, hc, return_score=False):
         """Per-condition linear models ``Y ~ W_c z + b_c`` (ridge, float64).
 
         ``z`` are the windows projected on the lag basis; a window of
@@ -677,7 +751,9 @@ class NeuralGAF(GAFModel):
         kernels are exact at their own condition and blow up between
         conditions (10-30 x the GAF on the reference data). Otherwise
         (too few conditions for a cross-validated choice) GCV per condition
-        decides.
+        decides. With ``return_score`` also the leave-one-condition-out error
+        (mean over outputs and left-out conditions of the chosen penalties'
+        fluctuating NRMSE; NaN without cross-validation).
         """
         from .hull import MIN_CV_CONDITIONS, left_out_conditions
         from .volterra import DEFAULT_RIDGE_GRID, _ridge_fixed, ridge_gcv
@@ -692,6 +768,8 @@ class NeuralGAF(GAFModel):
                 Wc, bc, _, _ = ridge_gcv(zf[sel], Y[sel], DEFAULT_RIDGE_GRID)
                 W.append(Wc.ravel())
                 b.append(bc)
+            if return_score:
+                return np.array(W), np.array(b), float("nan")
             return np.array(W), np.array(b)
         grid = DEFAULT_RIDGE_GRID
         Wr = np.empty((len(grid), n_cond, m, P))
@@ -715,6 +793,9 @@ class NeuralGAF(GAFModel):
         kb = np.argmin(err, axis=0)  # per output
         W = np.stack([Wr[kb[i], :, i] for i in range(m)], axis=1)  # (n_cond, m, P)
         b = np.stack([br[kb[i], :, i] for i in range(m)], axis=1)
+        if return_score:
+            score = float(np.mean(err[kb, np.arange(m)]) / len(inner))
+            return W.reshape(n_cond, -1), b, score
         return W.reshape(n_cond, -1), b
 
     def _fit_static(self, net, ucond, target, weight):
@@ -1046,6 +1127,9 @@ class NeuralGAF(GAFModel):
             "static_interpolation": self.static_interpolation_,
             "drift_order": int(self.drift_order_),
             "drift_cv": self.drift_cv_,
+            "skip_basis": int(self.skip_basis_),
+            "cond_hidden": int(self.cond_hidden_),
+            "size_cv": self.size_cv_,
         }
         return meta, {"coeff_mean": self.coeff_mean_, "static_scale": self.static_scale_,
                       "static_conditions": self.static_conditions_}
@@ -1062,6 +1146,11 @@ class NeuralGAF(GAFModel):
         obj = cls(**meta["hyper_parameters"])
         obj._validate_params()
         obj._set_common_state(meta, arrays)
+        # the sizes used (files written before sizes could be chosen hold integers there)
+        hp = meta["hyper_parameters"]
+        obj.skip_basis_ = int(meta.get("skip_basis", hp.get("skip_basis")))
+        obj.cond_hidden_ = int(meta.get("cond_hidden", hp.get("cond_hidden")))
+        obj.size_cv_ = dict(meta.get("size_cv") or {})
         obj.lag_step_ = float(meta["lag_step"])
         obj.validation_run_ids_ = list(meta["validation_run_ids"])
         obj.training_history_ = meta["training_history"]

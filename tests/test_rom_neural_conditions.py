@@ -11,10 +11,19 @@ from rom.neural import NeuralGAF
 GRID = tuple((m, a) for m in (0.4, 0.55, 0.7) for a in (0.0, 45.0, 90.0))
 
 
-def test_epochs_are_chosen_on_held_out_conditions_then_all_runs_are_used():
-    runs = list(T.training_records(conditions=GRID, signals=("random",), seed=21))
-    params = dict(T.TINY_PARAMS["neural"], max_epochs=6, patience=3, n_members=2)
+def test_epochs_are_chosen_on_held_out_conditions_then_all_runs_are_used(tmp_path):
+    # short runs, few epochs, one member: the test is of the protocol, not of the fit
+    runs = list(T.training_records(conditions=GRID, signals=("random",), seed=21,
+                                   duration=1.5))
+    params = dict(T.TINY_PARAMS["neural"], max_epochs=4, patience=2, n_members=1,
+                  skip_basis="auto", cond_hidden="auto")
     nn = NeuralGAF(**params).fit(runs)
+    # the skip's size is the candidate pair with the least leave-one-condition-out error
+    from rom.neural import COND_HIDDEN_CANDIDATES, SKIP_BASIS_CANDIDATES
+
+    cv = nn.size_cv_
+    assert set(cv) == {f"{a},{b}" for a in SKIP_BASIS_CANDIDATES for b in COND_HIDDEN_CANDIDATES}
+    assert f"{nn.skip_basis_},{nn.cond_hidden_}" == min(cv, key=cv.get)
     # validation = whole runs of ~20 % of the conditions (2 of 9), each inside the hull of
     # the conditions left for training (interpolation, the ROM's use)
     by_id = {r.run_id: (r.config["flight"]["mach"], r.config["flight"]["alpha_deg"])
@@ -46,3 +55,9 @@ def test_epochs_are_chosen_on_held_out_conditions_then_all_runs_are_used():
     sq = sequence_from_record(runs[4])
     scale = (sq.coeff - sq.coeff.mean(0)).std(0)
     assert np.all(np.abs(c.mean(0) - sq.coeff.mean(0)) < 0.2 * scale)
+    # the chosen sizes and the drift order travel with the file
+    back = NeuralGAF.load(nn.save(tmp_path / "nn"))
+    assert (back.skip_basis_, back.cond_hidden_, back.drift_order_) == (
+        nn.skip_basis_, nn.cond_hidden_, nn.drift_order_)
+    np.testing.assert_array_equal(back.predict_coefficients(runs[0]),
+                                  nn.predict_coefficients(runs[0]))

@@ -78,6 +78,8 @@ def write_result(name: str, payload: dict) -> Path:
     out.setdefault("date", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
     out.setdefault("machine", machine())
     out.setdefault("git_commit", git_commit())
+    if hasattr(os, "getloadavg"):  # how shared the machine was when the result was written
+        out.setdefault("load_average_1_5_15_min", [round(v, 2) for v in os.getloadavg()])
     path = RESULTS / f"{name}.json"
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(_clean(out), indent=1) + "\n")

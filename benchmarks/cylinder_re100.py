@@ -380,7 +380,7 @@ def plot(hist, runs):
         ax[0].axhline(OPENFOAM["cd_mean"], color="k", ls=":", lw=0.8, label="OpenFOAM Cd mean")
         ax[0].set(xlabel="t U/D", title="force coefficients", ylim=(-1.0, 2.0))
         ax[0].legend(fontsize=8)
-    labels = list(runs)
+    labels = [k for k in runs if runs[k]["shedding"]]  # timing-only runs have no statistics
     x = np.arange(len(labels))
     for a, key, ref in (
         (ax[1], "strouhal", LITERATURE["strouhal"]),

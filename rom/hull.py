@@ -42,6 +42,7 @@ __all__ = [
     "check_trusted",
     "condition_interpolators",
     "interpolation_weights",
+    "leave_one_out_errors",
     "left_out_conditions",
     "MIN_CV_CONDITIONS",
 ]
@@ -257,6 +258,29 @@ def left_out_conditions(conds) -> list[int]:
         rest = np.delete(conds, c, axis=0)
         if ConditionHull(rest).contains(conds[c, 0], conds[c, 1], tol=1e-6):
             out.append(c)
+    return out
+
+
+def leave_one_out_errors(conds, values, methods) -> dict:
+    """Leave-one-condition-out mean absolute error of each hull interpolator.
+
+    Every condition of ``conds`` (n, 2) inside the hull of the others
+    (:func:`left_out_conditions`) has its ``values[c]`` (``values``: (n, ...))
+    predicted by :func:`interpolation_weights` from the other conditions'.
+    Returns ``{method: mean |error|}``; NaN when no condition can be left out.
+    """
+    conds = np.asarray(conds, dtype=float)
+    values = np.asarray(values, dtype=float)
+    inner = left_out_conditions(conds)
+    out = {}
+    for meth in methods:
+        errs = []
+        for c in inner:
+            keep = np.delete(np.arange(conds.shape[0]), c)
+            w = interpolation_weights(ConditionHull(conds[keep]), conds[c, 0], conds[c, 1], meth)[0]
+            pred = np.tensordot(w, values[keep], axes=(0, 0))
+            errs.append(float(np.mean(np.abs(pred - values[c]))))
+        out[meth] = float(np.mean(errs)) if errs else float("nan")
     return out
 
 

@@ -530,23 +530,15 @@ class NeuralGAF(GAFModel):
 
     def _static_interpolator(self) -> str:
         """Hull interpolator of the static part with the least leave-one-condition-out error."""
-        from .hull import ConditionHull, interpolation_weights, left_out_conditions
+        from .hull import leave_one_out_errors, left_out_conditions
         from .volterra import AUTO_INTERPOLATORS
 
-        conds = self.conditions_
-        inner = left_out_conditions(conds)
-        if not inner:
+        if not left_out_conditions(self.conditions_):
             return "rbf"
-        err = {}
-        for meth in AUTO_INTERPOLATORS:
-            e = []
-            for c in inner:
-                keep = np.delete(np.arange(conds.shape[0]), c)
-                w = interpolation_weights(ConditionHull(conds[keep]), conds[c, 0], conds[c, 1],
-                                          meth)[0]
-                pred = np.einsum("j,kjm->km", w, self.static_conditions_[:, keep])
-                e.append(float(np.mean(np.abs(pred - self.static_conditions_[:, c]))))
-            err[meth] = float(np.mean(e))
+        # static_conditions_ is (k, n_cond, m): conditions first for the helper
+        err = leave_one_out_errors(
+            self.conditions_, np.moveaxis(self.static_conditions_, 1, 0), AUTO_INTERPOLATORS
+        )
         return min(err, key=err.get)
 
     def _choose_size(self, wins, conds, targets, ucond) -> None:
@@ -638,8 +630,12 @@ class NeuralGAF(GAFModel):
         candidate where too few conditions can be left out.
         """
         from .drift import DEFAULT_DRIFT_ORDERS, drift_basis, remove_drift
-        from .hull import MIN_CV_CONDITIONS, ConditionHull, interpolation_weights
-        from .hull import left_out_conditions
+        from .hull import (
+            MIN_CV_CONDITIONS,
+            ConditionHull,
+            interpolation_weights,
+            left_out_conditions,
+        )
         from .metrics import nrmse
         from .volterra import DEFAULT_RIDGE_GRID, LOCO_RIDGE_GRID, _ridge_fixed, ridge_gcv
 

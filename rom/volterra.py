@@ -88,7 +88,6 @@ from threadpoolctl import threadpool_limits
 from fsi_core.config import ConfigError
 
 from .base import GAFModel, families
-from .drift import DEFAULT_DRIFT_ORDERS, remove_drift
 from .basis import (
     basis_frequency_response,
     discretize_foh,
@@ -96,11 +95,13 @@ from .basis import (
     make_basis,
     steady_state_gain,
 )
+from .drift import DEFAULT_DRIFT_ORDERS, remove_drift
 from .hull import (
     MIN_CV_CONDITIONS,
     ConditionHull,
     condition_interpolators,
     interpolation_weights,
+    leave_one_out_errors,
     left_out_conditions,
 )
 from .kernels import filter_sequence, march_volterra
@@ -566,20 +567,9 @@ class VolterraGAF(GAFModel):
         ``coeff_scale_`` (so that every mode weighs alike). NaN when no
         condition can be left out.
         """
-        conds = self.conditions_
-        inner = left_out_conditions(conds)
         methods = (AUTO_INTERPOLATORS if self.static_interpolation == "auto"
                    else (self.static_interpolation,))
-        out = {}
-        for meth in methods:
-            errs = []
-            for c in inner:
-                keep = np.delete(np.arange(conds.shape[0]), c)
-                w = interpolation_weights(ConditionHull(conds[keep]), conds[c, 0], conds[c, 1],
-                                          meth)[0]
-                errs.append(float(np.mean(np.abs(w @ icpt0[keep] - icpt0[c]) / self.coeff_scale_)))
-            out[meth] = float(np.mean(errs)) if errs else float("nan")
-        return out
+        return leave_one_out_errors(self.conditions_, icpt0 / self.coeff_scale_, methods)
 
     def _interpolation_cv(self, seqs, feats, groups, coef0, icpt0) -> dict:
         """Leave-one-condition-out error of each candidate interpolator of the kernels.

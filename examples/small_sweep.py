@@ -9,7 +9,7 @@ by run (same run ids, same deltas: the runs are deterministic).
 
 Usage::
 
-    python examples/small_sweep.py --quick                 # tiny mesh, 0.5 s responses (minutes)
+    python examples/small_sweep.py --quick                 # tiny mesh, 1 s responses (minutes)
     python examples/small_sweep.py                 # coarse mesh, 3 Mach x 2 alpha (hours)
     python examples/small_sweep.py --backend dask --scheduler tcp://HOST:8786  # a running cluster
 
@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -42,7 +43,8 @@ QUICK = {
     "flight": {"q_dyn": 800.0, "temperature": 220.0},
     "mesh": {"preset": "tiny"},
     "structure": {"model": {"mesh_size": 0.3}},
-    "run": {"kind": "free_response", "n_steps": 100, "steady_iterations": 30, "frozen_steps": 10},
+    # 1 s of response: long enough for the decay analysis to judge modes 3 and 4 (8.4, 11.8 Hz)
+    "run": {"kind": "free_response", "n_steps": 200, "steady_iterations": 30, "frozen_steps": 10},
 }
 
 
@@ -85,6 +87,26 @@ def report(ds: Dataset, out: Path, tag: str) -> None:
     print(runs[["run_id", "mach", "alpha_deg", "status", "cd", "wall_s"]].to_string(index=False))
 
 
+def compare(local: pd.DataFrame, dask: pd.DataFrame) -> str:
+    """How the two backends' runs tables agree: run ids, statuses, classes, judged deltas."""
+    a, b = (df.set_index("run_id").sort_index() for df in (local, dask))
+    if list(a.index) != list(b.index):
+        return f"different run ids ({len(a)} local, {len(b)} dask)"
+    cls = ["status"] + [c for c in a.columns if c.startswith("class_")]
+    same_cls = bool((a[cls].astype(str) == b[cls].astype(str)).all().all())
+    cols = [c for c in a.columns if c.startswith("delta_")]
+    da, db = a[cols].to_numpy(float), b[cols].to_numpy(float)
+    judged = np.isfinite(da) & np.isfinite(db)
+    same_nan = bool(np.array_equal(np.isfinite(da), np.isfinite(db)))
+    if not judged.any():
+        dtxt = "no delta judged by either (the responses are too short for these modes)"
+    else:
+        dtxt = (f"largest delta difference {np.max(np.abs(da - db)[judged]):.3g} "
+                f"over {int(judged.sum())} judged deltas")
+    return (f"same run ids True, same statuses and classes {same_cls}, "
+            f"same judged/unjudged modes {same_nan}, {dtxt}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
@@ -120,15 +142,7 @@ def main(argv=None) -> int:
         report(res.dataset, out, "dask")
         done["dask"] = res
     if len(done) == 2:
-        a, b = (done[k].runs.set_index("run_id").sort_index() for k in ("local", "dask"))
-        same = list(a.index) == list(b.index)
-        cols = [c for c in a.columns if c.startswith("delta_")]
-        diff = (
-            float(np.nanmax(np.abs(a[cols].to_numpy(float) - b[cols].to_numpy(float))))
-            if cols and same
-            else 0.0
-        )
-        print(f"\nlocal vs dask: same run ids {same}, largest delta difference {diff:.3g}")
+        print("\nlocal vs dask: " + compare(done["local"].runs, done["dask"].runs))
     print(f"plots in {out}")
     return 0 if all(r.complete for r in done.values()) else 3
 

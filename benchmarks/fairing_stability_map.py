@@ -63,6 +63,11 @@ def compare_with_paper(points: list[dict], results: list[dict]) -> dict:
         "n_points": len(points),
         "n_divergent": len(div),
         "divergent_governed_by_mode_1": f"{len(mode1)} of {len(div)}",
+        "divergent_not_significant": [
+            {"mach": p["mach"], "alpha": p["alpha"], "delta": p["delta"],
+             "delta_stderr": p["delta_stderr"]}
+            for p in div if p.get("significant") is False
+        ],
         "mode_names": names,
         "alpha_le_45": {
             "dangerous_machs": dangerous_machs(low),
@@ -141,6 +146,7 @@ def main(argv=None) -> int:
     points = []
     for r in sorted(results, key=lambda r: (r["alpha"], r["mach"])):
         d, mode, cls = governing(r)
+        se = r["delta_stderr"][mode - 1] if mode and len(r["delta_stderr"]) >= mode else None
         points.append(
             {
                 "mach": r["mach"],
@@ -148,6 +154,10 @@ def main(argv=None) -> int:
                 "alpha": r["alpha"],
                 "tau": r["tau"],
                 "delta": d,
+                # Newey-West standard error of the governing delta (fsi_core.analysis): a
+                # verdict whose |delta| is within two of it is not significant at ~95 %
+                "delta_stderr": se,
+                "significant": None if d is None or se is None else bool(abs(d) > 2.0 * se),
                 "class": cls,
                 "zone": ZONE[cls],
                 "mode": mode,

@@ -43,7 +43,7 @@ QUICK = {
     "flight": {"q_dyn": 800.0, "temperature": 220.0},
     "mesh": {"preset": "tiny"},
     "structure": {"model": {"mesh_size": 0.3}},
-    # 1 s of response: long enough for the decay analysis to judge modes 3 and 4 (8.4, 11.8 Hz)
+    # 1 s of response: the earlier 0.5 s left every mode too short to judge (delta NaN)
     "run": {"kind": "free_response", "n_steps": 200, "steady_iterations": 30, "frozen_steps": 10},
 }
 

@@ -122,6 +122,9 @@ class FlowSolver:
         Validated settings (a dict is validated through ``SolverSettings.from_dict``).
     """
 
+    #: Per-cell state arrays a restart needs (checkpoint files and in-memory snapshots).
+    _STATE_ARRAYS = ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1")
+
     def __init__(self, mesh, settings: SolverSettings | dict):
         if isinstance(settings, dict):
             settings = SolverSettings.from_dict(settings)
@@ -864,7 +867,7 @@ class FlowSolver:
         m = self.mesh
         m.update_geometry(data["nodes"])
         self.disc.update_geometry()
-        for k in ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1"):
+        for k in self._STATE_ARRAYS:
             np.copyto(getattr(self, k), data[k])
         np.copyto(self.disc.phi, data["phi"])
         sc = data["scalars"]
@@ -882,7 +885,6 @@ class FlowSolver:
         self._flux_valid = False
 
     # ------------------------------------------------------------------ in-memory state
-    _SNAPSHOT_ARRAYS = ("u", "u_n", "u_nm1", "vol_n", "vol_nm1", "swept_n", "xc_n", "xc_nm1")
     _SNAPSHOT_SCALARS = ("time", "step_count", "dt_prev", "iteration", "_cfl_scale", "_moving")
 
     def snapshot(self) -> dict:
@@ -893,7 +895,7 @@ class FlowSolver:
         structural motion. Cheaper than :meth:`save_checkpoint` (no file, no
         settings or history copy: the history is truncated back on restore).
         """
-        snap = {k: getattr(self, k).copy() for k in self._SNAPSHOT_ARRAYS}
+        snap = {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
         snap["nodes"] = self.mesh.nodes.copy()
         snap["phi"] = self.disc.phi.copy()
         snap["scalars"] = {k: getattr(self, k) for k in self._SNAPSHOT_SCALARS}
@@ -917,7 +919,7 @@ class FlowSolver:
                 )
         self.mesh.update_geometry(snap["nodes"])
         self.disc.update_geometry()
-        for k in self._SNAPSHOT_ARRAYS:
+        for k in self._STATE_ARRAYS:
             np.copyto(getattr(self, k), snap[k])
         np.copyto(self.disc.phi, snap["phi"])
         for k, v in snap["scalars"].items():

@@ -74,16 +74,6 @@ class FluidPartner(Protocol):
     def monitor(self, q) -> np.ndarray: ...
 
 
-# ---------------------------------------------------------------------------
-# In-memory state of the flow solver (start-of-step snapshot for sub-iterations)
-# ---------------------------------------------------------------------------
-# ADAPTER (coupling engineer): FlowSolver offers save_checkpoint/load_checkpoint
-# to files only. The strongly coupled mode re-does a step from its start state
-# several times per step, so it needs the same state in memory. Until the CFD
-# side provides public ``snapshot()`` / ``restore()``, these two functions use
-# them when present and otherwise mirror ``FlowSolver._payload`` /
-# ``FlowSolver.load_checkpoint`` (same fields, no file, no hashing).
-
 class CFDPartner:
     """The finite-volume solver as the fluid partner of the coupling loop.
 

@@ -46,8 +46,8 @@ def initialize(read_config_files: bool = False) -> bool:
 
     if gmsh.isInitialized():
         return False
-    previous = signal.getsignal(signal.SIGPIPE)
+    previous = signal.getsignal(signal.SIGPIPE) if hasattr(signal, "SIGPIPE") else None
     gmsh.initialize(readConfigFiles=read_config_files, interruptible=False)
-    if hasattr(signal, "SIGPIPE") and previous is not None:
+    if previous is not None:
         _restore_sigpipe(previous)
     return True

@@ -115,3 +115,56 @@ def test_steady_state_hands_over_to_unsteady_steps():
         sol.step()
     change = np.abs(sol.u - u_steady).max() / np.abs(u_steady).max()
     assert change < 1e-6, change  # the steady residual was 9 orders down
+
+
+def _limited_shock_tube(limiter_updates):
+    from fsi_core.mesh import channel
+
+    s = SolverSettings(
+        freestream=FreeStreamSettings(mach=0.5, nondimensional=True),
+        numerics=NumericsSettings(limiter="venkatakrishnan", venkat_k=0.05),
+        time=TimeSettings(
+            mode="unsteady",
+            dt=0.01,
+            inner_solver="lusgs",
+            inner_iterations=6,
+            sgs_limiter_updates=limiter_updates,
+        ),
+        boundaries={"left": "slip_wall", "right": "slip_wall", "wall": "slip_wall"},
+    )
+    mesh = channel(40)
+    sol = FlowSolver(mesh, s)
+    x = mesh.cell_centroid[:, 0]
+    sol.set_primitive(np.where(x[:, None] < 0.5, [1.0, 0, 0, 0, 1.0], [0.125, 0, 0, 0, 0.1]))
+    return sol
+
+
+def test_lusgs_limiter_is_frozen_within_a_step():
+    """``sgs_limiter_updates = 1``: the LU-SGS inner iterations of a step use the limiter of
+    the step's start state (re-evaluated at every iteration it stalled coarse fairing steps),
+    the loads afterwards are those of that limiter, and the next step re-evaluates it;
+    ``0`` re-evaluates it at every inner iteration."""
+    lagged, free = _limited_shock_tube(1), _limited_shock_tube(0)
+    lagged.step()
+    free.step()
+    lagged.disc.residual(lagged.u)
+    phi_start = lagged.disc.phi.copy()  # the limiter of the start state of step 2
+    assert phi_start.min() < 0.5  # the limiter is active at the discontinuities
+    lagged.step()
+    free.step()
+    assert not np.array_equal(lagged.u, free.u)
+    assert np.array_equal(lagged.disc.phi, phi_start) and lagged._phi_lagged
+    assert not free._phi_lagged
+    # the loads of the lagged step are evaluated with the step's limiter, not with the
+    # limiter of the end state (which differs: it would have moved during the step)
+    p_lagged = lagged.wall_loads().pressure.copy()
+    assert np.array_equal(lagged.disc.phi, phi_start)
+    lagged._phi_lagged = False
+    lagged._flux_valid = False
+    p_own = lagged.wall_loads().pressure
+    assert not np.array_equal(lagged.disc.phi, phi_start)
+    assert np.abs(p_own - p_lagged).max() > 0.0
+    # re-evaluated at every iteration, the limiter of the last residual is the end state's
+    phi_free = free.disc.phi.copy()
+    free.disc.residual(free.u)
+    assert np.array_equal(free.disc.phi, phi_free)

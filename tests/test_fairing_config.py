@@ -109,6 +109,7 @@ OLD_BASE = {
             "pseudo_cfl": 20.0,
             "pseudo_cfl_start": 5.0,
             "scheme": "dual_time",
+            "sgs_limiter_updates": 1,
         },
     },
     "structure": {

@@ -240,6 +240,23 @@ class TimeSettings(Config):
     that over the second half of its iterations (no progress, not merely slow progress)
     raises :class:`fsi_core.cfd.errors.InnerSolveStalled`.
 
+    ``sgs_limiter_updates``: in the LU-SGS inner iterations of a physical step the slope
+    limiter is evaluated in the first ``sgs_limiter_updates`` residuals and frozen for the
+    rest of the step (1: the limiter of the state at the start of the step; 0: re-evaluated
+    at every inner iteration), as ``NewtonSettings.limiter_updates`` does for Newton-Krylov.
+    The LU-SGS operator is that of the first-order flux, blind to the limiter's dependence
+    on the state; measured on the coarse fairing (Venkatakrishnan limiter active in ~90 %
+    of the cells), re-evaluating it at every inner iteration made the residual of a few
+    cells next to the shell grow at every iteration (one cell's share of the squared
+    residual norm from 4 % to 65 % in 10 iterations) and stalled the steps (Ma 0.4 / 45 deg:
+    0.025 orders in 10 iterations; Ma 0.6 / 0 deg: the residual fell to 0.70 and rose back
+    to 0.87); with the limiter frozen within the step the same steps dropped 0.24 and 0.40
+    orders, monotonically, whatever the pseudo-time CFL (5 to 1e3). The price: a step
+    solves its equations with the start's limiter. There, the end state's residual with its
+    own limiter re-evaluated was 1.84 and 0.96 (start 1.20 and 0.87); no inner solver
+    reached the unlagged equations (Newton-Krylov: 2 orders in 2 iterations on the lagged
+    ones, ending at 2.8 and 1.5 on the re-evaluated ones).
+
     ``steady_solver``: the solver of :meth:`FlowSolver.solve_steady` (same choices).
     Default ``"lusgs"``, measured: on the coarse fairing (separated flow, no steady
     state) Newton-Krylov pseudo-time stagnated at 1-2 orders at ~10x the cost of an
@@ -271,6 +288,7 @@ class TimeSettings(Config):
     precond_k: float = field(default=1.0, metadata={"check": positive})
     sgs_blocks: int = field(default=4, metadata={"check": positive})
     sgs_sweeps: int = field(default=2, metadata={"check": positive})
+    sgs_limiter_updates: int = field(default=1, metadata={"check": nonnegative})
     inner_solver: str = field(
         default="newton_krylov", metadata={"check": one_of("newton_krylov", "lusgs")}
     )

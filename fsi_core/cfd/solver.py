@@ -875,7 +875,6 @@ class FlowSolver:
         else:
             k, drop, converged, residuals = self._inner_lusgs(bdf)
             lin, evals = 0, k + 1
-            self._phi_lagged = False
         if not converged and _stalled(residuals, drop, ts.stall_orders):
             # no progress: a numerical failure of this step, never a physical result
             raise InnerSolveStalled(
@@ -914,7 +913,8 @@ class FlowSolver:
 
     def _inner_lusgs(self, bdf):
         """LU-SGS inner iterations of one physical step; returns ``(k, drop, converged,
-        residuals)``."""
+        residuals)``. The limiter is lagged: frozen after ``time.sgs_limiter_updates``
+        residual evaluations of the step (TimeSettings)."""
         ts = self.settings.time
         n0 = None
         drop = 0.0
@@ -922,21 +922,30 @@ class FlowSolver:
         residuals = []
         k = 0
         kmax = ts.inner_iterations
-        for k in range(kmax + 1):
-            norm = self._inner_residual(bdf)
-            self._check(self.rstar, norm, k, self._payload_start_of_step)
-            residuals.append(norm)
-            if n0 is None:
-                n0 = norm if norm > 0 else 1.0
-                floor = self._roundoff_floor()
-            drop = math.log10(n0 / norm) if norm > 0 else 16.0
-            if (k >= ts.min_inner_iterations and drop >= ts.inner_orders) or norm <= floor:
-                converged = True
-                break
-            if k == kmax:
-                break
-            cfl = min(ts.pseudo_cfl, ts.pseudo_cfl_start * 2.0**k)
-            self._inner_update(cfl, bdf)
+        updates = ts.sgs_limiter_updates
+        frozen = self.disc.limiter_frozen
+        try:
+            for k in range(kmax + 1):
+                if updates and k >= updates:
+                    self.disc.limiter_frozen = True  # lagged limiter (TimeSettings)
+                norm = self._inner_residual(bdf)
+                self._check(self.rstar, norm, k, self._payload_start_of_step)
+                residuals.append(norm)
+                if n0 is None:
+                    n0 = norm if norm > 0 else 1.0
+                    floor = self._roundoff_floor()
+                drop = math.log10(n0 / norm) if norm > 0 else 16.0
+                if (k >= ts.min_inner_iterations and drop >= ts.inner_orders) or norm <= floor:
+                    converged = True
+                    break
+                if k == kmax:
+                    break
+                cfl = min(ts.pseudo_cfl, ts.pseudo_cfl_start * 2.0**k)
+                self._inner_update(cfl, bdf)
+        finally:
+            self.disc.limiter_frozen = frozen
+        # the loads (wall_loads) are then recomputed with the limiter the state was solved with
+        self._phi_lagged = bool(updates) and k >= updates
         return k, drop, converged, residuals
 
     def convergence_summary(self, skip: int = 0) -> dict:

@@ -73,7 +73,12 @@ coarse run is ~1100 steps). The pseudo-time CFL ramps from 5 to 20 (the
 convergence rate did not improve beyond); the steady start's CFL from 5 to 20
 over 50 iterations. None of these is tuned to any reference result; the grid
 study (``fsi_core.cases.fairing.studies``, ``grid``) measures what the coarse
-mesh does to delta.
+mesh does to delta. The limiter is frozen within each step at that of the step's
+start (``sgs_limiter_updates = 1``, stated here as ``inner_solver``): re-evaluated at
+every inner iteration it made the residual of a few cells next to the shell grow
+at every iteration and stalled two coarse forced runs (Ma 0.4 / 45 deg at step 29,
+Ma 0.6 / 0 deg at step 139: ``InnerSolveStalled``); frozen, the same runs passed
+300 steps with every step dropping 0.31-0.94 orders in its 10 iterations.
 
 **Reference quantities** (coefficients ``cd``, ``cl``, ``cm``): area
 ``S = pi R^2`` (the base circle of the full fairing, the usual launch-vehicle
@@ -283,6 +288,7 @@ def case_defaults(flight: FlightCondition, geometry: FairingGeometry) -> dict:
                 "inner_iterations": 10,
                 "inner_orders": 2.0,
                 "min_inner_iterations": 2,
+                "sgs_limiter_updates": 1,
             },
             "boundaries": {"farfield": "farfield", "fairing": "slip_wall"},
             "reference": {"area": math.pi * R * R, "length": L, "point": [0.5 * L, 0.0, 0.0]},

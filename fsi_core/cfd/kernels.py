@@ -42,6 +42,33 @@ def cons_to_prim(u, gamma, w):
         w[i, 4] = (gamma - 1.0) * (u[i, 4] - 0.5 * r * (a * a + b * b + c * c))
 
 
+@njit(cache=True, error_model="numpy")
+def _interior_flux_range(
+    lo, hi, riemann, face_left, face_right, face_normal, face_area, face_centre, cell_centroid,
+    vgn, w, grad, phi, order, rp, flux,
+):
+    """Faces ``lo <= f < hi`` of :func:`interior_flux` (serial; one call per chunk).
+
+    A function of its own so that the parallel loop holds a call, not the inlined
+    Riemann solvers: numba's parallel passes on the inlined body took most of the
+    cold-cache compile time of the solver.
+    """
+    wl = w[0].copy()  # per-chunk scratch: allocated once per chunk, not per face
+    wr = w[0].copy()
+    nn = face_normal[0].copy()
+    out = w[0].copy()
+    for f in range(lo, hi):
+        reconstruct_face(face_left[f], f, order, w, grad, phi, face_centre, cell_centroid, wl)
+        reconstruct_face(face_right[f], f, order, w, grad, phi, face_centre, cell_centroid, wr)
+        nn[0] = face_normal[f, 0]
+        nn[1] = face_normal[f, 1]
+        nn[2] = face_normal[f, 2]
+        riemann_flux(riemann, wl, wr, nn, vgn[f], rp, out)
+        s = face_area[f]
+        for v in range(5):
+            flux[f, v] = out[v] * s
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def interior_flux(
     riemann,
@@ -66,23 +93,10 @@ def interior_flux(
     n_chunks = min(n_interior, 256)
     size = (n_interior + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
-        # per-chunk scratch: allocated once per chunk, not per face
-        wl = w[0].copy()
-        wr = w[0].copy()
-        nn = face_normal[0].copy()
-        out = w[0].copy()
         lo = c * size
         hi = min(n_interior, lo + size)
-        for f in range(lo, hi):
-            reconstruct_face(face_left[f], f, order, w, grad, phi, face_centre, cell_centroid, wl)
-            reconstruct_face(face_right[f], f, order, w, grad, phi, face_centre, cell_centroid, wr)
-            nn[0] = face_normal[f, 0]
-            nn[1] = face_normal[f, 1]
-            nn[2] = face_normal[f, 2]
-            riemann_flux(riemann, wl, wr, nn, vgn[f], rp, out)
-            s = face_area[f]
-            for v in range(5):
-                flux[f, v] = out[v] * s
+        _interior_flux_range(lo, hi, riemann, face_left, face_right, face_normal, face_area,
+                             face_centre, cell_centroid, vgn, w, grad, phi, order, rp, flux)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)

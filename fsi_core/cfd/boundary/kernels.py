@@ -189,6 +189,30 @@ def state_copy(start, stop, n_interior, face_left, face_normal, vgn, vwall, w, w
 # ---------------------------------------------------------------------------
 
 
+@njit(cache=True, error_model="numpy")
+def _farfield_range(lo, hi, n_interior, face_left, face_normal, face_area, face_centre,
+                    cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux):
+    """Faces ``lo <= f < hi`` of :func:`flux_farfield` (serial; one call per chunk, so the
+    parallel loop holds a call rather than the inlined Riemann solvers: compile time)."""
+    wl = w[0].copy()  # per-chunk scratch (allocation outside the face loop)
+    wr = w[0].copy()
+    nn = face_normal[0].copy()
+    out = w[0].copy()
+    for f in range(lo, hi):
+        i = face_left[f]
+        reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, wl)
+        b = f - n_interior
+        for v in range(5):
+            wr[v] = wb[b, v]
+        nn[0] = face_normal[f, 0]
+        nn[1] = face_normal[f, 1]
+        nn[2] = face_normal[f, 2]
+        riemann_flux(riemann, wl, wr, nn, vgn[f], rp, out)
+        s = face_area[f]
+        for v in range(5):
+            flux[f, v] = out[v] * s
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def flux_farfield(
     start,
@@ -215,25 +239,10 @@ def flux_farfield(
         return
     size = (stop - start + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
-        wl = w[0].copy()  # per-chunk scratch (allocation outside the face loop)
-        wr = w[0].copy()
-        nn = face_normal[0].copy()
-        out = w[0].copy()
         lo = start + c * size
         hi = min(stop, lo + size)
-        for f in range(lo, hi):
-            i = face_left[f]
-            reconstruct_face(i, f, order, w, grad, phi, face_centre, cell_centroid, wl)
-            b = f - n_interior
-            for v in range(5):
-                wr[v] = wb[b, v]
-            nn[0] = face_normal[f, 0]
-            nn[1] = face_normal[f, 1]
-            nn[2] = face_normal[f, 2]
-            riemann_flux(riemann, wl, wr, nn, vgn[f], rp, out)
-            s = face_area[f]
-            for v in range(5):
-                flux[f, v] = out[v] * s
+        _farfield_range(lo, hi, n_interior, face_left, face_normal, face_area, face_centre,
+                        cell_centroid, vgn, w, grad, phi, order, wb, riemann, rp, flux)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)

@@ -99,7 +99,10 @@ def compact_viscous_flux(wl, wr, n, d, vp, out):
     out[4] = uf0 * tn0 + uf1 * tn1 + uf2 * tn2 + kc * dt_ * tn_
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+# Not inlined at the numba IR level (LLVM still may): inlined, the three calls per face put
+# three copies of every Riemann solver into the parallel loop below, whose compilation
+# then took ~10 minutes per signature (measured: 668 s for two signatures, cold cache).
+@njit(cache=True, error_model="numpy")
 def _face_flux(riemann, ul, ur, nn, vg, rp, viscous, dd, vp, wl, wr, fv, out):
     """First-order face flux per unit area (convective minus compact viscous)."""
     g = rp[0]

@@ -130,6 +130,107 @@ def cell_flux_tensor(u, gamma, fc):
             fc[i, k, 1 + k] += p
 
 
+@njit(cache=True, error_model="numpy")
+def _sgs_block(lo, hi, sweep, cell_face_ptr, cell_face_idx, cell_face_sign, face_left, face_right,
+               n_interior, face_normal, face_area, vgn, lam, u, fc, rstar, alpha, beta, gamma, du,
+               du_prev):
+    """One sweep over the cells ``lo <= i < hi`` of one block of :func:`sgs_sweeps` (serial).
+
+    A function of its own so that the parallel loop over blocks holds a call, not five
+    inlined copies of the off-diagonal product: numba's parallel passes on the inlined
+    body made this one of the slowest kernels to compile on a cold cache.
+    """
+    r = u[0].copy()  # per-block scratch
+    fa = u[0].copy()
+    # forward sweep
+    for i in range(lo, hi):
+        for v in range(5):
+            r[v] = -rstar[i, v]
+        for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
+            f = cell_face_idx[k]
+            if f >= n_interior:
+                continue
+            sgn = cell_face_sign[k]
+            j = face_right[f] if sgn > 0.0 else face_left[f]
+            if lo <= j < hi:
+                if sweep == 0 and j > i:
+                    continue  # still zero in the first sweep
+                _offdiag(
+                    j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                )
+            elif sweep > 0:
+                _offdiag(
+                    j,
+                    f,
+                    sgn,
+                    u,
+                    du_prev,
+                    fc,
+                    face_normal,
+                    face_area,
+                    vgn,
+                    lam,
+                    gamma,
+                    fa,
+                    r,
+                )
+        _apply_dinv(u, i, alpha, beta, gamma, r)
+        for v in range(5):
+            du[i, v] = r[v]
+    # backward sweep
+    for i in range(hi - 1, lo - 1, -1):
+        if sweep == 0:
+            # LU-SGS: dU_i = dU*_i - D^-1 sum_{j > i} 0.5 (S dF_j - lambda dU_j)
+            for v in range(5):
+                r[v] = 0.0
+            for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
+                f = cell_face_idx[k]
+                if f >= n_interior:
+                    continue
+                sgn = cell_face_sign[k]
+                j = face_right[f] if sgn > 0.0 else face_left[f]
+                if i < j < hi:
+                    _offdiag(
+                        j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                    )
+            _apply_dinv(u, i, alpha, beta, gamma, r)
+            for v in range(5):
+                du[i, v] += r[v]
+        else:
+            # symmetric Gauss-Seidel: all neighbours at their newest values
+            for v in range(5):
+                r[v] = -rstar[i, v]
+            for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
+                f = cell_face_idx[k]
+                if f >= n_interior:
+                    continue
+                sgn = cell_face_sign[k]
+                j = face_right[f] if sgn > 0.0 else face_left[f]
+                if lo <= j < hi:
+                    _offdiag(
+                        j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
+                    )
+                else:
+                    _offdiag(
+                        j,
+                        f,
+                        sgn,
+                        u,
+                        du_prev,
+                        fc,
+                        face_normal,
+                        face_area,
+                        vgn,
+                        lam,
+                        gamma,
+                        fa,
+                        r,
+                    )
+            _apply_dinv(u, i, alpha, beta, gamma, r)
+            for v in range(5):
+                du[i, v] = r[v]
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
 def sgs_sweeps(
     n_sweeps,
@@ -169,97 +270,9 @@ def sgs_sweeps(
                 for v in range(5):
                     du_prev[i, v] = du[i, v]
         for bk in prange(n_blocks):
-            lo = block_ptr[bk]
-            hi = block_ptr[bk + 1]
-            r = u[0].copy()  # per-block scratch
-            fa = u[0].copy()
-            # forward sweep
-            for i in range(lo, hi):
-                for v in range(5):
-                    r[v] = -rstar[i, v]
-                for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
-                    f = cell_face_idx[k]
-                    if f >= n_interior:
-                        continue
-                    sgn = cell_face_sign[k]
-                    j = face_right[f] if sgn > 0.0 else face_left[f]
-                    if lo <= j < hi:
-                        if sweep == 0 and j > i:
-                            continue  # still zero in the first sweep
-                        _offdiag(
-                            j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
-                        )
-                    elif sweep > 0:
-                        _offdiag(
-                            j,
-                            f,
-                            sgn,
-                            u,
-                            du_prev,
-                            fc,
-                            face_normal,
-                            face_area,
-                            vgn,
-                            lam,
-                            gamma,
-                            fa,
-                            r,
-                        )
-                _apply_dinv(u, i, alpha, beta, gamma, r)
-                for v in range(5):
-                    du[i, v] = r[v]
-            # backward sweep
-            for i in range(hi - 1, lo - 1, -1):
-                if sweep == 0:
-                    # LU-SGS: dU_i = dU*_i - D^-1 sum_{j > i} 0.5 (S dF_j - lambda dU_j)
-                    for v in range(5):
-                        r[v] = 0.0
-                    for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
-                        f = cell_face_idx[k]
-                        if f >= n_interior:
-                            continue
-                        sgn = cell_face_sign[k]
-                        j = face_right[f] if sgn > 0.0 else face_left[f]
-                        if i < j < hi:
-                            _offdiag(
-                                j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
-                            )
-                    _apply_dinv(u, i, alpha, beta, gamma, r)
-                    for v in range(5):
-                        du[i, v] += r[v]
-                else:
-                    # symmetric Gauss-Seidel: all neighbours at their newest values
-                    for v in range(5):
-                        r[v] = -rstar[i, v]
-                    for k in range(cell_face_ptr[i], cell_face_ptr[i + 1]):
-                        f = cell_face_idx[k]
-                        if f >= n_interior:
-                            continue
-                        sgn = cell_face_sign[k]
-                        j = face_right[f] if sgn > 0.0 else face_left[f]
-                        if lo <= j < hi:
-                            _offdiag(
-                                j, f, sgn, u, du, fc, face_normal, face_area, vgn, lam, gamma, fa, r
-                            )
-                        else:
-                            _offdiag(
-                                j,
-                                f,
-                                sgn,
-                                u,
-                                du_prev,
-                                fc,
-                                face_normal,
-                                face_area,
-                                vgn,
-                                lam,
-                                gamma,
-                                fa,
-                                r,
-                            )
-                    _apply_dinv(u, i, alpha, beta, gamma, r)
-                    for v in range(5):
-                        du[i, v] = r[v]
+            _sgs_block(block_ptr[bk], block_ptr[bk + 1], sweep, cell_face_ptr, cell_face_idx,
+                       cell_face_sign, face_left, face_right, n_interior, face_normal, face_area,
+                       vgn, lam, u, fc, rstar, alpha, beta, gamma, du, du_prev)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)

@@ -234,13 +234,17 @@ def test_mesh_inversion_ends_as_a_classified_result(cyl, tmp_path):
     assert (tmp_path / "diverged_state.npz").exists() and saved.endswith("diverged_state.npz")
 
 
-def test_amplitude_limit_ends_a_divergent_run_early(cyl):
+def test_a_release_that_alone_reaches_the_amplitude_limit_is_no_verdict(cyl):
+    """Released at 0.2 m/s, the 0.2 Hz section swings 0.2 / omega = 0.16 m undamped: a
+    limit of 0.05 m is reached by the release itself, which says nothing about growth."""
     model = _viv_model()
     v0 = 0.2 * math.sqrt(mass_from_mass_ratio(10.0, 1.0, 1.0, 1.0))
     rec = run_coupled(cyl, model, _cyl_case(n_steps=10, qdot0=[v0], max_displacement=0.05))
-    assert rec.status == "mesh_inverted"
-    assert rec.summary["stop"] == "amplitude_limit"
-    assert "max_displacement" in rec.reason
+    assert rec.status == "failed"
+    assert rec.summary["stop"] == "release_reaches_limit"
+    assert rec.summary["release_envelope"] == pytest.approx(0.2 / (2 * math.pi * 0.2), rel=1e-6)
+    assert "max_displacement" in rec.reason and "release" in rec.reason
+    assert "diverging" not in rec.reason
     assert np.abs(rec.histories["monitor_displacement"]).max() <= 0.05
 
 

@@ -441,6 +441,29 @@ def test_amplitude_limit_stops_a_growing_response():
     h = drv.histories()
     assert np.abs(h["q"]).max() <= 1.0  # the offending step was not accepted
     assert np.abs(h["q"]).max() > 0.9
+    # released at 0.5 (omega = 2 pi): undamped it would swing 0.08 < 1, so it grew
+    assert drv.release_envelope() == pytest.approx(0.5 / (2 * np.pi))
+
+
+def test_a_limit_reached_within_the_release_envelope_is_not_divergence():
+    """A neutrally stable response released above the limit: the limit is reached, but by
+    the release alone (envelope 0.5 / omega = 0.08 > 0.05): flagged, not 'diverging'."""
+    model = _one_dof(1.0, 0.0)
+    drv = CouplingDriver(SpringDamperFluid(kappa=0.0, beta=0.0), model,
+                         CouplingSettings(integrator="exact"), dt=0.01, max_displacement=0.05)
+    drv.release([0.0], [0.5])
+    with pytest.raises(AmplitudeLimitReached) as info:
+        for _ in range(200):
+            drv.step()
+    exc = info.value
+    assert exc.within_release_envelope and exc.release_envelope == pytest.approx(0.5 / (2 * np.pi))
+    assert "diverging" not in str(exc) and "release" in str(exc)
+    # the same release under a limit above its envelope runs through
+    drv = CouplingDriver(SpringDamperFluid(kappa=0.0, beta=0.0), model,
+                         CouplingSettings(integrator="exact"), dt=0.01, max_displacement=0.1)
+    drv.release([0.0], [0.5])
+    for _ in range(200):
+        drv.step()
 
 
 def test_driver_state_roundtrip_continues_identically():

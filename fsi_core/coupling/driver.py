@@ -150,17 +150,40 @@ def interface_energy(histories: dict) -> dict:
 
 
 class AmplitudeLimitReached(RuntimeError):
-    """The structure's displacement passed the configured limit (a divergent result)."""
+    """The structure's displacement passed the configured limit.
 
-    def __init__(self, step: int, amplitude: float, limit: float, q):
+    A divergent result when the response grew past what its release alone can
+    reach: ``release_envelope`` (the largest wall displacement of the undamped
+    release, :meth:`CouplingDriver.release_envelope`) below the limit. When the
+    envelope itself reaches the limit (``within_release_envelope``), the run says
+    nothing about stability: the release was too large for the limit.
+    """
+
+    def __init__(self, step: int, amplitude: float, limit: float, q, release_envelope=None):
         self.step, self.amplitude, self.limit = int(step), float(amplitude), float(limit)
         self.q = np.asarray(q, dtype=float).copy()
-        super().__init__(
+        self.release_envelope = None if release_envelope is None else float(release_envelope)
+        self.within_release_envelope = bool(
+            self.release_envelope is not None and self.release_envelope >= self.limit
+        )
+        head = (
             f"displacement amplitude limit reached at step {step}: max wall displacement "
             f"{amplitude:.4g} m > max_displacement = {limit:.4g} m (q = "
-            f"{np.array2string(self.q, precision=4)}); the structure is diverging - the run "
-            "stops before the mesh inverts"
+            f"{np.array2string(self.q, precision=4)})"
         )
+        if self.within_release_envelope:
+            tail = (
+                f"; the release alone reaches the limit (its undamped envelope is "
+                f"{self.release_envelope:.4g} m >= {limit:.4g} m), so this is no stability "
+                "verdict: lower the release (run.release_eta, run.qdot0 or run.q0) or raise "
+                "run.max_displacement"
+            )
+        else:
+            env = "" if self.release_envelope is None else (
+                f" beyond its release envelope of {self.release_envelope:.4g} m"
+            )
+            tail = f"; the structure is diverging{env} - the run stops before the mesh inverts"
+        super().__init__(head + tail)
 
 
 class SubiterationError(RuntimeError):
@@ -267,7 +290,42 @@ class CouplingDriver:
             return
         amp = self.fluid.max_displacement(q)
         if not np.isfinite(amp) or amp > self.max_displacement:
-            raise AmplitudeLimitReached(step, amp, self.max_displacement, q)
+            raise AmplitudeLimitReached(
+                step, amp, self.max_displacement, q, release_envelope=self.release_envelope()
+            )
+
+    def release_envelope(self) -> float | None:
+        """Largest wall displacement [m] the release alone can reach (undamped, no loads).
+
+        Mode ``i`` released at ``(q0_i, qdot0_i)`` swings with the amplitude
+        ``A_i = sqrt(q0_i^2 + (qdot0_i / omega_i)^2)``; with incommensurate
+        frequencies the modes' phases cover every combination, and the largest
+        displacement norm of ``sum_i c_i A_i phi_i`` over ``c`` in ``[-1, 1]^m`` (a
+        convex function) lies at a vertex: the maximum over the ``2^m`` sign patterns
+        (the sum of the single-mode maxima, an upper bound, beyond 12 modes). ``None``
+        before the release.
+        """
+        rec = self.rec
+        if not rec.get("q"):
+            return None
+        q0 = np.asarray(rec["q"][0], dtype=float)
+        v0 = np.asarray(rec["qdot"][0], dtype=float)
+        w = np.asarray(self.model.omega, dtype=float)
+        amp = np.hypot(q0, np.divide(v0, w, out=np.zeros_like(v0), where=w > 0))
+        amp = np.where(w > 0, amp, np.abs(q0))  # a rigid-body mode: its start only
+        live = np.flatnonzero(amp > 0)
+        if live.size == 0:
+            return 0.0
+        if live.size > 12:
+            return float(sum(self.fluid.max_displacement(np.where(np.arange(self.m) == i, amp, 0.0))
+                             for i in live))
+        best = 0.0
+        for k in range(2 ** (live.size - 1)):  # +-c give the same norm: fix the first sign
+            c = np.zeros(self.m)
+            c[live] = amp[live] * np.array([1.0] + [-1.0 if (k >> j) & 1 else 1.0
+                                                    for j in range(live.size - 1)])
+            best = max(best, float(self.fluid.max_displacement(c)))
+        return best
 
     def _accept(self, q1, v1, qf1, loads1, info, *, f1=None, structure: bool = True) -> None:
         F0, F1 = self.loads.gaf, loads1.gaf

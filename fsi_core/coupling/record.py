@@ -39,7 +39,9 @@ diverged far enough to invert a mesh cell has status ``"mesh_inverted"`` and is
 a *divergent result*, not a failure; a run stopped by the configured
 displacement-amplitude limit (``run.max_displacement``) is the same kind of
 result and has the same status, with ``summary["stop"] = "amplitude_limit"``
-(``"mesh_inverted"`` when a cell actually inverted) telling the two apart.
+(``"mesh_inverted"`` when a cell actually inverted) telling the two apart. A
+limit that the release's own undamped envelope reaches is no result: status
+``"failed"``, ``summary["stop"] = "release_reaches_limit"``.
 ``"numerical_failure"`` means the numerics failed
 (:class:`fsi_core.cfd.errors.NumericalFailure`: the flow solution blew up
 with NaN or a negative density or pressure, or an inner solve stalled): it is

@@ -21,7 +21,9 @@ and the same procedure runs (docs/design.md "Run procedure"):
 
 A run that diverges is a result, not a crash: an inverted cell gives status
 ``"mesh_inverted"`` (the amplitude limit ``run.max_displacement`` too, with
-``summary["stop"] = "amplitude_limit"``), a failure of the numerics
+``summary["stop"] = "amplitude_limit"``, when the response grew past what its
+release alone reaches; a limit the release's own undamped envelope reaches is
+``"failed"`` with ``stop = "release_reaches_limit"``: no verdict), a failure of the numerics
 (:class:`~fsi_core.cfd.errors.NumericalFailure`: flow blow-up, stalled inner
 solve) ``"numerical_failure"`` - no stability verdict -, any other error
 during the march ``"failed"`` - each with the reason, the histories up to the
@@ -710,9 +712,15 @@ def run_coupled(mesh, model: ModalModel, config, *, restart=None) -> RunRecord:
         extra["inverted_cells"] = exc.cells[:50].tolist()
         extra["inverted_amplitude"] = exc.amplitude
     except AmplitudeLimitReached as exc:
-        status, reason = "mesh_inverted", str(exc)
-        extra["stop"] = "amplitude_limit"
         extra["inverted_amplitude"] = exc.amplitude
+        extra["release_envelope"] = exc.release_envelope
+        if exc.within_release_envelope:
+            # the release alone reaches the limit: a set-up error, no stability verdict
+            status, reason = "failed", str(exc)
+            extra["stop"] = "release_reaches_limit"
+        else:
+            status, reason = "mesh_inverted", str(exc)
+            extra["stop"] = "amplitude_limit"
     except Exception as exc:  # noqa: BLE001 - classified below; a run never crashes its caller
         from ..cfd.errors import DivergenceError, NumericalFailure
 

@@ -313,7 +313,10 @@ class RunSettings(Config):
 
     ``max_displacement`` [m]: the run stops early as a divergent result when
     the largest wall-node displacement exceeds it (before the mesh would
-    invert; status "mesh_inverted", summary ``stop = "amplitude_limit"``).
+    invert; status "mesh_inverted", summary ``stop = "amplitude_limit"``), unless
+    the release's own undamped envelope reaches it: then the release was too
+    large for the limit and the run is "failed" (``stop = "release_reaches_limit"``),
+    no stability verdict.
     ``checkpoint_every`` steps a coupled checkpoint is written to
     ``directory`` (also the state on divergence); with ``resume`` a run whose
     directory holds a checkpoint of the same case continues from it.

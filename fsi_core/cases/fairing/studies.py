@@ -42,7 +42,7 @@ eigenvalues without another run (:func:`identification_run`):
 ``flutter_grid``   the grid study at ``GRID_POINTS`` on size factors
                    ``FLUTTER_GRID_FACTORS`` (refinement ratio >= 1.5)
 ``flutter_free``   free responses with the lag-free predictor and a large
-                   release (``FREE_RELEASE_ETA`` and twice it: an ensemble of
+                   release (``FREE_RELEASE_ETA`` and half it: an ensemble of
                    two and the linearity check) at ``FREE_POINTS``, and the
                    paper's held force at ``BIAS_POINTS`` (the coupling bias)
 =================  ===========================================================
@@ -182,8 +182,10 @@ GRID_POINTS = [(0.4, 45.0), (0.6, 90.0), (0.8, 70.0)]
 #: Size factors of the flutter grid study: coarse, medium (h ratio 1.59), fine (1.58 again).
 FLUTTER_GRID_FACTORS = [1.0, 0.63, 0.4]
 #: Free responses: released at 1 % of the fairing length per unit mode scale (10x the old
-#: default) and at twice that (an ensemble of two, and the amplitude-linearity check), with
-#: the lag-free force predictor.
+#: default) and at half that (an ensemble of two, and the amplitude-linearity check), with
+#: the lag-free force predictor. Twice the release is out of reach: the four modes released
+#: at 2 % reach the default amplitude limit (0.45 m) within 0.2 s, before any growth shows
+#: (measured at Ma 0.6 / 90 and Ma 0.8 / 70 deg).
 FREE_RELEASE_ETA = 1e-2
 FREE_POINTS = [(0.4, 45.0), (0.6, 90.0), (0.8, 70.0), (0.2, 0.0), (0.6, 0.0), (0.2, 90.0)]
 BIAS_POINTS = [(0.6, 90.0), (0.4, 45.0)]
@@ -232,7 +234,7 @@ def flutter_specs(machs=MACHS) -> dict:
                  "coupling": {"predictor": "force_linear"},
                  "run": {"kind": "free_response", "release_eta": FREE_RELEASE_ETA}}
     free = [_p(m, a, MAP_Q, **{"run.release_eta": k * FREE_RELEASE_ETA})
-            for m, a in FREE_POINTS for k in (1.0, 2.0)]
+            for m, a in FREE_POINTS for k in (0.5, 1.0)]
     free += [_p(m, a, MAP_Q, **{"coupling.predictor": "none"}) for m, a in BIAS_POINTS]
     return {
         "flutter_map": _spec("fairing_flutter_map", "identification runs on the Fig. 21 grid, q = 800 Pa "

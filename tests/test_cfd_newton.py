@@ -295,3 +295,24 @@ def test_slow_but_steady_inner_progress_is_not_a_stall():
     flat = [1.0, 1.0 - 1e-7, 1.0 - 2e-7, 1.0 - 3e-7]
     assert _stalled(flat, math.log10(flat[0] / flat[-1]), 0.1)
     assert not _stalled(flat, 2.5, 0.1)  # a drop above the threshold is never a stall
+
+
+def test_newton_globalization_converges_where_full_newton_steps_diverge():
+    """Sod's shock tube at dt = 0.2 and 0.3 (10 Newton iterations, CFL from 1e3): full Newton
+    updates (globalization = "none") overshoot, the first step's residual rising 3.96 ->
+    77.5 at dt = 0.3 (InnerSolveStalled) and reaching 0.17 orders at dt = 0.2; with the line
+    search, rejection and CFL adaptation every step reaches its 2 orders and no inner
+    residual ever rises."""
+    for dt in (0.2, 0.3):
+        sol = _shock_tube(_nk(dt=dt, inner_iterations=10))
+        res = [sol.step() for _ in range(8)]
+        assert all(r.converged for r in res), [r.residual_drop_orders for r in res]
+        for r in res:
+            assert all(b <= a for a, b in zip(r.residuals, r.residuals[1:])), (dt, r.residuals)
+        assert sol.newton_stats["backtracked"] + sol.newton_stats["rejected"] > 0
+        assert sol.primitive()[:, 4].min() > 0.0
+    full = _shock_tube(_nk(dt=0.2, inner_iterations=10, newton={"globalization": "none"}))
+    first = full.step()
+    assert not first.converged and max(first.residuals[1:]) > first.residuals[0], first.residuals
+    with pytest.raises(InnerSolveStalled):
+        _shock_tube(_nk(dt=0.3, inner_iterations=10, newton={"globalization": "none"})).step()

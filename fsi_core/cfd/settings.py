@@ -160,6 +160,26 @@ class NewtonSettings(Config):
     makes the residual jump between iterates (measured on the fairing, whose
     limiter is active in most cells: the residual rose at every Newton step), so the
     step's equations are solved with the limiter lagged by those iterations.
+
+    Globalisation of the inner iterations of a physical step (``globalization =
+    "line_search"``; ``"none"``: every full update is taken, the CFL follows SER from
+    ``cfl_start``). An update (after the per-cell positivity safeguard) is accepted if
+    the residual norm decreases sufficiently, ``||R*(U + a dU)|| <= (1 - 1e-4 a (1 -
+    eta)) ||R*(U)||`` with ``eta`` the linear residual GMRES reached (Eisenstat & Walker
+    1994); else the step length ``a`` is halved, at most ``line_search_steps`` times.
+    The CFL is the SER one times a factor that a shortened step multiplies by ``a`` and
+    an update no step length accepts by ``cfl_cut`` (0.1, SU2's CFL-adaptation factor
+    down); such an update is rejected (the state is kept, the iteration counts, its
+    residual is the unchanged one) and the Jacobian/preconditioner rebuilt. The CFL
+    stays within ``[cfl_min, cfl_max]``; each physical step starts again at
+    ``cfl_start``. Measured on the coarse fairing (Ma 0.4 /
+    45 deg, forced motion), where full updates blew a step up (residual 4.2 -> 0.45 ->
+    2.5 -> ... -> 32): there the full update raised the residual in 1-4 cells next to the
+    shell in the separated flow (90 % of the increase), velocity there changing by ~2x
+    its magnitude while density and pressure changed < 16 % (the positivity safeguard
+    never acted); a fresh preconditioner or a converged GMRES solve gave the same rise,
+    a smaller pseudo-time step (CFL 100) did not. The residual is smooth along the
+    update (the deviation from linear grows as ``a^2``) but strongly curved.
     """
 
     operator: str = field(
@@ -191,8 +211,21 @@ class NewtonSettings(Config):
     max_age: int = field(default=50, metadata={"check": positive})
     min_iterations: int = field(default=1, metadata={"check": positive})
     limiter_updates: int = field(default=1, metadata={"check": positive})
+    globalization: str = field(
+        default="line_search", metadata={"check": one_of("line_search", "none")}
+    )
+    line_search_steps: int = field(default=2, metadata={"check": nonnegative})
+    cfl_cut: float = field(
+        default=0.1, metadata={"check": in_range(0.0, 1.0, lo_open=True, hi_open=True)}
+    )
+    cfl_min: float = field(default=1.0, metadata={"check": positive})
 
     def check(self):
+        if self.cfl_min > self.cfl_start:
+            raise ConfigError(
+                f"NewtonSettings.cfl_min = {self.cfl_min!r}: must be <= cfl_start = "
+                f"{self.cfl_start!r}"
+            )
         if self.cfl_max < self.cfl_start:
             raise ConfigError(
                 f"NewtonSettings.cfl_max = {self.cfl_max!r}: must be >= cfl_start = "

@@ -282,6 +282,9 @@ class FlowSolver:
         # scale of the conservative variables (rho, rho v, rho H): the residual scale / v_ref
         self._u_scale = self._res_scale * np.array([1.0, 1.0, 1.0, 1.0, 1.0 / v_ref])
         self._nk: NewtonKrylov | None = None  # allocated on first use (_newton)
+        self._u_trial = np.zeros((nc, 5))  # the Newton iterate before its update
+        #: counters of the Newton-Krylov inner solve's globalisation (NewtonSettings)
+        self.newton_stats = {"iterations": 0, "backtracked": 0, "rejected": 0}
         self._moving = False
         self._u_good = self.u.copy()
         self._nodes_at_n = None
@@ -570,8 +573,16 @@ class FlowSolver:
         np.divide(cfl * self.mesh.cell_volume, self.dt_sum, out=self.dtau)
 
     def _newton_update(self, norm, norm_prev, eta_prev, cfl, bdf, target, steady):
-        """One Newton-Krylov inner iteration from ``self.rstar`` (module ``implicit.newton``);
-        returns ``(eta, GmresResult)``."""
+        """One Newton-Krylov inner iteration from ``self.rstar`` (module ``implicit.newton``),
+        the full update applied (with the positivity safeguard); returns ``(eta, GmresResult)``."""
+        eta, res = self._newton_direction(norm, norm_prev, eta_prev, cfl, bdf, target, steady)
+        IK.apply_update(self.u, self.du, self.disc.gamma, 0.2, 1.0)
+        self._flux_valid = False
+        return eta, res
+
+    def _newton_direction(self, norm, norm_prev, eta_prev, cfl, bdf, target, steady):
+        """The Newton-Krylov update ``self.du`` from ``self.rstar`` (the state is not
+        changed); returns ``(eta, GmresResult)``."""
         ns = self.settings.time.newton
         nk = self._newton()
         self._pseudo_time_step(cfl, bdf)
@@ -600,8 +611,6 @@ class FlowSolver:
             target=target,
         )
         res = nk.solve(self.rstar, eta, self.du)
-        IK.apply_update(self.u, self.du, self.disc.gamma, 0.2, 1.0)
-        self._flux_valid = False
         return eta, res
 
     def _ser_cfl(self, start: float, cap: float, n0: float, norm: float) -> float:
@@ -613,11 +622,20 @@ class FlowSolver:
 
     def _inner_newton(self, bdf):
         """Newton-Krylov inner iterations of one physical step; returns
-        ``(k, drop, converged, residuals, linear_iterations, residual_evaluations)``."""
+        ``(k, drop, converged, residuals, linear_iterations, residual_evaluations)``.
+
+        Globalisation (``NewtonSettings.globalization = "line_search"``): an update is
+        accepted only if it decreases the residual norm sufficiently (backtracking over at
+        most ``line_search_steps`` halvings; a shortened step scales the CFL by its
+        length); an update no step length accepts is rejected, the state kept, the CFL
+        cut by ``cfl_cut`` and the preconditioner rebuilt. A rejected iteration counts
+        as an inner iteration (its residual is the unchanged one)."""
         ts = self.settings.time
         ns = ts.newton
         nk = self._newton()
+        glob = ns.globalization == "line_search"
         evals0 = nk.jvp_evaluations
+        extra = 0  # residual evaluations besides one per iterate (backtracking, rejections)
         n0 = None
         drop = 0.0
         converged = False
@@ -626,34 +644,84 @@ class FlowSolver:
         norm_prev = None
         eta = None
         k = 0
+        scale = 1.0  # CFL factor of the globalisation (backtracking, rejections)
+        stats = self.newton_stats
+        norm = None
+        u_k = self._u_trial
         frozen = self.disc.limiter_frozen
         try:
             for k in range(ts.inner_iterations + 1):
-                if k >= ns.limiter_updates:
-                    self.disc.limiter_frozen = True  # lagged limiter (NewtonSettings)
-                norm = self._inner_residual(bdf)
+                if norm is None:
+                    if k >= ns.limiter_updates:
+                        self.disc.limiter_frozen = True  # lagged limiter (NewtonSettings)
+                    norm = self._inner_residual(bdf)
+                    if k > 0:
+                        extra += 1  # re-evaluated after a rejected update
                 self._check(self.rstar, norm, k, self._payload_start_of_step)
                 residuals.append(norm)
                 if n0 is None:
                     n0 = norm if norm > 0 else 1.0
                     floor = self._roundoff_floor()
                 drop = math.log10(n0 / norm) if norm > 0 else 16.0
-                if norm_prev is not None:
-                    nk.note_rate(norm / norm_prev)
                 if (k >= ns.min_iterations and drop >= ts.inner_orders) or norm <= floor:
                     converged = True
                     break
                 if k == ts.inner_iterations:
                     break
                 cfl = self._ser_cfl(ns.cfl_start, ns.cfl_max, n0, norm)
+                if glob:
+                    cfl = max(ns.cfl_min, cfl * scale)
                 target = n0 * 10.0 ** (-ts.inner_orders)
-                eta, res = self._newton_update(norm, norm_prev, eta, cfl, bdf, target, False)
+                eta, res = self._newton_direction(norm, norm_prev, eta, cfl, bdf, target, False)
                 lin += res.iterations
-                norm_prev = norm
+                np.copyto(u_k, self.u)
+                IK.apply_update(self.u, self.du, self.disc.gamma, 0.2, 1.0)
+                self._flux_valid = False
+                if k + 1 >= ns.limiter_updates:
+                    self.disc.limiter_frozen = True  # the next iterate's residual: lagged limiter
+                n_new = self._inner_residual(bdf)
+                if not glob:
+                    nk.note_rate(n_new / norm)
+                    norm_prev, norm = norm, n_new
+                    continue
+                # sufficient decrease of an inexact Newton step (Eisenstat & Walker 1994):
+                # ||R(u + a du)|| <= (1 - t a (1 - eta_a)) ||R(u)||, t = 1e-4
+                lin_rel = min(1.0, res.relative_residual)
+                alpha = 1.0
+                ok = math.isfinite(n_new) and n_new <= (1.0 - 1e-4 * (1.0 - lin_rel)) * norm
+                j = 0
+                while not ok and j < ns.line_search_steps:
+                    j += 1
+                    alpha *= 0.5
+                    # u_k + alpha (u_trial - u_k): density and pressure stay positive (the
+                    # pressure is concave in the conservative variables)
+                    self.u *= 0.5
+                    self.u += 0.5 * u_k
+                    self._flux_valid = False
+                    n_new = self._inner_residual(bdf)
+                    extra += 1
+                    ok = math.isfinite(n_new) and n_new <= (
+                        1.0 - 1e-4 * alpha * (1.0 - lin_rel)
+                    ) * norm
+                if ok:
+                    if alpha < 1.0:
+                        scale *= alpha
+                        stats["backtracked"] += 1
+                    nk.note_rate(n_new / norm)
+                    norm_prev, norm = norm, n_new
+                else:
+                    # rejected: back to u_k, a smaller pseudo-time step, a fresh preconditioner
+                    np.copyto(self.u, u_k)
+                    self._flux_valid = False
+                    scale *= ns.cfl_cut
+                    nk.invalidate()
+                    stats["rejected"] += 1
+                    norm = None
         finally:
             self.disc.limiter_frozen = frozen
+        stats["iterations"] += k
         self._phi_lagged = k >= ns.limiter_updates
-        evals = (k + 1) + (nk.jvp_evaluations - evals0)
+        evals = (k + 1) + extra + (nk.jvp_evaluations - evals0)
         return k, drop, converged, residuals, lin, evals
 
     def _solve_steady_newton(self, max_iterations, tol, callback, disable):

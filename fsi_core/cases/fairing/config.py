@@ -64,7 +64,9 @@ as the paper, inner LU-SGS iterations (``inner_solver = "lusgs"``, stated here s
 that the case does not follow a change of the solver's generic default: the
 Newton-Krylov inner solver with these 10 iterations stalled within the first 5
 steps of each of three tiny-mesh fairing runs tried, and every run id would
-change) to a residual drop of 2 orders or at most ``inner_iterations = 10``:
+change; with its line search and CFL cuts (``NewtonSettings.globalization``) it no
+longer stalls on the coarse forced runs but still misses 2 orders on 5-20 % of the
+steps at 2-15x LU-SGS's cost per step) to a residual drop of 2 orders or at most ``inner_iterations = 10``:
 measured on the tiny mesh (Ma 0.6, 90 deg, one step
 from a developed flow), the integrated force's change over a step is reached to
 24 % after 5 inner iterations, 14 % after 8, 8 % after 12 and 5 % after 20

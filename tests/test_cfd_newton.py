@@ -165,9 +165,11 @@ def _moving(sol, steps):
 
 
 def test_newton_restart_and_snapshot_are_bit_identical(tmp_path):
-    """A checkpoint is a rebuild point of the reused preconditioner: the run that wrote it
-    and the run restarted from it continue bit-identically; an in-memory snapshot carries
-    the preconditioner, so a redone step equals the step never tried."""
+    """A checkpoint carries the reused preconditioner: the run that wrote it, the run
+    restarted from it and the run that wrote none continue bit-identically; so does an
+    in-memory snapshot, so a redone step equals the step never tried."""
+    r = _vortex(_nk(inner_iterations=6))
+    _moving(r, 6)
     b = _vortex(_nk(inner_iterations=6))
     _moving(b, 3)
     path = b.save_checkpoint(tmp_path / "ck.npz")
@@ -175,10 +177,11 @@ def test_newton_restart_and_snapshot_are_bit_identical(tmp_path):
     c = _vortex(_nk(inner_iterations=6))
     c.load_checkpoint(path)
     _moving(c, 3)
-    assert (
-        np.array_equal(c.u, b.u)
-        and c.history["linear_iterations"] == b.history["linear_iterations"]
-    )
+    for x in (b, c):
+        assert (
+            np.array_equal(x.u, r.u)
+            and x.history["linear_iterations"] == r.history["linear_iterations"]
+        )
 
     a = _vortex(_nk(inner_iterations=6))
     _moving(a, 4)

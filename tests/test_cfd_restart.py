@@ -1,5 +1,7 @@
 """Checkpoints restart a run to the bit-identical result; divergence ends as a classified error."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -50,13 +52,11 @@ def _run(sol, mesh, steps):
 
 
 def test_unsteady_moving_restart_is_bit_identical(tmp_path):
-    # the reference run writes its checkpoint too (a checkpoint is a rebuild point of the
-    # Newton-Krylov preconditioner): the restarted run must continue exactly as it does
+    # the reference run writes no checkpoint: the restarted run continues exactly as the
+    # uninterrupted one (the Newton-Krylov preconditioner is part of the checkpoint)
     mesh_a = _mesh()
     a = FlowSolver(mesh_a, _settings())
-    _run(a, mesh_a, 3)
-    a.save_checkpoint(tmp_path / "a.npz")
-    _run(a, mesh_a, 3)
+    _run(a, mesh_a, 6)
     loads_a = a.wall_loads(["wall"]).traction
 
     mesh_b = _mesh()
@@ -79,6 +79,71 @@ def test_unsteady_moving_restart_is_bit_identical(tmp_path):
     assert np.array_equal(c.wall_loads(["wall"]).traction, loads_a)
     assert c.history["inner_iterations"] == a.history["inner_iterations"]
     assert not np.array_equal(a.u, FlowSolver(_mesh(), _settings()).u)  # the flow did evolve
+
+
+@pytest.mark.parametrize(
+    "inner, operator",
+    [("lusgs", "matrix_free"), ("newton_krylov", "matrix_free"), ("newton_krylov", "first_order")],
+)
+def test_checkpoints_do_not_change_the_run_and_resume_it_bit_identically(
+    tmp_path, inner, operator
+):
+    def settings():
+        s = _settings()
+        newton = replace(s.time.newton, operator=operator)
+        return replace(s, time=replace(s.time, inner_solver=inner, newton=newton))
+
+    mesh_a = _mesh()
+    a = FlowSolver(mesh_a, settings())  # no checkpoint
+    _run(a, mesh_a, 7)
+
+    mesh_b = _mesh()
+    b = FlowSolver(mesh_b, settings())
+    paths = []
+    for _ in range(7):
+        _run(b, mesh_b, 1)
+        paths.append(b.save_checkpoint(tmp_path / f"b{b.step_count}.npz"))  # every step
+    # writing the checkpoints did not change the run
+    assert np.array_equal(b.u, a.u) and np.array_equal(mesh_b.nodes, mesh_a.nodes)
+    assert b.history["inner_iterations"] == a.history["inner_iterations"]
+    if inner == "newton_krylov":
+        # the preconditioner is reused across steps here (what a checkpoint must carry)
+        assert b._nk.valid and b._nk.builds < b.step_count
+
+    for k in (1, 3):
+        mesh_c = _mesh()
+        c = FlowSolver(mesh_c, settings())
+        c.load_checkpoint(paths[k - 1])
+        if inner == "newton_krylov":
+            # right after the load: the Newton-Krylov state the writer had then
+            ck = FlowSolver(_mesh(), settings())
+            _run(ck, ck.mesh, k)
+            for f in ("valid", "built_key", "age", "force_refresh"):
+                assert getattr(c._nk, f) == getattr(ck._nk, f), f
+            assert np.array_equal(c._nk.factors, ck._nk.factors)
+            assert np.array_equal(c._nk.jac.blocks, ck._nk.jac.blocks)
+            assert np.array_equal(c._nk.rowscale, ck._nk.rowscale)
+        _run(c, mesh_c, 7 - k)
+        assert c.step_count == a.step_count and c.time == a.time
+        assert np.array_equal(c.u, a.u), k  # bit-identical, not just close
+        assert c.history["inner_iterations"] == a.history["inner_iterations"]
+        assert c.newton_stats == a.newton_stats
+
+
+def test_a_checkpoint_with_other_newton_settings_rebuilds_the_preconditioner(tmp_path):
+    mesh = _mesh()
+    a = FlowSolver(mesh, _settings())
+    _run(a, mesh, 2)
+    assert a._nk.valid
+    path = a.save_checkpoint(tmp_path / "a.npz")
+    s = _settings()
+    other = "float64" if a._nk.factors.dtype == np.float32 else "float32"
+    s = replace(s, time=replace(s.time, newton=replace(s.time.newton, precision=other)))
+    c = FlowSolver(_mesh(), s)
+    c.load_checkpoint(path, strict=False)  # factors of another precision: not used
+    assert c._nk is None or not c._nk.valid
+    _run(c, c.mesh, 1)
+    assert c._nk.valid and c.step_count == 3
 
 
 def test_snapshot_restore_redoes_a_step_bit_identically():
@@ -120,7 +185,6 @@ def test_steady_restart_is_bit_identical(tmp_path):
     m1.update_geometry(_nodes(m1, 0.5))  # a bump on the wall
     a = FlowSolver(m1, s)
     a.solve_steady(8, tolerance_orders=12)
-    a.save_checkpoint(tmp_path / "a.npz")  # the reference run's own checkpoint (see above)
     a.solve_steady(12, tolerance_orders=12)
     m2 = _mesh()
     m2.update_geometry(_nodes(m2, 0.5))

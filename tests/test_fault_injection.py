@@ -252,23 +252,9 @@ run_coupled(mesh, _viv_model(), case)
 """
 
 
-@pytest.mark.parametrize(
-    "inner",
-    [
-        "lusgs",
-        pytest.param(
-            "newton_krylov",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="with the Newton-Krylov inner solver (the default since 087ea96), "
-                "writing a checkpoint changes the run and the resumed run differs from the "
-                "uninterrupted one (measured on this case: q differs in both comparisons; "
-                "with LU-SGS both are bit-identical), so part of its state is not in the "
-                "checkpoint. Remove this mark when it is.",
-            ),
-        ),
-    ],
-)
+# with Newton-Krylov the checkpoint carries the preconditioner factors and their refresh
+# bookkeeping (before: writing one invalidated the preconditioner, which changed the run)
+@pytest.mark.parametrize("inner", ["lusgs", "newton_krylov"])
 def test_a_coupled_run_killed_mid_march_resumes_bit_identical(tmp_path, inner):
     from test_coupling_loop import _cyl_case, _viv_model
 

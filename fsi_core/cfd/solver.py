@@ -1316,11 +1316,25 @@ class FlowSolver:
         """Write everything needed to continue the run bit-identically (``.npz``)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        _write_checkpoint(path, self._payload(self.u, self.mesh.nodes))
+        payload = self._payload(self.u, self.mesh.nodes)
+        payload["scalars"]["newton_stats"] = dict(self.newton_stats)
         if self._nk is not None:
-            # a checkpoint is a rebuild point of the Newton-Krylov preconditioner, so a run
-            # restarted from it (which starts without one) continues bit-identically
-            self._nk.invalidate()
+            # the Newton-Krylov preconditioner and its refresh bookkeeping go along: writing
+            # a checkpoint must not change the run, and the restarted run must reuse the
+            # same factors as the uninterrupted one (they were built at an earlier iterate,
+            # geometry and pseudo time step, which the checkpoint does not hold)
+            st = self._nk.state()
+            payload["newton"] = {
+                "valid": bool(st["valid"]),
+                "built_key": None if st["built_key"] is None else list(st["built_key"]),
+                "age": int(st["age"]),
+                "force_refresh": bool(st["force_refresh"]),
+            }
+            if st["valid"]:
+                payload["newton_factors"] = st["factors"]
+                if "blocks" in st:
+                    payload["newton_blocks"] = st["blocks"]
+        _write_checkpoint(path, payload)
         return path
 
     @_with_threads
@@ -1365,10 +1379,47 @@ class FlowSolver:
         # grid speeds of the last step: the loads at the restart time are then identical
         np.copyto(self.disc.vgn, data["vgn"])
         np.copyto(self.disc.vwall, data["vwall"])
+        self.newton_stats = dict(
+            sc.get("newton_stats", {"iterations": 0, "backtracked": 0, "rejected": 0})
+        )
         self._flux_valid = False
-        if self._nk is not None:
-            self._nk.set_geometry()
-            self._nk.invalidate()
+        st = self._checkpoint_newton_state(data)
+        if st is not None or self._nk is not None:
+            nk = self._newton()
+            nk.set_geometry()
+            nk.set_state(st)
+
+    def _checkpoint_newton_state(self, data) -> dict | None:
+        """The Newton-Krylov state of a checkpoint as :meth:`NewtonKrylov.state` gives it,
+        or None (none saved, or saved with other Newton settings or another layout: the
+        preconditioner is then rebuilt at its next use)."""
+        meta = data.get("newton")
+        if meta is None or not meta["valid"] or "newton_factors" not in data:
+            return None
+        if self.settings.time.inner_solver != "newton_krylov" and (
+            self.settings.time.steady_solver != "newton_krylov"
+        ):
+            return None
+        mine = self.settings.to_dict()["time"]["newton"]
+        if data["settings"].get("time", {}).get("newton") != mine:
+            return None
+        nk = self._newton()
+        fac = data["newton_factors"]
+        if fac.shape != nk.factors.shape or fac.dtype != nk.factors.dtype:
+            return None
+        st = {
+            "valid": True,
+            "built_key": tuple(meta["built_key"]),
+            "age": int(meta["age"]),
+            "force_refresh": bool(meta["force_refresh"]),
+            "factors": fac,
+        }
+        if nk.factors is not nk.jac.blocks:
+            blocks = data.get("newton_blocks")
+            if blocks is None or blocks.shape != nk.jac.blocks.shape:
+                return None
+            st["blocks"] = blocks
+        return st
 
     # ------------------------------------------------------------------ in-memory state
     _SNAPSHOT_SCALARS = (
@@ -1435,6 +1486,8 @@ class FlowSolver:
 def _write_checkpoint(path, payload: dict) -> None:
     path = Path(path)
     meta = {k: payload[k] for k in ("scalars", "history", "settings", "mesh_hash", "code_version")}
+    if payload.get("newton") is not None:
+        meta["newton"] = payload["newton"]  # Newton-Krylov bookkeeping (FlowSolver.save_checkpoint)
     arrays = {k: v for k, v in payload.items() if isinstance(v, np.ndarray)}
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(

@@ -29,7 +29,8 @@ A run the identification refuses (e.g. coherence below the threshold in a mode's
 band) is listed under ``refused`` with the reason. Writes
 ``benchmarks/results/fairing_flutter.json`` (keys ``points``, ``refused``,
 ``reproducibility``, ``free_response_agreement``, ``coupling_bias``, ``calibration``,
-``dt_study``) and ``fairing_flutter.png`` (V-g of every point).
+``dt_study``, ``table2``: both routes at the paper's Table 2 conditions) and
+``fairing_flutter.png`` (V-g of every point).
 
     python benchmarks/fairing_flutter.py                     # the shipped data/identification
     python benchmarks/fairing_flutter.py --dataset my_runs   # any dataset of identification runs
@@ -61,7 +62,9 @@ from fsi_core.analysis.verdict import classify_interval  # noqa: E402
 from fsi_core.cases.fairing.studies import FREE_RELEASE_ETA  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-Q_REPORT = (400.0, 800.0, 1200.0)
+Q_REPORT = (400.0, 700.0, 800.0, 1000.0, 1200.0)
+#: The paper's Table 2 working conditions: (Mach, q [Pa], T [K]).
+TABLE2 = ((0.5, 700.0, 218.6), (0.6, 1000.0, 220.0))
 Q_GRID = np.geomspace(50.0, 20000.0, 80)
 TARGETS = {"eigen_rel_error": 0.05, "reproducibility": 0.95, "q_flutter_change": 0.10,
            "free_response_agreement": 0.95, "calibration_coverage": [0.90, 0.98]}
@@ -83,6 +86,7 @@ def _condition(rec) -> dict:
     ex = cfg["run"]["excitation"] if cfg["run"].get("excitation") else {}
     return {"mach": cfg["flight"]["mach"], "alpha": cfg["flight"]["alpha_deg"],
             "q_run": cfg["flight"]["q_dyn"], "tau": cfg["structure"]["tau"],
+            "temperature": cfg["flight"].get("temperature"),
             "dt": cfg["run"]["dt"], "seed": ex.get("seed"), "displacement": ex.get("displacement"),
             "size_factor": cfg["mesh"].get("size_factor"), "preset": cfg["mesh"]["preset"]}
 
@@ -207,8 +211,28 @@ def _within(d):
     return bool(lo is not None and hi is not None and lo <= b["delta"][0] <= hi)
 
 
-def free_response_agreement(ds, points) -> dict:
-    from fsi_core.analysis.verdict import mode_verdicts
+def _primary(points, c):
+    """The identified point a free response at condition ``c`` is judged against: same
+    Mach, alpha, thickness and mesh; the free response's time step if identified there,
+    else the finest; then the first realisation."""
+    match = [p for p in points if abs(p["mach"] - c["mach"]) < 1e-9 and abs(p["alpha"] - c["alpha"]) < 1e-9
+             and p["tau"] == c["tau"] and p["preset"] == c["preset"]
+             and p["size_factor"] == c["size_factor"]]
+    return min(match, key=lambda p: (abs(p["dt"] - c["dt"]) > 1e-12, p["dt"], p["seed"] or 0)) if match else None
+
+
+def free_response_agreement(ds, points, objs, n_samples: int) -> dict:
+    """Free responses at identified conditions, judged with calibrated intervals, against the eigen route.
+
+    Each free response's delta per mode gets its interval from
+    :func:`calibrate_decay` on the identified system at the run's q, with the
+    buffet measured in the identification run, the run's own release, time step
+    and length: ``delta - bias +- 2 stderr``. A decisive verdict (the interval
+    excludes 0) agrees when its sign is the sign of the eigen route's delta at that
+    q; ``fraction_class_equal`` also asks the eigen route's own interval to be
+    decisive the same way.
+    """
+    from fsi_core.analysis.verdict import DEFAULT_K_SIGMA, mode_verdicts
 
     runs = ds.runs
     free = runs[(runs["kind"] == "free_response") & (runs["status"] == "completed")]
@@ -216,25 +240,129 @@ def free_response_agreement(ds, points) -> dict:
     for _, r in free.iterrows():
         rec = ds.record(r["run_id"], histories=False)
         c = _condition(rec)
-        match = [p for p in points if abs(p["mach"] - c["mach"]) < 1e-9 and abs(p["alpha"] - c["alpha"]) < 1e-9
-                 and p["tau"] == c["tau"] and p["preset"] == c["preset"]]
-        if not match:
+        p = _primary(points, c)
+        if p is None:
             continue
+        ident, _, st = objs[points.index(p)]
         s = rec.summary
-        cls = list(mode_verdicts(s.get("class"), s.get("delta"), s.get("delta_stderr")))
-        p = match[0]
-        eig = p["damping_at_q"].get(f"{c['q_run']:g}") or {}
-        rows.append({"mach": c["mach"], "alpha": c["alpha"], "q": c["q_run"], "run_id": rec.run_id,
-                     "free_delta": s.get("delta"), "free_stderr": s.get("delta_stderr"), "free_class": cls,
-                     "eigen_class": eig.get("class")})
-    decisive = [(a, b) for r in rows for a, b in zip(r["free_class"] or [], r["eigen_class"] or [], strict=False)
-                if a in ("convergent", "divergent")]
-    agree = [a == b for a, b in decisive]
-    return {"fraction": (float(np.mean(agree)) if agree else None), "n_decisive": len(decisive),
+        q = c["q_run"]
+        system = AeroelasticSystem(st.M, st.C, st.K, ident.model, q)
+        eig = system.eigenvalues()
+        eig = eig[eig.imag > 0]
+        lam = [eig[np.argmin(np.abs(eig.imag - w))] for w in st.omega]
+        eig_delta = [_f(damping_measures(v)["delta"]) for v in lam]
+        d = p["damping_at_q"].get(f"{q:g}")
+        eig_class = d["class"] if d else None
+        qdot0 = np.asarray(s["release_qdot0"], dtype=float)
+        dt, n = float(rec.config["run"]["dt"]), int(rec.config["run"]["n_steps"])
+        delta = np.asarray(s.get("delta"), dtype=float)
+        cal_rows, cls = [], []
+        for i in range(st.n_modes):
+            cal = calibrate_decay(system, ident.buffet_frequencies_hz, ident.buffet_csd_at(q), dt=dt,
+                                  n_steps=n, mode=i, etadot0=qdot0, n_samples=n_samples, seed=i)
+            centre = delta[i] - cal.bias
+            lo, hi = centre - DEFAULT_K_SIGMA * cal.stderr, centre + DEFAULT_K_SIGMA * cal.stderr
+            cls.append(str(classify_interval(lo, hi)))
+            cal_rows.append({"delta_ci": [_f(lo), _f(hi)], "bias": _f(cal.bias), "stderr": _f(cal.stderr),
+                             "inflation": _f(cal.inflation), "delta_model": _f(cal.delta_model)})
+        naive = list(mode_verdicts(s.get("class"), s.get("delta"), s.get("delta_stderr")))
+        eci = d["delta_ci"] if d else None
+        overlap = [None if eci is None or eci[i][0] is None else
+                   bool(cal_rows[i]["delta_ci"][0] <= eci[i][1] and eci[i][0] <= cal_rows[i]["delta_ci"][1])
+                   for i in range(st.n_modes)]
+        rows.append({"mach": c["mach"], "alpha": c["alpha"], "q": q, "run_id": rec.run_id,
+                     "predictor": rec.config["coupling"].get("predictor"),
+                     "release_eta": rec.config["run"].get("release_eta"),
+                     "identification_run": p["run_id"], "dt_free": c["dt"], "dt_identification": p["dt"],
+                     "free_delta": [_f(v) for v in delta], "free_class": cls, "calibrated": cal_rows,
+                     "free_class_naive": naive, "free_stderr_naive": s.get("delta_stderr"),
+                     "eigen_delta": eig_delta, "eigen_class": eig_class,
+                     "eigen_delta_ci": eci, "intervals_overlap": overlap})
+    judged = [r for r in rows if r["predictor"] != "none"]  # the held force is the bias check, not the check
+    decisive = [(r, i) for r in judged for i, k in enumerate(r["free_class"]) if k in ("convergent", "divergent")]
+    sign = [(r["free_class"][i] == "divergent") == (r["eigen_delta"][i] > 0) for r, i in decisive]
+    equal = [r["eigen_class"] is not None and r["free_class"][i] == r["eigen_class"][i] for r, i in decisive]
+    ov = [v for r in judged for v in r["intervals_overlap"] if v is not None]
+    same = [r for r in judged if abs(r["dt_free"] - r["dt_identification"]) < 1e-12]
+    ov_same = [v for r in same for v in r["intervals_overlap"] if v is not None]
+    mode1 = [(r, 0) for r in judged if r["free_class"][0] in ("convergent", "divergent")]
+    sign1 = [(r["free_class"][0] == "divergent") == (r["eigen_delta"][0] > 0) for r, _ in mode1]
+    return {"fraction": (float(np.mean(sign)) if sign else None), "n_decisive": len(decisive),
+            "n_judged": sum(len(r["free_class"]) for r in judged),
+            "fraction_class_equal": (float(np.mean(equal)) if equal else None),
+            "fraction_intervals_overlap": (float(np.mean(ov)) if ov else None),
+            "same_dt": {"n_runs": len(same),
+                        "fraction_intervals_overlap": (float(np.mean(ov_same)) if ov_same else None)},
+            "mode1": {"fraction": (float(np.mean(sign1)) if sign1 else None), "n_decisive": len(mode1),
+                      "n_runs": len(judged)},
             "points": rows,
-            "note": "free responses of the dataset at identified conditions; a decisive free-response "
-                    "verdict (its interval excludes 0) against the eigen route's class at the run's q"
+            "note": "free responses (lag-free predictor) of the dataset at identified conditions, every "
+                    "mode: delta - bias +- 2 stderr calibrated by Monte Carlo on the identified system at "
+                    "the run's q under the buffet measured in the identification run, with the run's "
+                    "release, step and length; a decisive verdict agrees when its sign is the sign of the "
+                    "eigen route's delta at that q; fraction_class_equal asks the eigen route's interval "
+                    "to be decisive the same way; fraction_intervals_overlap: the free response's calibrated "
+                    "interval and the eigen route's overlap (a quantitative check beyond the sign), also "
+                    "over the runs whose time step is the identification's (same_dt); runs "
+                    "with the held force (predictor none) are the coupling-bias check and are not counted"
                     + ("" if rows else "; none in this dataset yet")}
+
+
+def table2(points, fra_rows) -> dict:
+    """Both routes at the paper's Table 2 conditions, at every identified angle."""
+    rows = []
+    for mach, q, temp in TABLE2:
+        for p in points:
+            if abs(p["mach"] - mach) > 1e-9:
+                continue
+            d = p["damping_at_q"][f"{q:g}"]
+            free = [{"run_id": r["run_id"], "release_eta": r["release_eta"], "free_delta": r["free_delta"],
+                     "free_class": r["free_class"], "calibrated": r["calibrated"]}
+                    for r in fra_rows if abs(r["mach"] - mach) < 1e-9 and abs(r["alpha"] - p["alpha"]) < 1e-9
+                    and abs(r["q"] - q) < 1e-6 and r["predictor"] != "none"]
+            rows.append({"mach": mach, "q": q, "temperature_paper": temp,
+                         "temperature_run": p.get("temperature"), "alpha": p["alpha"],
+                         "identification_run": p["run_id"], "dt_free": c["dt"], "dt_identification": p["dt"], "dt": p["dt"], "seed": p["seed"],
+                         "eigen_delta": d["delta"], "eigen_delta_ci": d["delta_ci"],
+                         "eigen_class": d["class"], "q_flutter_pa": p["q_flutter_pa"],
+                         "q_flutter_ci": p["q_flutter_ci"], "free_responses": free})
+    return {"conditions": [{"mach": m, "q": q, "temperature": t} for m, q, t in TABLE2], "points": rows,
+            "note": "the paper's Table 2 working conditions at every angle with an identification run at "
+                    "that Mach number: the eigen route's per-mode delta at the condition's q (the "
+                    "identification is per unit q, so any q comes from the same run) and the free "
+                    "responses run there"}
+
+
+def free_response_dt(rows) -> list:
+    """Free responses at one condition, release and predictor that differ in the time step."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["mach"], r["alpha"], r["q"], r["release_eta"], r["predictor"]), []).append(r)
+    out = []
+    for (mach, alpha, q, eta, pred), g in groups.items():
+        if len({r["dt_free"] for r in g}) > 1:
+            g = sorted(g, key=lambda r: r["dt_free"])
+            out.append({"mach": mach, "alpha": alpha, "q": q, "release_eta": eta, "predictor": pred,
+                        "dt": [r["dt_free"] for r in g], "run_ids": [r["run_id"] for r in g],
+                        "free_delta": [r["free_delta"] for r in g],
+                        "free_delta_ci": [[c["delta_ci"] for c in r["calibrated"]] for r in g]})
+    return out
+
+
+def measured_hold_bias(rows) -> list:
+    """Free-response pairs at one condition and release that differ only in the predictor:
+    mode-1 delta with the held force minus with ``force_linear`` (the same flow, so the same buffet)."""
+    out = []
+    for h in (r for r in rows if r["predictor"] == "none"):
+        for lin in (r for r in rows if r["predictor"] == "force_linear"):
+            if (lin["mach"], lin["alpha"], lin["q"], lin["release_eta"]) == (h["mach"], h["alpha"], h["q"],
+                                                                           h["release_eta"]):
+                out.append({"mach": h["mach"], "alpha": h["alpha"], "q": h["q"],
+                            "release_eta": h["release_eta"], "run_ids": [h["run_id"], lin["run_id"]],
+                            "mode1_delta_held_force": h["free_delta"][0],
+                            "mode1_delta_force_linear": lin["free_delta"][0],
+                            "mode1_delta_difference": _f(h["free_delta"][0] - lin["free_delta"][0])})
+    return out
 
 
 def calibration(ident_sweeps, points, n_samples: int) -> dict:
@@ -302,16 +430,19 @@ def main(argv=None) -> int:
     bias = [{"mach": p["mach"], "alpha": p["alpha"], "dt": p["dt"],
              "mode1_delta_bias_held_force": p["hold_bias_mode1_800pa"]["zero"],
              "mode1_delta_bias_force_linear": p["hold_bias_mode1_800pa"]["linear"]} for p in points]
+    fra = free_response_agreement(ds, points, objs, 60 if args.quick else args.calibration_samples)
     payload = {
         "points": points,
         "refused": refused,
         "reproducibility": reproducibility(points),
-        "free_response_agreement": free_response_agreement(ds, points),
+        "free_response_agreement": fra,
         "coupling_bias": {"points": bias, "note": "mode-1 delta per cycle at 800 Pa of the identified "
                           "system advanced as the weak coupling advances it, minus the exact eigenvalue: "
-                          "the held force (the paper's scheme) and the force_linear predictor"},
+                          "the held force (the paper's scheme) and the force_linear predictor",
+                          "measured": measured_hold_bias(fra["points"])},
         "calibration": cal,
-        "dt_study": dt_study(points),
+        "dt_study": {**dt_study(points), "free_responses": free_response_dt(fra["points"])},
+        "table2": table2(points, fra["points"]),
         "targets": TARGETS,
         "dataset": str(Path(args.dataset).resolve().relative_to(ROOT)) if str(Path(args.dataset).resolve()).startswith(str(ROOT)) else args.dataset,
         "structural_damping": args.damping,

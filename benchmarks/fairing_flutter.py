@@ -322,7 +322,7 @@ def table2(points, fra_rows) -> dict:
                     and abs(r["q"] - q) < 1e-6 and r["predictor"] != "none"]
             rows.append({"mach": mach, "q": q, "temperature_paper": temp,
                          "temperature_run": p.get("temperature"), "alpha": p["alpha"],
-                         "identification_run": p["run_id"], "dt_free": c["dt"], "dt_identification": p["dt"], "dt": p["dt"], "seed": p["seed"],
+                         "identification_run": p["run_id"], "dt": p["dt"], "seed": p["seed"],
                          "eigen_delta": d["delta"], "eigen_delta_ci": d["delta_ci"],
                          "eigen_class": d["class"], "q_flutter_pa": p["q_flutter_pa"],
                          "q_flutter_ci": p["q_flutter_ci"], "free_responses": free})

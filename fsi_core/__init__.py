@@ -23,15 +23,22 @@ def _git(*args: str) -> str:
                           timeout=5, check=True).stdout.strip()
 
 
+#: Tracked paths that are outputs, not sources: a benchmark rewriting its own committed
+#: result or plot does not make the tree it runs from dirty.
+OUTPUT_PATHS = ("benchmarks/results",)
+
+
 def source_commit() -> str | None:
     """The git commit of the source tree, with ``-dirty`` if tracked files have changes.
 
     Written into every benchmark result (``git_commit``), so a result says whether it was
-    made from a committed tree. None outside a git checkout.
+    made from a committed tree. Changes under :data:`OUTPUT_PATHS` (the benchmarks' own
+    results and plots) do not count. None outside a git checkout.
     """
     try:
         sha = _git("rev-parse", "HEAD")
-        dirty = _git("status", "--porcelain", "--untracked-files=no")
+        dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                     *(f":(exclude){p}" for p in OUTPUT_PATHS))
     except (OSError, subprocess.SubprocessError):
         return None
     return sha + ("-dirty" if dirty else "")

@@ -302,8 +302,8 @@ class CouplingDriver:
         frequencies the modes' phases cover every combination, and the largest
         displacement norm of ``sum_i c_i A_i phi_i`` over ``c`` in ``[-1, 1]^m`` (a
         convex function) lies at a vertex: the maximum over the ``2^m`` sign patterns
-        (the sum of the single-mode maxima, an upper bound, beyond 12 modes). ``None``
-        before the release.
+        (the sum of the single-mode maxima, an upper bound, beyond 12 modes); infinite
+        when a rigid-body mode is released moving. ``None`` before the release.
         """
         rec = self.rec
         if not rec.get("q"):
@@ -312,10 +312,13 @@ class CouplingDriver:
         v0 = np.asarray(rec["qdot"][0], dtype=float)
         w = np.asarray(self.model.omega, dtype=float)
         amp = np.hypot(q0, np.divide(v0, w, out=np.zeros_like(v0), where=w > 0))
-        amp = np.where(w > 0, amp, np.abs(q0))  # a rigid-body mode: its start only
+        # a rigid-body mode (omega = 0) stays at its start, or drifts without bound if moving
+        amp = np.where(w > 0, amp, np.where(v0 != 0.0, np.inf, np.abs(q0)))
         live = np.flatnonzero(amp > 0)
         if live.size == 0:
             return 0.0
+        if not np.all(np.isfinite(amp[live])):
+            return float("inf")
         if live.size > 12:
             return float(sum(self.fluid.max_displacement(np.where(np.arange(self.m) == i, amp, 0.0))
                              for i in live))

@@ -14,7 +14,7 @@ angles)::
     p   = 2 q / (gamma M^2)          (q = rho V^2 / 2 and V = M c)
     rho = p / (R T)
     V   = M sqrt(gamma R T)
-    d   = (cos a cos b, sin a cos b, sin b)   (docs/interfaces.md flow-direction convention)
+    d   = (cos a cos b, sin a cos b, sin b)   (the flow-direction convention)
 
 One home per concept: this module holds the project's one flight-condition
 type (:class:`FlightCondition`, the ``[flight]`` table of every case), the one
@@ -117,7 +117,7 @@ AIR = GasModel()
 
 
 def flow_direction(alpha_deg: float, beta_deg: float = 0.0) -> np.ndarray:
-    """Unit free-stream direction ``(cos a cos b, sin a cos b, sin b)`` (docs/interfaces.md)."""
+    """Unit free-stream direction ``(cos a cos b, sin a cos b, sin b)`` (alpha, beta in degrees)."""
     a, b = math.radians(alpha_deg), math.radians(beta_deg)
     return np.array([math.cos(a) * math.cos(b), math.sin(a) * math.cos(b), math.sin(b)])
 
@@ -241,7 +241,7 @@ class FreeStream:
         return prim_to_cons(self.primitive()[None, :], self.gas.gamma)[0]
 
     def reference(self, length: float = 1.0, area: float = 1.0) -> dict:
-        """Reference quantities in the run-record layout (docs/interfaces.md)."""
+        """Reference quantities in the run-record layout (``summary["reference"]``)."""
         return {
             "q_dyn": self.q_dyn,
             "velocity": self.speed,
@@ -267,7 +267,7 @@ class FlightCondition(Config):
     ``nondimensional = true`` gives a non-dimensional free stream of ``density``
     and ``speed`` (default 1 and 1) with the pressure from the Mach number, as for
     the VIV verification; ``q_dyn`` and ``temperature`` must then be left out.
-    Angles follow docs/interfaces.md: ``d = (cos a cos b, sin a cos b, sin b)``
+    Angles follow the flow-direction convention ``d = (cos a cos b, sin a cos b, sin b)``
     (:func:`flow_direction`). A case may narrow the ranges (e.g. the fairing's
     :data:`fsi_core.cases.fairing.case.RANGES`).
     """

@@ -40,8 +40,8 @@ used and their frequencies.
 Reference quantities (coefficients ``cd``, ``cl``, ``cm``)
 ----------------------------------------------------------
 ``cd`` is the force along the flow direction ``d``, ``cl`` along ``(-sin a,
-cos a, 0)``, ``cm`` the moment about +z over ``q S L`` (docs/interfaces.md wind
-axes), all averaged over the judging window.
+cos a, 0)``, ``cm`` the moment about +z over ``q S L`` (the wind axes of the
+project's Interfaces documentation, *Conventions*), all averaged over the judging window.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """The fairing case's typed config (:class:`FairingConfig`) and its defaults policy.
 
 A fairing run is configured by one table with the sections of the run record
-(docs/interfaces.md), each a frozen, validated :class:`fsi_core.config.Config`
+(Interfaces documentation, *Run config and run record*), each a frozen, validated :class:`fsi_core.config.Config`
 (the generic section types wherever one exists):
 
 =============  ======================================================================

@@ -1,6 +1,6 @@
 """Parametric fairing half-shell: profile, analytic measures, gmsh OCC model and structural mesh.
 
-Axis and orientation convention (docs/interfaces.md; picture written by
+Axis and orientation convention (Interfaces docs, *Conventions*; picture written by
 ``benchmarks/fairing_modes.py`` to ``benchmarks/results/fairing_convention.png``)
 ------------------------------------------------------------------------------------
 * The fairing axis is the +x axis. The nose tip is at x = 0, the base (the open

@@ -31,7 +31,7 @@ Wake direction
 The wake follows the flow, whose direction depends on the angle of attack and
 sideslip. The wake region is the fairing's axis swept downstream: the union of
 segments ``a_k + t d``, ``t in [0, L_wake]``, from points ``a_k`` spaced about
-R along the axis, with ``d`` the flow direction (docs/interfaces.md:
+R along the axis, with ``d`` the flow direction (the flow-direction convention:
 ``d = (cos a cos b, sin a cos b, sin b)``) and ``L_wake = 2 L``; ``t`` and
 ``r_wake`` are the downstream and radial distances to the nearest segment
 (``gmsh`` MathEval field, evaluated in closed form). **The flow direction is a

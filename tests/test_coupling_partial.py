@@ -75,3 +75,18 @@ def test_read_partial_refuses_a_missing_or_foreign_file(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(ConfigError, match="not a partial record"):
         read_partial(tmp_path / "other.npz")
+
+
+def test_partial_record_key_names_the_mesh_and_the_model():
+    """Two runs with one case config but another mesh (a grid study run beside its coarse run)
+    or another modal model must not write one cache file."""
+    from fsi_core.coupling.run import _partial_key
+
+    m = mass_from_mass_ratio(10.0, 1.0, 1.0, 1.0)
+    a = rigid_section_model(mass=m, dofs=("y",), frequencies_hz=0.2, node_radius=0.5)
+    b = rigid_section_model(mass=m, dofs=("y",), frequencies_hz=0.3, node_radius=0.5)
+    cfg = {"run": {"kind": "free_response", "dt": 0.2}}
+    k = _partial_key(cfg, "mesh-1", a)
+    assert k == _partial_key(copy.deepcopy(cfg), "mesh-1", a)
+    assert k != _partial_key(cfg, "mesh-2", a)
+    assert k != _partial_key(cfg, "mesh-1", b)

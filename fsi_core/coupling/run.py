@@ -242,6 +242,23 @@ def _config_hash(resolved: dict) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def _partial_key(resolved: dict, mesh_hash: str, model) -> str:
+    """Key of a run's partial record in the cache: its config, its mesh and its modal model.
+
+    The case config alone does not name the run: two runs that differ only in the mesh
+    (a grid study) or in the modal model share it, and would write one file.
+    """
+    h = hashlib.sha256()
+    h.update(_config_hash(resolved).encode())
+    h.update(str(mesh_hash).encode())
+    for name in ("node_coords", "frequencies_hz", "damping_ratios", "mode_shapes"):
+        a = np.ascontiguousarray(np.asarray(getattr(model, name), dtype=float))
+        h.update(name.encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
 class CoupledSimulation:
     """A coupled run assembled from a mesh, a modal model and a validated case.
 
@@ -441,7 +458,8 @@ class CoupledSimulation:
         bar = progress(total=total, initial=d.n, desc=rs.kind, disable=_disable(show))
         # histories so far, readable while the run goes on (fsi_core.coupling.partial)
         partial = PartialRecord(
-            partial_path(rs.directory, _config_hash(self.cfg.resolved())), total, rs.kind,
+            partial_path(rs.directory, _partial_key(self.cfg.resolved(), self.mesh_hash, self.model)),
+            total, rs.kind,
             print_progress=bool(bar.disable) and show is None,
         )
         status = "failed"

@@ -101,10 +101,13 @@ def analyse_identification(rec, damping: float, extra_damping=()) -> tuple[dict,
     for q in Q_REPORT:
         d = sweep.damping_at(q)
         ci = np.asarray(d.get("delta_ci")) if d.get("delta_ci") is not None else None
+        fci = np.asarray(d.get("frequency_ci")) if d.get("frequency_ci") is not None else None
         damping_at[f"{q:g}"] = {
             "delta": [_f(v) for v in d["delta"]],
             "delta_ci": None if ci is None else [[_f(a), _f(b)] for a, b in zip(ci[0], ci[1], strict=True)],
             "frequency_hz": [_f(v) for v in d["frequency_hz"]],
+            "frequency_ci": (None if fci is None else
+                             [[_f(a), _f(b)] for a, b in zip(fci[0], fci[1], strict=True)]),
             "class": (None if ci is None else
                       [str(classify_interval(a, b)) for a, b in zip(ci[0], ci[1], strict=True)]),
         }

@@ -60,6 +60,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, git_commit, write_result  # noqa: E402
 
+from fsi_core.analysis.convergence import richardson_extrapolate  # noqa: E402
 from fsi_core.cfd import (  # noqa: E402
     FlowSolver,
     FreeStreamSettings,
@@ -217,9 +218,11 @@ def _richardson(levels, keys):
     if len(levels) < 2:
         return None
     c, f = levels[-2], levels[-1]
-    ratio = (c["h_over_H"] / f["h_over_H"]) ** 2
+    ratio = c["h_over_H"] / f["h_over_H"]
     return {
-        k: f[k] + (f[k] - c[k]) / (ratio - 1.0) if f[k] is not None and c[k] is not None else None
+        k: richardson_extrapolate(f[k], c[k], ratio, 2.0)
+        if f[k] is not None and c[k] is not None
+        else None
         for k in keys
     }
 

@@ -654,7 +654,10 @@ class FlutterSweep:
                 for j in range(self.n_modes)]
 
     def damping_at(self, value: float) -> dict:
-        """Roots, ``delta`` (with its interval and verdict when there are replicates) at one value.
+        """Roots, ``delta`` and ``frequency_hz`` at one value, with replicates also their intervals.
+
+        With replicates the dict also holds ``delta_ci``, ``frequency_ci`` (each ``(2, m)``,
+        the sweep's level) and ``verdicts``.
 
         Computed exactly at ``value`` (continued from the nearest sweep point
         below), not interpolated.
@@ -1045,11 +1048,14 @@ def eigen_sweep(structure, aero: AeroStateSpace, q_dyn=None, *, velocity=None, d
         out = {"roots": lam, **d}
         if rep_br:
             lam_n, V_n = br.at(t, vectors=True)
-            rd = np.array([damping_measures(rb.aligned_to(lam_n, V_n, *rb.at(t, vectors=True)))
-                           ["delta"] for rb in rep_br])
+            rm = [damping_measures(rb.aligned_to(lam_n, V_n, *rb.at(t, vectors=True)))
+                  for rb in rep_br]
+            rd = np.array([r["delta"] for r in rm])
             a = 0.5 * (1.0 - level)
             lo, hi = np.quantile(rd, [a, 1.0 - a], axis=0, method="inverted_cdf")
             out["delta_ci"] = np.stack([lo, hi])
+            out["frequency_ci"] = np.quantile(np.array([r["frequency_hz"] for r in rm]),
+                                              [a, 1.0 - a], axis=0, method="inverted_cdf")
             out["verdicts"] = [Verdict(d["delta"][j], lo[j], hi[j], what="delta_per_cycle")
                                for j in range(m)]
         return out

@@ -41,6 +41,8 @@ eigenvalues without another run (:func:`identification_run`):
 ``flutter_linear`` the same with twice the amplitude at ``LINEARITY_POINTS``
 ``flutter_grid``   the grid study at ``GRID_POINTS`` on size factors
                    ``FLUTTER_GRID_FACTORS`` (refinement ratio >= 1.5)
+``flutter_timestep`` identification at ``TIMESTEP_POINTS`` with the time steps and
+                   inner-iteration caps ``TIMESTEP_VARIANTS`` (issue 12's time-step study)
 ``flutter_free``   free responses with the lag-free predictor and a large
                    release (``FREE_RELEASE_ETA`` and half it: an ensemble of
                    two and the linearity check) at ``FREE_POINTS``, and the
@@ -54,7 +56,8 @@ import copy
 
 __all__ = ["MACHS", "ALPHAS", "Q_SWEEP", "TAUS", "MAP_Q", "TEMPERATURE", "ORDER", "reference_points",
            "study_specs", "select", "cost_weight", "identification_run", "identification_bands",
-           "flutter_specs", "FLUTTER_ORDER", "MODE_FREQUENCIES_HZ"]
+           "flutter_specs", "FLUTTER_ORDER", "MODE_FREQUENCIES_HZ", "TIMESTEP_POINTS",
+           "TIMESTEP_VARIANTS"]
 
 #: Mach numbers of the studies (the paper's band 0.2-0.85 in steps of 0.1).
 MACHS = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.85]
@@ -189,7 +192,12 @@ FLUTTER_GRID_FACTORS = [1.0, 0.63, 0.4]
 FREE_RELEASE_ETA = 1e-2
 FREE_POINTS = [(0.4, 45.0), (0.6, 90.0), (0.8, 70.0), (0.2, 0.0), (0.6, 0.0), (0.2, 90.0)]
 BIAS_POINTS = [(0.6, 90.0), (0.4, 45.0)]
-FLUTTER_ORDER = ("flutter_map", "flutter_repeat", "flutter_linear", "flutter_grid", "flutter_free")
+#: Time-step / inner-convergence study of the identification (issue 12): the condition where the
+#: free-response decay rate moved with the step, and the variants (dt [s], inner iterations).
+TIMESTEP_POINTS = [(0.2, 90.0)]
+TIMESTEP_VARIANTS = [(0.01, None), (0.005, None), (0.0025, None), (0.005, 20)]
+FLUTTER_ORDER = ("flutter_map", "flutter_repeat", "flutter_linear", "flutter_grid", "flutter_free",
+                 "flutter_timestep")
 
 
 def identification_bands(frequencies_hz=MODE_FREQUENCIES_HZ, factors=IDENT_BAND_FACTORS) -> list:
@@ -236,6 +244,15 @@ def flutter_specs(machs=MACHS) -> dict:
     free = [_p(m, a, MAP_Q, **{"run.release_eta": k * FREE_RELEASE_ETA})
             for m, a in FREE_POINTS for k in (0.5, 1.0)]
     free += [_p(m, a, MAP_Q, **{"coupling.predictor": "none"}) for m, a in BIAS_POINTS]
+    step = []
+    for m, a in TIMESTEP_POINTS:
+        for dt, inner in TIMESTEP_VARIANTS:
+            extra = {}
+            if dt != 0.005:
+                extra = {"run.dt": dt, "run.n_steps": int(round(IDENT_PERIOD_S / dt)) * IDENT_PERIODS}
+            if inner is not None:
+                extra["solver.time.inner_iterations"] = inner
+            step.append(_p(m, a, MAP_Q, **extra))
     return {
         "flutter_map": _spec("fairing_flutter_map", "identification runs on the Fig. 21 grid, q = 800 Pa "
                              "(coarse Mach grid first)", first + rest, base=_ident_base()),
@@ -251,6 +268,9 @@ def flutter_specs(machs=MACHS) -> dict:
         "flutter_free": _spec("fairing_flutter_free", "free responses (lag-free predictor, large "
                               "release, two signs) and the held-force coupling bias", free,
                               base=free_base),
+        "flutter_timestep": _spec("fairing_flutter_timestep", "identification at time steps "
+                                  "0.01 / 0.005 / 0.0025 s and with 20 inner iterations (time-step "
+                                  "and inner-convergence study)", step, base=_ident_base()),
     }
 
 

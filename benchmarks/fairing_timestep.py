@@ -1,0 +1,247 @@
+"""Time step and inner convergence of the fairing's identified aerodynamics (issue 12).
+
+The identification run (:func:`fsi_core.cases.fairing.studies.identification_run`)
+at ``TIMESTEP_POINTS`` is repeated at the time steps and inner-iteration caps of
+``TIMESTEP_VARIANTS`` (study ``flutter_timestep``). Each run is analysed on the
+eigen route (mode-1 decay rate per cycle and frequency at 800 Pa with their
+intervals, q_f), and each variant is compared with the reference variant: the
+smallest time step, and of those the most inner iterations. A variant *holds*
+when its mode-1 decay rate and frequency lie inside the reference's intervals.
+The recommended identification step is the largest step at the default inner
+cap whose variant holds; with none holding, the finest step run, stated as
+not shown to be converged.
+
+Also reported per run: the fraction of physical steps that hit the inner cap,
+the median residual drop per step, and the residual drop reached by the steady
+start at release.
+
+    python benchmarks/fairing_timestep.py --run     # run what is missing (resumable), then analyse
+
+Runs go to the studies' working dataset (``runs/fairing_studies`` or
+``$FAIRING_STUDY_DATASET``; ``--dataset`` for another). Writes
+``benchmarks/results/fairing_timestep.json`` (keys ``variants``, ``reference``,
+``holds``, ``recommended_dt_s``, ``converged``, ``missing``, ``cost``) and
+``fairing_timestep.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import figure_path, write_result  # noqa: E402
+from fairing_flutter import analyse_identification  # noqa: E402
+from fairing_studies import study_dataset  # noqa: E402
+
+from data import Dataset, study  # noqa: E402
+from data.schema import run_id_for  # noqa: E402
+from data.spec import load_spec  # noqa: E402
+from fsi_core.analysis.frf import IdentificationError  # noqa: E402
+from fsi_core.cases.fairing import studies  # noqa: E402
+
+NAME = "fairing_timestep"
+STUDY = "flutter_timestep"
+
+
+def _inside(v, ci) -> bool | None:
+    if v is None or ci is None or None in ci:
+        return None
+    return bool(ci[0] <= v <= ci[1])
+
+
+def analyse(ds, cfgs) -> tuple[list, list]:
+    runs = ds.runs
+    done = set(runs[runs["status"] == "completed"]["run_id"])
+    rows, missing = [], []
+    for cfg in cfgs:
+        rid = run_id_for(cfg)
+        dt = float(cfg["run"]["dt"])
+        inner = int(cfg["solver"]["time"]["inner_iterations"])
+        base = {
+            "mach": cfg["flight"]["mach"],
+            "alpha": cfg["flight"]["alpha_deg"],
+            "dt_s": dt,
+            "inner_iterations": inner,
+            "run_id": rid,
+        }
+        if rid not in done:
+            missing.append(base)
+            continue
+        rec = ds.record(rid)
+        try:
+            p, _ = analyse_identification(rec, 0.0, (0.01,))
+        except IdentificationError as exc:
+            rows.append({**base, "identification_error": str(exc)})
+            continue
+        d = p["damping_at_q"]["800"]
+        s = rec.summary
+        ic = s.get("inner_convergence") or {}
+        rows.append(
+            {
+                **base,
+                "mode1_delta_800": d["delta"][0],
+                "mode1_delta_ci_800": (d["delta_ci"] or [None])[0],
+                "mode1_frequency_hz_800": d["frequency_hz"][0],
+                "mode1_frequency_ci_800": (d["frequency_ci"] or [None])[0],
+                "mode1_class_800": (d["class"] or [None])[0],
+                "delta_800_all_modes": d["delta"],
+                "q_flutter_pa": p["q_flutter_pa"],
+                "q_flutter_ci": p["q_flutter_ci"],
+                "flutter_status": p["flutter_status"],
+                "q_flutter_1pct": p["q_flutter_by_damping"]["0.01"],
+                "coherence_min": p["coherence_min"],
+                "capped_fraction": ic.get("capped_fraction"),
+                "median_residual_drop": ic.get("median_residual_drop"),
+                "steady_start": s.get("steady"),
+                "wall_s_run": p["wall_s_run"],
+                "cpu_s_run": s.get("cpu_s"),
+            }
+        )
+    return rows, missing
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument(
+        "--dataset", default=None, help="working dataset (default: the studies' dataset)"
+    )
+    ap.add_argument("--run", action="store_true", help="run the missing runs first (resumable)")
+    ap.add_argument("--n-workers", type=int, default=2)
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    dataset = Path(args.dataset) if args.dataset else study_dataset()
+    spec = studies.flutter_specs()[STUDY]
+    if args.run:
+        study.run_studies(
+            {STUDY: spec}, [STUDY], dataset, backend="local", n_workers=args.n_workers
+        )
+    if not (dataset / "dataset.json").exists():
+        print(f"{dataset}: no dataset yet; run with --run", file=sys.stderr)
+        return 2
+    ds = Dataset(dataset)
+    cfgs = load_spec(spec).expand()
+    default_inner = int(
+        load_spec(studies.flutter_specs()["flutter_map"]).expand()[0]["solver"]["time"][
+            "inner_iterations"
+        ]
+    )
+    rows, missing = analyse(ds, cfgs)
+    ok = [r for r in rows if "mode1_delta_800" in r]
+    ref = min(ok, key=lambda r: (r["dt_s"], -r["inner_iterations"])) if ok else None
+    holds = []
+    if ref is not None:
+        for r in ok:
+            if r is ref:
+                continue
+            hd = _inside(r["mode1_delta_800"], ref["mode1_delta_ci_800"])
+            hf = _inside(r["mode1_frequency_hz_800"], ref["mode1_frequency_ci_800"])
+            holds.append(
+                {
+                    "dt_s": r["dt_s"],
+                    "inner_iterations": r["inner_iterations"],
+                    "delta_change": r["mode1_delta_800"] - ref["mode1_delta_800"],
+                    "frequency_change_hz": r["mode1_frequency_hz_800"]
+                    - ref["mode1_frequency_hz_800"],
+                    "delta_inside_reference_ci": hd,
+                    "frequency_inside_reference_ci": hf,
+                    "holds": bool(hd and hf),
+                }
+            )
+    at_default = [h for h in holds if h["inner_iterations"] == default_inner and h["holds"]]
+    ref_default = ref is not None and ref["inner_iterations"] == default_inner
+    if at_default:
+        rec_dt, converged = max(h["dt_s"] for h in at_default), True
+    elif ref is not None:
+        rec_dt, converged = ref["dt_s"], False
+    else:
+        rec_dt, converged = None, False
+    cpu = [r["cpu_s_run"] for r in ok if r.get("cpu_s_run")]
+    payload = {
+        "variants": rows,
+        "reference": None
+        if ref is None
+        else {
+            "dt_s": ref["dt_s"],
+            "inner_iterations": ref["inner_iterations"],
+            "run_id": ref["run_id"],
+        },
+        "holds": holds,
+        "recommended_dt_s": rec_dt,
+        "converged": converged,
+        "default_inner_iterations": default_inner,
+        "criterion": (
+            "a variant holds when its mode-1 decay rate and frequency at 800 Pa lie inside the "
+            "reference variant's 95 % intervals; reference = the smallest step, then the most "
+            "inner iterations; recommended = the largest step at the default inner cap that holds"
+        ),
+        "note": (
+            None
+            if converged
+            else "no coarser step holds against the reference: the recommended step is the "
+            "finest run, and it is not shown to be converged"
+            + (
+                ""
+                if ref_default
+                else " (the reference uses more inner iterations than the default)"
+            )
+        ),
+        "missing": missing,
+        "cost": {
+            "runs_analysed": len(ok),
+            "cpu_s_runs": float(sum(cpu)),
+            "wall_s_runs": float(sum(r["wall_s_run"] or 0.0 for r in ok)),
+            "note": "wall_s_runs sums each run's own wall time (two runs shared the 2 cores)",
+        },
+        "dataset": str(dataset),
+        "wall_s": time.perf_counter() - t0,
+    }
+    if ok:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for r in ok:
+            lab = f"dt {r['dt_s']:g} s, {r['inner_iterations']} inner"
+            for ax, v, ci in (
+                (axes[0], "mode1_delta_800", "mode1_delta_ci_800"),
+                (axes[1], "mode1_frequency_hz_800", "mode1_frequency_ci_800"),
+            ):
+                y, c = r[v], r[ci]
+                err = None if c is None or None in c else [[y - c[0]], [c[1] - y]]
+                ax.errorbar(
+                    [r["dt_s"]],
+                    [y],
+                    yerr=err,
+                    marker="o" if r["inner_iterations"] == default_inner else "s",
+                    capsize=3,
+                    label=lab,
+                )
+        axes[0].set_ylabel("mode-1 decay rate per cycle at 800 Pa")
+        axes[1].set_ylabel("mode-1 frequency at 800 Pa [Hz]")
+        for ax in axes:
+            ax.set_xscale("log")
+            ax.set_xlabel("time step [s]")
+            ax.legend(fontsize=7)
+        fig.suptitle(f"fairing identification, Ma {ok[0]['mach']} / {ok[0]['alpha']:g} deg")
+        fig.tight_layout()
+        fig.savefig(figure_path(NAME), dpi=110)
+        plt.close(fig)
+    path = write_result(NAME, payload)
+    for r in ok:
+        print(
+            f"dt {r['dt_s']:<7g} inner {r['inner_iterations']:>3}: "
+            f"delta1 {r['mode1_delta_800']:+.4f} "
+            f"{r['mode1_delta_ci_800']}  f1 {r['mode1_frequency_hz_800']:.4f} Hz "
+            f"{r['mode1_frequency_ci_800']}  capped {r['capped_fraction']}"
+        )
+    print(f"recommended dt {rec_dt} (converged {converged}); missing {len(missing)}; wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -53,6 +53,7 @@ from rom.validation import (  # noqa: E402
     dynamic_pressure_check,
     evaluate_family,
     load_records,
+    screen_identification,
     split_by_condition,
     synthetic_records_for_validation,
     train_families,
@@ -246,8 +247,11 @@ def eigen_route(records, train, test_forced, test_free, *, size, synthetic, q_da
     from rom.parametric import ParametricAero, ParametricFlutterBoundary
     from rom.volterra import QuasiSteadyGAF, VolterraGAF
 
-    train_id = [r for r in train if _is_identification(r)]
-    test_id = [r for r in test_forced if _is_identification(r)]
+    train_id, refused = screen_identification([r for r in train if _is_identification(r)])
+    test_id, refused_test = screen_identification([r for r in test_forced if _is_identification(r)])
+    refused += refused_test
+    for r in refused:
+        _say(f"eigen route: run {r['run_id']} left out: {r['reason']}")
     if not train_id or not test_id:
         _say("eigen route: no periodic-multisine identification runs in the split; skipped")
         return None
@@ -305,6 +309,7 @@ def eigen_route(records, train, test_forced, test_free, *, size, synthetic, q_da
     return {
         "families": res,
         "held_out": [[r["mach"], r["alpha_deg"]] for r in ref],
+        "refused_identification": refused,
         "q_range_pa": [float(q[0]), float(q[-1])],
         "structural_damping": "the runs' own" if damping is None else float(damping),
         "q_damping_pa": q_damping,

@@ -50,6 +50,7 @@ __all__ = [
     "synthetic_records_for_validation",
     "flutter_reference",
     "flutter_validation",
+    "screen_identification",
     "synthetic_identification_records",
     "EIGEN_FAMILY_PARAMS",
     "FLUTTER_TARGETS",
@@ -416,6 +417,31 @@ def synthetic_records_for_validation(*, quick: bool = False, seed: int = 0, prog
 # ---------------------------------------------------------------------------
 # Issue 13: the eigen route on held-out conditions
 # ---------------------------------------------------------------------------
+
+
+def screen_identification(records, *, identify=None) -> tuple[list, list]:
+    """Split forced-motion records into those the identification accepts and those it refuses.
+
+    A refused run (e.g. a mode's band coherence below the threshold: the buffet dominates
+    the motion-driven force there) is no training or reference data. Returns ``(usable,
+    refused)`` with ``refused`` = ``[{"run_id", "mach", "alpha_deg", "reason"}]``. The check
+    is the identification itself with two replicates (the fit's acceptance tests all run).
+    """
+    from fsi_core.analysis.frf import IdentificationError, identify_gaf_from_record
+
+    kw = dict(identify or {})
+    kw["n_replicates"] = 2
+    usable, refused = [], []
+    for rec in records:
+        try:
+            identify_gaf_from_record(rec, **kw)
+        except IdentificationError as exc:
+            fl = rec.config.get("flight") or {}
+            refused.append({"run_id": rec.run_id, "mach": fl.get("mach"),
+                            "alpha_deg": fl.get("alpha_deg"), "reason": str(exc)})
+            continue
+        usable.append(rec)
+    return usable, refused
 
 
 def flutter_reference(records, *, identify=None, progress=None) -> list[dict]:

@@ -871,12 +871,18 @@ def identify_gaf_from_record(
         "modes": None if modes is None else list(modes),
     }
     cond.update(kw.pop("condition", None) or {})
-    return identify_gaf(
-        h["t"],
-        q,
-        F,
-        float(q_dyn),
-        n_transient_periods=1 if n_transient_periods is None else n_transient_periods,
-        condition=cond,
-        **kw,
-    )
+    try:
+        return identify_gaf(
+            h["t"],
+            q,
+            F,
+            float(q_dyn),
+            n_transient_periods=1 if n_transient_periods is None else n_transient_periods,
+            condition=cond,
+            **kw,
+        )
+    except IdentificationError as exc:  # name the run: a dataset holds many
+        raise IdentificationError(
+            f"record {record.run_id!r} (Mach {flight.get('mach')}, alpha {flight.get('alpha_deg')} deg): "
+            f"{exc}"
+        ) from None

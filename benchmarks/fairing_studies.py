@@ -5,8 +5,10 @@ in the repository, which git ignores; ``$FAIRING_STUDY_DATASET`` moves it), so
 a condition two studies share runs once.
 
 ``python benchmarks/fairing_studies.py plan`` lists the runs with their state
-and an estimated cost; ``... run [study ...]`` runs the missing runs in the
-plan's order (resumable: kill it at any time, run it again).
+and an estimated cost (in coarse identification runs); ``... run [study ...]``
+runs the missing runs in the plan's order (resumable: kill it at any time, run
+it again). The default studies are the flutter studies (identification runs);
+the earlier free-response studies can be named.
 """
 
 from __future__ import annotations
@@ -39,20 +41,24 @@ def study_runs(name: str, *, run: bool = True, dataset=None, backend: str = "loc
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("action", choices=("plan", "run"))
-    p.add_argument("studies", nargs="*", default=list(studies.ORDER))
+    p.add_argument("studies", nargs="*", default=list(studies.FLUTTER_ORDER),
+                   help="studies to plan or run (default: the flutter studies, "
+                        f"{list(studies.FLUTTER_ORDER)}; the earlier free-response studies: "
+                        f"{list(studies.ORDER)})")
     p.add_argument("--dataset", default=None)
     p.add_argument("--backend", default="local")
     p.add_argument("--n-workers", type=int, default=2)
     p.add_argument("--mach", default=None, help="run only these Mach numbers (comma list)")
     p.add_argument("--alpha", default=None, help="run only these angles in deg (comma list)")
     p.add_argument("--cpu-min-per-run", type=float, default=None,
-                   help="measured CPU minutes of one coarse run (for the estimate)")
+                   help="measured CPU minutes of one coarse identification run (4000 steps; "
+                        "for the estimate)")
     args = p.parse_args(argv)
-    bad = [s for s in args.studies if s not in studies.ORDER]
+    specs = {**studies.study_specs(), **studies.flutter_specs()}
+    bad = [s for s in args.studies if s not in specs]
     if bad:
-        p.error(f"unknown studies {bad}; choose from {list(studies.ORDER)}")
+        p.error(f"unknown studies {bad}; choose from {list(specs)}")
     dataset = args.dataset or study_dataset()
-    specs = studies.study_specs()
     if args.action == "plan":
         pl = study.plan_runs(specs, args.studies, dataset, cost_weight=studies.cost_weight,
                              per_run_cpu_min=args.cpu_min_per_run)

@@ -274,14 +274,23 @@ def flutter_specs(machs=MACHS) -> dict:
     }
 
 
+#: Physical steps of the reference run of :func:`cost_weight`: one coarse identification run.
+REFERENCE_STEPS = int(round(IDENT_PERIOD_S / 0.005)) * IDENT_PERIODS
+
+
 def cost_weight(cfg: dict) -> float:
-    """Cost relative to a coarse run: near-field cells ~ size_factor^-3, inner iterations."""
+    """Cost relative to one coarse identification run (10 inner iterations, 4000 steps).
+
+    Near-field cells ~ size_factor^-3 (the far field, ~40 % of a coarse mesh, is not
+    refined), inner iterations + 1 residual evaluations per step, and physical steps.
+    """
     from .mesh import PRESETS
 
     m = cfg["mesh"]
     f = m["size_factor"] if m.get("size_factor") is not None else PRESETS[m["preset"]]
     inner = cfg["solver"]["time"]["inner_iterations"]
-    return (0.4 + 0.6 * f**-3) * (inner + 1) / 11.0
+    steps = cfg["run"].get("n_steps") or REFERENCE_STEPS
+    return (0.4 + 0.6 * f**-3) * (inner + 1) / 11.0 * float(steps) / REFERENCE_STEPS
 
 
 def select(spec, machs=None, alphas=None):

@@ -53,6 +53,7 @@ from rom.validation import (  # noqa: E402
     dynamic_pressure_check,
     evaluate_family,
     load_records,
+    one_per_condition,
     screen_identification,
     split_by_condition,
     synthetic_records_for_validation,
@@ -250,6 +251,9 @@ def eigen_route(records, train, test_forced, test_free, *, size, synthetic, q_da
     train_id, refused = screen_identification([r for r in train if _is_identification(r)])
     test_id, refused_test = screen_identification([r for r in test_forced if _is_identification(r)])
     refused += refused_test
+    train_id, repeats = one_per_condition(train_id)
+    test_id, repeats_test = one_per_condition(test_id)
+    refused += repeats + repeats_test
     for r in refused:
         _say(f"eigen route: run {r['run_id']} left out: {r['reason']}")
     if not train_id or not test_id:

@@ -28,6 +28,7 @@ Protocol (the held-out runs are never used in training):
 
 from __future__ import annotations
 
+import math
 import logging
 import time
 
@@ -51,6 +52,7 @@ __all__ = [
     "flutter_reference",
     "flutter_validation",
     "screen_identification",
+    "one_per_condition",
     "synthetic_identification_records",
     "EIGEN_FAMILY_PARAMS",
     "FLUTTER_TARGETS",
@@ -442,6 +444,33 @@ def screen_identification(records, *, identify=None) -> tuple[list, list]:
             continue
         usable.append(rec)
     return usable, refused
+
+
+def one_per_condition(records) -> tuple[list, list]:
+    """One identification run per (Mach, alpha): the smallest time step, then the first seed.
+
+    A parametric model takes one identification per condition; repeats (another multisine
+    realisation, another step) are left out and returned as ``[{"run_id", "mach",
+    "alpha_deg", "reason"}]``.
+    """
+    def key(rec):
+        run = rec.config.get("run") or {}
+        ex = run.get("excitation") or {}
+        return (float(run.get("dt", math.inf)), int(ex.get("seed") or 0), rec.run_id)
+
+    by = {}
+    for rec in records:
+        fl = rec.config.get("flight") or {}
+        by.setdefault((float(fl.get("mach")), float(fl.get("alpha_deg"))), []).append(rec)
+    kept, left = [], []
+    for (m, a), recs in by.items():
+        recs = sorted(recs, key=key)
+        kept.append(recs[0])
+        for r in recs[1:]:
+            left.append({"run_id": r.run_id, "mach": m, "alpha_deg": a,
+                         "reason": f"a repeat at this condition; run {recs[0].run_id} (smallest time "
+                                   "step, then first seed) is used"})
+    return kept, left
 
 
 def flutter_reference(records, *, identify=None, progress=None) -> list[dict]:

@@ -195,7 +195,7 @@ BIAS_POINTS = [(0.6, 90.0), (0.4, 45.0)]
 #: Time-step / inner-convergence study of the identification (issue 12): the condition where the
 #: free-response decay rate moved with the step, and the variants (dt [s], inner iterations).
 TIMESTEP_POINTS = [(0.2, 90.0)]
-TIMESTEP_VARIANTS = [(0.01, None), (0.005, None), (0.0025, None), (0.005, 20)]
+TIMESTEP_VARIANTS = [(0.01, None), (0.005, None), (0.0025, None), (0.005, 20), (0.005, 40)]
 FLUTTER_ORDER = ("flutter_map", "flutter_repeat", "flutter_linear", "flutter_grid", "flutter_free",
                  "flutter_timestep")
 
@@ -269,8 +269,8 @@ def flutter_specs(machs=MACHS) -> dict:
                               "release, two signs) and the held-force coupling bias", free,
                               base=free_base),
         "flutter_timestep": _spec("fairing_flutter_timestep", "identification at time steps "
-                                  "0.01 / 0.005 / 0.0025 s and with 20 inner iterations (time-step "
-                                  "and inner-convergence study)", step, base=_ident_base()),
+                                  "0.01 / 0.005 / 0.0025 s and with 20 and 40 inner iterations "
+                                  "(time-step and inner-convergence study)", step, base=_ident_base()),
     }
 
 

@@ -595,7 +595,14 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
             t0 = time.perf_counter()
             nominal, _ = rom_replicates(rom, r["mach"], r["alpha_deg"], velocity=r["velocity"],
                                         mode_scale=s)
-            sw = eigen_sweep(st, nominal, q)
+            try:
+                sw = eigen_sweep(st, nominal, q)
+            except ConfigError as exc:  # e.g. its apparent mass makes M - q D2 indefinite in range
+                errs.append(math.inf)
+                pts.append({"mach": r["mach"], "alpha_deg": r["alpha_deg"], "q_flutter_ref_pa": rr["qf"],
+                            "failed": f"the model's eigen sweep over [{q[0]:g}, {q[-1]:g}] Pa "
+                                      f"fails: {exc}", "rel_error": math.inf})
+                continue
             evs.append(time.perf_counter() - t0)
             qf = _qf_capped(sw.flutter, qmax)
             e = abs(qf - rr["qf"]) / rr["qf"]
@@ -616,10 +623,14 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
         for rec, c_full in decisive:
             f = rec.config["flight"]
             tau = float((rec.config.get("structure") or {}).get("tau", 1.0))
-            sw = eigen_flutter(rom, model, mach=float(f["mach"]), alpha_deg=float(f["alpha_deg"]),
-                               q_dyn=[float(f["q_dyn"])], temperature=float(f.get("temperature",
-                                                                                  288.15)),
-                               tau=tau, damping_ratios=damping_ratios)
+            try:
+                sw = eigen_flutter(rom, model, mach=float(f["mach"]), alpha_deg=float(f["alpha_deg"]),
+                                   q_dyn=[float(f["q_dyn"])],
+                                   temperature=float(f.get("temperature", 288.15)),
+                                   tau=tau, damping_ratios=damping_ratios)
+            except ConfigError:  # the model cannot be analysed there: it does not agree
+                agree.append(False)
+                continue
             ev = sw.damping_at(float(f["q_dyn"]))
             if "verdicts" in ev:
                 c_rom = _governing_class(ev["verdicts"])
@@ -629,7 +640,10 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
                 c_rom = governing(ev["delta"], classify_estimate(ev["delta"],
                                                                  np.zeros_like(ev["delta"])))[1]
             agree.append(c_rom == c_full)
+        failed = [p["failed"] for p in pts if "failed" in p]
         out[name] = {
+            "n_failed": len(failed),
+            "failures": failed,
             "q_flutter_rel_error": float(np.mean(errs)) if errs else float("nan"),
             "q_flutter_rel_error_max": float(np.max(errs)) if errs else float("nan"),
             "mode1_damping_mae": float(np.mean(dmae)) if dmae else float("nan"),

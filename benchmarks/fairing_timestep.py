@@ -4,12 +4,13 @@ The identification run (:func:`fsi_core.cases.fairing.studies.identification_run
 at ``TIMESTEP_POINTS`` is repeated at the time steps and inner-iteration caps of
 ``TIMESTEP_VARIANTS`` (study ``flutter_timestep``). Each run is analysed on the
 eigen route (mode-1 decay rate per cycle and frequency at 800 Pa with their
-intervals, q_f), and each variant is compared with the reference variant: the
-smallest time step, and of those the most inner iterations. A variant *holds*
-when its mode-1 decay rate and frequency lie inside the reference's intervals.
-The recommended identification step is the largest step at the default inner
-cap whose variant holds; with none holding, the finest step run, stated as
-not shown to be converged.
+intervals, q_f). A variant *holds* when its mode-1 decay rate and frequency lie
+inside its reference's intervals. Two axes: the time step at the default
+inner-iteration cap (reference: the smallest step) and the inner cap at the
+default step (reference: the most inner iterations). The recommended
+identification step is the largest step that holds on the first axis; the study
+is converged only if that step exists and the default inner cap holds on the
+second axis.
 
 Also reported per run: the fraction of physical steps that hit the inner cap,
 the median residual drop per step, and the residual drop reached by the steady
@@ -20,7 +21,8 @@ start at release.
 Runs go to the studies' working dataset (``runs/fairing_studies`` or
 ``$FAIRING_STUDY_DATASET``; ``--dataset`` for another). Writes
 ``benchmarks/results/fairing_timestep.json`` (keys ``variants``, ``reference``,
-``holds``, ``recommended_dt_s``, ``converged``, ``missing``, ``cost``) and
+``holds``, ``recommended_dt_s``, ``inner_converged``, ``converged``, ``missing``,
+``cost``) and
 ``fairing_timestep.png``.
 """
 
@@ -50,6 +52,24 @@ def _inside(v, ci) -> bool | None:
     if v is None or ci is None or None in ci:
         return None
     return bool(ci[0] <= v <= ci[1])
+
+
+def _against(r, ref) -> dict:
+    hd = _inside(r["mode1_delta_800"], ref["mode1_delta_ci_800"])
+    hf = _inside(r["mode1_frequency_hz_800"], ref["mode1_frequency_ci_800"])
+    return {
+        "dt_s": r["dt_s"],
+        "inner_iterations": r["inner_iterations"],
+        "delta_change": r["mode1_delta_800"] - ref["mode1_delta_800"],
+        "frequency_change_hz": r["mode1_frequency_hz_800"] - ref["mode1_frequency_hz_800"],
+        "delta_inside_reference_ci": hd,
+        "frequency_inside_reference_ci": hf,
+        "holds": bool(hd and hf),
+    }
+
+
+def _ref(r):
+    return None if r is None else {k: r[k] for k in ("dt_s", "inner_iterations", "run_id")}
 
 
 def analyse(ds, cfgs) -> tuple[list, list]:
@@ -130,64 +150,49 @@ def main(argv=None) -> int:
     )
     rows, missing = analyse(ds, cfgs)
     ok = [r for r in rows if "mode1_delta_800" in r]
-    ref = min(ok, key=lambda r: (r["dt_s"], -r["inner_iterations"])) if ok else None
-    holds = []
-    if ref is not None:
-        for r in ok:
-            if r is ref:
-                continue
-            hd = _inside(r["mode1_delta_800"], ref["mode1_delta_ci_800"])
-            hf = _inside(r["mode1_frequency_hz_800"], ref["mode1_frequency_ci_800"])
-            holds.append(
-                {
-                    "dt_s": r["dt_s"],
-                    "inner_iterations": r["inner_iterations"],
-                    "delta_change": r["mode1_delta_800"] - ref["mode1_delta_800"],
-                    "frequency_change_hz": r["mode1_frequency_hz_800"]
-                    - ref["mode1_frequency_hz_800"],
-                    "delta_inside_reference_ci": hd,
-                    "frequency_inside_reference_ci": hf,
-                    "holds": bool(hd and hf),
-                }
-            )
-    at_default = [h for h in holds if h["inner_iterations"] == default_inner and h["holds"]]
-    ref_default = ref is not None and ref["inner_iterations"] == default_inner
-    if at_default:
-        rec_dt, converged = max(h["dt_s"] for h in at_default), True
-    elif ref is not None:
-        rec_dt, converged = ref["dt_s"], False
-    else:
-        rec_dt, converged = None, False
+    default_dt = float(load_spec(studies.flutter_specs()["flutter_map"]).expand()[0]["run"]["dt"])
+    # two axes: the step at the default inner cap, the inner cap at the default step
+    on_dt = [r for r in ok if r["inner_iterations"] == default_inner]
+    on_inner = [r for r in ok if abs(r["dt_s"] - default_dt) < 1e-12]
+    ref_dt = min(on_dt, key=lambda r: r["dt_s"]) if on_dt else None
+    ref_inner = max(on_inner, key=lambda r: r["inner_iterations"]) if on_inner else None
+    holds_dt = [_against(r, ref_dt) for r in on_dt if r is not ref_dt]
+    holds_inner = [_against(r, ref_inner) for r in on_inner if r is not ref_inner]
+    passing = [h["dt_s"] for h in holds_dt if h["holds"]]
+    rec_dt = max(passing) if passing else (None if ref_dt is None else ref_dt["dt_s"])
+    default_run = [h for h in holds_inner if h["inner_iterations"] == default_inner]
+    inner_converged = bool(default_run and default_run[0]["holds"])
+    converged = bool(passing) and inner_converged
+    notes = []
+    if not passing:
+        notes.append(
+            "no coarser step holds against the finest at the default inner cap: the "
+            "recommended step is the finest run, not shown to be converged"
+        )
+    if not inner_converged:
+        notes.append(
+            f"at dt {default_dt:g} s the default {default_inner} inner iterations do not "
+            "hold against the most inner iterations run: the inner solve is not converged, "
+            "so no step is converged at that cap"
+        )
     cpu = [r["cpu_s_run"] for r in ok if r.get("cpu_s_run")]
     payload = {
         "variants": rows,
-        "reference": None
-        if ref is None
-        else {
-            "dt_s": ref["dt_s"],
-            "inner_iterations": ref["inner_iterations"],
-            "run_id": ref["run_id"],
-        },
-        "holds": holds,
+        "reference": {"dt_axis": _ref(ref_dt), "inner_axis": _ref(ref_inner)},
+        "holds": {"dt_axis": holds_dt, "inner_axis": holds_inner},
         "recommended_dt_s": rec_dt,
+        "inner_converged": inner_converged,
         "converged": converged,
+        "default_dt_s": default_dt,
         "default_inner_iterations": default_inner,
         "criterion": (
             "a variant holds when its mode-1 decay rate and frequency at 800 Pa lie inside the "
-            "reference variant's 95 % intervals; reference = the smallest step, then the most "
-            "inner iterations; recommended = the largest step at the default inner cap that holds"
+            "reference's 95 % intervals; dt axis (default inner cap): reference = the smallest "
+            "step; inner axis (default step): reference = the most inner iterations; recommended "
+            "= the largest step that holds on the dt axis; converged = such a step exists and "
+            "the default inner cap holds on the inner axis"
         ),
-        "note": (
-            None
-            if converged
-            else "no coarser step holds against the reference: the recommended step is the "
-            "finest run, and it is not shown to be converged"
-            + (
-                ""
-                if ref_default
-                else " (the reference uses more inner iterations than the default)"
-            )
-        ),
+        "note": "; ".join(notes) or None,
         "missing": missing,
         "cost": {
             "runs_analysed": len(ok),

@@ -297,16 +297,25 @@ def eigen_route(records, train, test_forced, test_free, *, size, synthetic, q_da
     inside = [c for c in conds if pa.hull_.contains(c[0], c[1])]
     bnd = ParametricFlutterBoundary(pa, model, q, structural_damping=(
         0.0 if damping is None else float(damping)))
+    from fsi_core.config import ConfigError
+
     t0 = time.perf_counter()
-    pts = [dict(mach=c[0], alpha=c[1], **{k: np.asarray(v).tolist() for k, v in
-                                          bnd.point(c[0], c[1]).items()}) for c in inside]
+    pts, map_failed = [], []
+    for c in inside:
+        try:
+            pts.append(dict(mach=c[0], alpha=c[1], **{k: np.asarray(v).tolist() for k, v in
+                                                      bnd.point(c[0], c[1]).items()}))
+        except ConfigError as exc:  # e.g. the interpolated apparent mass makes M - q D2 indefinite
+            map_failed.append({"mach": c[0], "alpha": c[1], "reason": str(exc)})
     map_s = time.perf_counter() - t0
     from fsi_core.analysis.flutter import eigen_sweep
 
     st = bnd_structure(model, damping)
     t0 = time.perf_counter()
+    failed_c = {(f["mach"], f["alpha"]) for f in map_failed}
     for c in inside:  # nominal only: one eigen sweep per point
-        eigen_sweep(st, pa.statespace(c[0], c[1]), q)
+        if c not in failed_c:
+            eigen_sweep(st, pa.statespace(c[0], c[1]), q)
     map_nominal_s = time.perf_counter() - t0
     walls = [float(r.summary.get("wall_s", np.nan)) for r in records if _is_identification(r)]
     full = float(np.nanmedian(walls)) * len(inside)
@@ -327,6 +336,7 @@ def eigen_route(records, train, test_forced, test_free, *, size, synthetic, q_da
                 "speedup": full / map_s if map_s > 0 else float("nan"),
                 "speedup_nominal": full / map_nominal_s if map_nominal_s > 0 else float("nan"),
                 "points": pts,
+                "failed": map_failed,
                 "note": ("full_solver_s = median identification-run wall time x points (one run "
                          "per (Mach, alpha) gives q_f there; q and tau come free)"
                          + ("; SYNTHETIC: the 'full solver' is rom.synthetic, so the speed-up "

@@ -75,6 +75,8 @@ def _ref(r):
 def analyse(ds, cfgs) -> tuple[list, list]:
     runs = ds.runs
     done = set(runs[runs["status"] == "completed"]["run_id"])
+    status = dict(zip(runs["run_id"], runs["status"], strict=True))
+    reason = dict(zip(runs["run_id"], runs["reason"], strict=True))
     rows, missing = [], []
     for cfg in cfgs:
         rid = run_id_for(cfg)
@@ -88,7 +90,10 @@ def analyse(ds, cfgs) -> tuple[list, list]:
             "run_id": rid,
         }
         if rid not in done:
-            missing.append(base)
+            if rid in status:  # ran and ended otherwise (e.g. numerical_failure): a result
+                rows.append({**base, "status": status[rid], "reason": reason[rid]})
+            else:
+                missing.append(base)
             continue
         rec = ds.record(rid)
         try:
@@ -244,6 +249,12 @@ def main(argv=None) -> int:
             f"{r['mode1_delta_ci_800']}  f1 {r['mode1_frequency_hz_800']:.4f} Hz "
             f"{r['mode1_frequency_ci_800']}  capped {r['capped_fraction']}"
         )
+    for r in rows:
+        if "status" in r:
+            print(
+                f"dt {r['dt_s']:<7g} inner {r['inner_iterations']:>3}: "
+                f"{r['status']}: {r['reason'][:160]}"
+            )
     print(f"recommended dt {rec_dt} (converged {converged}); missing {len(missing)}; wrote {path}")
     return 0
 

@@ -453,6 +453,9 @@ def main(argv=None) -> int:
         rid = run_id_for(cfg)
         key = {"mach": cfg["flight"]["mach"], "alpha": cfg["flight"]["alpha_deg"], "run_id": rid}
         if rid not in done:
+            st = runs.loc[runs["run_id"] == rid, ["status", "reason"]]
+            if len(st):  # ran and ended otherwise (e.g. numerical_failure)
+                key = {**key, "status": st["status"].iloc[0], "reason": st["reason"].iloc[0]}
             missing.append(key)
             continue
         try:

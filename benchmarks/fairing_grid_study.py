@@ -441,8 +441,16 @@ def main(argv=None) -> int:
     entries, refused, plots = analyse(ds, ids)
     done = {(e["mach"], e["alpha"], e["size_factor"]) for e in entries}
     done |= {(r["mach"], r["alpha"], r["size_factor"]) for r in refused}
+    runs = ds.runs
+    st = dict(zip(runs["run_id"], runs["status"], strict=True))
     missing = [
-        {"mach": k[0], "alpha": k[1], "size_factor": k[2], "run_id": ids[k]}
+        {
+            "mach": k[0],
+            "alpha": k[1],
+            "size_factor": k[2],
+            "run_id": ids[k],
+            "status": st.get(ids[k], "not run"),
+        }
         for k in sorted(planned)
         if k not in done
     ]

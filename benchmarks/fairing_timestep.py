@@ -6,8 +6,9 @@ at ``TIMESTEP_POINTS`` is repeated at the time steps and inner-iteration caps of
 eigen route (mode-1 decay rate per cycle and frequency at 800 Pa with their
 intervals, q_f). A variant *holds* when its mode-1 decay rate and frequency lie
 inside its reference's intervals. Two axes: the time step at the default
-inner-iteration cap (reference: the smallest step) and the inner cap at the
-default step (reference: the most inner iterations). The recommended
+inner-iteration cap (reference: the smallest step) and the inner solve at the
+default step (inner-iteration caps and solvers; reference: the most converged
+inner solve, the largest median residual drop per step). The recommended
 identification step is the largest step that holds on the first axis; the study
 is converged only if that step exists and the default inner cap holds on the
 second axis.
@@ -29,6 +30,7 @@ Runs go to the studies' working dataset (``runs/fairing_studies`` or
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -60,6 +62,8 @@ def _against(r, ref) -> dict:
     return {
         "dt_s": r["dt_s"],
         "inner_iterations": r["inner_iterations"],
+        "inner_solver": r["inner_solver"],
+        "median_residual_drop": r["median_residual_drop"],
         "delta_change": r["mode1_delta_800"] - ref["mode1_delta_800"],
         "frequency_change_hz": r["mode1_frequency_hz_800"] - ref["mode1_frequency_hz_800"],
         "delta_inside_reference_ci": hd,
@@ -69,7 +73,8 @@ def _against(r, ref) -> dict:
 
 
 def _ref(r):
-    return None if r is None else {k: r[k] for k in ("dt_s", "inner_iterations", "run_id")}
+    keys = ("dt_s", "inner_iterations", "inner_solver", "median_residual_drop", "run_id")
+    return None if r is None else {k: r[k] for k in keys}
 
 
 def analyse(ds, cfgs) -> tuple[list, list]:
@@ -82,11 +87,13 @@ def analyse(ds, cfgs) -> tuple[list, list]:
         rid = run_id_for(cfg)
         dt = float(cfg["run"]["dt"])
         inner = int(cfg["solver"]["time"]["inner_iterations"])
+        solver = cfg["solver"]["time"]["inner_solver"]
         base = {
             "mach": cfg["flight"]["mach"],
             "alpha": cfg["flight"]["alpha_deg"],
             "dt_s": dt,
             "inner_iterations": inner,
+            "inner_solver": solver,
             "run_id": rid,
         }
         if rid not in done:
@@ -148,24 +155,33 @@ def main(argv=None) -> int:
         return 2
     ds = Dataset(dataset)
     cfgs = load_spec(spec).expand()
-    default_inner = int(
-        load_spec(studies.flutter_specs()["flutter_map"]).expand()[0]["solver"]["time"][
-            "inner_iterations"
-        ]
-    )
+    base_time = load_spec(studies.flutter_specs()["flutter_map"]).expand()[0]["solver"]["time"]
+    default_inner = int(base_time["inner_iterations"])
+    default_solver = base_time["inner_solver"]
     rows, missing = analyse(ds, cfgs)
     ok = [r for r in rows if "mode1_delta_800" in r]
     default_dt = float(load_spec(studies.flutter_specs()["flutter_map"]).expand()[0]["run"]["dt"])
+
     # two axes: the step at the default inner cap, the inner cap at the default step
-    on_dt = [r for r in ok if r["inner_iterations"] == default_inner]
+    def is_default(r):
+        return r["inner_iterations"] == default_inner and r["inner_solver"] == default_solver
+
+    on_dt = [r for r in ok if is_default(r)]
     on_inner = [r for r in ok if abs(r["dt_s"] - default_dt) < 1e-12]
     ref_dt = min(on_dt, key=lambda r: r["dt_s"]) if on_dt else None
-    ref_inner = max(on_inner, key=lambda r: r["inner_iterations"]) if on_inner else None
+    # the inner axis' reference: the most converged inner solve (largest median drop per step)
+    ref_inner = (
+        max(on_inner, key=lambda r: r["median_residual_drop"] or -math.inf) if on_inner else None
+    )
     holds_dt = [_against(r, ref_dt) for r in on_dt if r is not ref_dt]
     holds_inner = [_against(r, ref_inner) for r in on_inner if r is not ref_inner]
     passing = [h["dt_s"] for h in holds_dt if h["holds"]]
     rec_dt = max(passing) if passing else (None if ref_dt is None else ref_dt["dt_s"])
-    default_run = [h for h in holds_inner if h["inner_iterations"] == default_inner]
+    default_run = [
+        h
+        for h, r in zip(holds_inner, [r for r in on_inner if r is not ref_inner], strict=True)
+        if is_default(r)
+    ]
     inner_converged = bool(default_run and default_run[0]["holds"])
     converged = bool(passing) and inner_converged
     notes = []
@@ -177,7 +193,7 @@ def main(argv=None) -> int:
     if not inner_converged:
         notes.append(
             f"at dt {default_dt:g} s the default {default_inner} inner iterations do not "
-            "hold against the most inner iterations run: the inner solve is not converged, "
+            "hold against the most converged inner solve: the inner solve is not converged, "
             "so no step is converged at that cap"
         )
     cpu = [r["cpu_s_run"] for r in ok if r.get("cpu_s_run")]
@@ -193,7 +209,8 @@ def main(argv=None) -> int:
         "criterion": (
             "a variant holds when its mode-1 decay rate and frequency at 800 Pa lie inside the "
             "reference's 95 % intervals; dt axis (default inner cap): reference = the smallest "
-            "step; inner axis (default step): reference = the most inner iterations; recommended "
+            "step; inner axis (default step): reference = the most converged inner solve "
+            "(largest median residual drop per step); recommended "
             "= the largest step that holds on the dt axis; converged = such a step exists and "
             "the default inner cap holds on the inner axis"
         ),
@@ -216,7 +233,7 @@ def main(argv=None) -> int:
 
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
         for r in ok:
-            lab = f"dt {r['dt_s']:g} s, {r['inner_iterations']} inner"
+            lab = f"dt {r['dt_s']:g} s, {r['inner_solver']} {r['inner_iterations']}"
             for ax, v, ci in (
                 (axes[0], "mode1_delta_800", "mode1_delta_ci_800"),
                 (axes[1], "mode1_frequency_hz_800", "mode1_frequency_ci_800"),
@@ -227,7 +244,7 @@ def main(argv=None) -> int:
                     [r["dt_s"]],
                     [y],
                     yerr=err,
-                    marker="o" if r["inner_iterations"] == default_inner else "s",
+                    marker="o" if is_default(r) else "s",
                     capsize=3,
                     label=lab,
                 )

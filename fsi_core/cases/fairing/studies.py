@@ -41,8 +41,9 @@ eigenvalues without another run (:func:`identification_run`):
 ``flutter_linear`` the same with twice the amplitude at ``LINEARITY_POINTS``
 ``flutter_grid``   the grid study at ``GRID_POINTS`` on size factors
                    ``FLUTTER_GRID_FACTORS`` (refinement ratio >= 1.5)
-``flutter_timestep`` identification at ``TIMESTEP_POINTS`` with the time steps and
-                   inner-iteration caps ``TIMESTEP_VARIANTS`` (issue 12's time-step study)
+``flutter_timestep`` identification at ``TIMESTEP_POINTS`` with the time steps,
+                   inner-iteration caps and inner solvers ``TIMESTEP_VARIANTS``
+                   (issue 12's time-step and inner-convergence study)
 ``flutter_free``   free responses with the lag-free predictor and a large
                    release (``FREE_RELEASE_ETA`` and half it: an ensemble of
                    two and the linearity check) at ``FREE_POINTS``, and the
@@ -193,9 +194,11 @@ FREE_RELEASE_ETA = 1e-2
 FREE_POINTS = [(0.4, 45.0), (0.6, 90.0), (0.8, 70.0), (0.2, 0.0), (0.6, 0.0), (0.2, 90.0)]
 BIAS_POINTS = [(0.6, 90.0), (0.4, 45.0)]
 #: Time-step / inner-convergence study of the identification (issue 12): the condition where the
-#: free-response decay rate moved with the step, and the variants (dt [s], inner iterations).
+#: free-response decay rate moved with the step, and the variants (dt [s], inner-iteration cap,
+#: inner solver; None = the preset's).
 TIMESTEP_POINTS = [(0.2, 90.0)]
-TIMESTEP_VARIANTS = [(0.01, None), (0.005, None), (0.0025, None), (0.005, 20), (0.005, 40)]
+TIMESTEP_VARIANTS = [(0.01, None, None), (0.005, None, None), (0.0025, None, None),
+                     (0.005, 20, None), (0.005, 40, None), (0.005, None, "newton_krylov")]
 FLUTTER_ORDER = ("flutter_map", "flutter_repeat", "flutter_linear", "flutter_grid", "flutter_free",
                  "flutter_timestep")
 
@@ -246,12 +249,14 @@ def flutter_specs(machs=MACHS) -> dict:
     free += [_p(m, a, MAP_Q, **{"coupling.predictor": "none"}) for m, a in BIAS_POINTS]
     step = []
     for m, a in TIMESTEP_POINTS:
-        for dt, inner in TIMESTEP_VARIANTS:
+        for dt, inner, solver in TIMESTEP_VARIANTS:
             extra = {}
             if dt != 0.005:
                 extra = {"run.dt": dt, "run.n_steps": int(round(IDENT_PERIOD_S / dt)) * IDENT_PERIODS}
             if inner is not None:
                 extra["solver.time.inner_iterations"] = inner
+            if solver is not None:
+                extra["solver.time.inner_solver"] = solver
             step.append(_p(m, a, MAP_Q, **extra))
     return {
         "flutter_map": _spec("fairing_flutter_map", "identification runs on the Fig. 21 grid, q = 800 Pa "
@@ -269,8 +274,8 @@ def flutter_specs(machs=MACHS) -> dict:
                               "release, two signs) and the held-force coupling bias", free,
                               base=free_base),
         "flutter_timestep": _spec("fairing_flutter_timestep", "identification at time steps "
-                                  "0.01 / 0.005 / 0.0025 s and with 20 and 40 inner iterations "
-                                  "(time-step and inner-convergence study)", step, base=_ident_base()),
+                                  "0.01 / 0.005 / 0.0025 s, with 20 and 40 inner iterations and "
+                                  "with Newton-Krylov (time-step and inner-convergence study)", step, base=_ident_base()),
     }
 
 

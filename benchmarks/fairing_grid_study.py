@@ -253,6 +253,9 @@ def refinement(presets) -> dict:
             "q_flutter_pa",
         ):
             row[qty] = refinement_study(h, [p["conditions"][c][qty] for p in levels])
+        row["q_flutter_1pct_pa"] = refinement_study(
+            h, [p["conditions"][c]["q_flutter_1pct"]["q_flutter_pa"] for p in levels]
+        )
         out[c] = row
     return out
 

@@ -83,3 +83,29 @@ def test_metrics_and_controls(setup):
     assert "q_flutter_rel_error_vs_truth" in p
     v = flight_reference(0.6, 800.0, 220.0, length=SH.length, area=SH.ref_area)["velocity"]
     assert ref[0]["velocity"] == pytest.approx(float(v))
+
+
+def test_a_model_that_cannot_be_swept_is_counted_failed_not_raised(setup):
+    """A family whose predicted model has an apparent mass making M - q D2 indefinite in the q
+    range fails at that point (n_failed, infinite q_f error) instead of stopping the validation."""
+    import copy
+
+    from fsi_core.analysis.statespace import AeroStateSpace
+
+    *_, ref, pa, _ = setup
+    bad = copy.deepcopy(pa)
+    real = bad.members
+
+    def members(mach, alpha_deg, *, velocity):
+        out = []
+        for m in real(mach, alpha_deg, velocity=velocity):
+            out.append(AeroStateSpace(A=m.A, B=m.B, C=m.C, D0=m.D0, D1=m.D1,
+                                      D2=m.D2 + np.eye(m.n_modes), meta=m.meta))
+        return out
+
+    bad.members = members
+    res = flutter_validation({"bad": bad, "good": pa}, ref, MODEL, Q)
+    assert res["bad"]["n_failed"] == 1
+    assert "M - q D2" in res["bad"]["failures"][0]
+    assert res["bad"]["q_flutter_rel_error"] == float("inf")
+    assert res["good"]["n_failed"] == 0 and np.isfinite(res["good"]["q_flutter_rel_error"])

@@ -1,6 +1,6 @@
 """Run-cost estimates from measured per-step cost, machine load, and budget sizing.
 
-A full-solver run of the coupled procedure (docs/design.md, "Run procedure") costs a fixed
+A full-solver run of the coupled procedure (the design notes, "Run procedure") costs a fixed
 part - set-up, steady start, frozen steps - plus a part proportional to its released
 steps::
 

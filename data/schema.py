@@ -83,7 +83,7 @@ FINAL_STATUSES = ("completed", "mesh_inverted", "numerical_failure", "diverged")
 VERDICT_STATUSES = ("completed", "mesh_inverted")
 
 #: Sweep parameter short names -> their path in the resolved config
-#: (the run-record config layout of docs/interfaces: flight / structure /
+#: (the run-record config layout of the Interfaces documentation: flight / structure /
 #: mesh / run sections).
 PARAMETER_PATHS = {
     "mach": ("flight", "mach"),

@@ -130,7 +130,8 @@ class Vehicle(Config):
     natural_alpha_deg : float
         Attitude the half-shell flies without control (outside the plan's band
         and whenever the plan keeps it), deg. 90 deg = broadside, convex side
-        into the wind (docs/interfaces.md convention), the high-drag trim of a bluff
+        into the wind (the flow direction d = (cos a, sin a, 0) meets the convex side), the
+        high-drag trim of a bluff
         half-shell; an assumption - set it from your own data.
     """
 

@@ -9,7 +9,7 @@ the mesh stays fixed to the body, the flow angle turns through the far-field
 velocity ``d = (cos a cos b, sin a cos b, sin b)``), from a lead-in above the
 band to chute opening, at the plan's thickness factor.
 
-Procedure (the full solver's, docs/design.md, "Run procedure"): steady start and
+Procedure (the full solver's, the design notes, "Run procedure"): steady start and
 frozen steps at the path's first state, release with the training runs'
 perturbation, then the coupled march with the far field updated each step to
 the path's state at the step's end time ``t_{n+1}`` (weak coupling: one flow

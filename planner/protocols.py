@@ -5,7 +5,7 @@ The planner depends on no ROM and no solver: it takes a *stability predictor*
 solver). Their contracts are stated here; ``tests/test_planner_contract.py``
 checks them with the real implementations (:class:`rom.ROMStabilityPredictor`
 built by :mod:`rom.factory`, and :func:`planner.verify.sweep_run_conditions`).
-``docs/interfaces.md`` describes the whole set of interfaces.
+The project's Interfaces documentation describes the whole set of interfaces.
 
 Stability predictor
 -------------------

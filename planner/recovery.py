@@ -1,7 +1,7 @@
 """Recovery planning: the plan -> trajectory -> plan iteration, the paper's methods, Table 4.
 
 A :class:`RecoveryPlanner` holds a stability predictor (duck-typed, see
-docs/interfaces.md: ``n_modes``, ``predict_delta(mach, alpha_deg, q_dyn, tau) ->
+Interfaces documentation: ``n_modes``, ``predict_delta(mach, alpha_deg, q_dyn, tau) ->
 (delta, sigma)``, ``trusted(mach, alpha_deg)``), a :class:`~planner.descent.DragModel`,
 the descent set-up and a :class:`PlannerConfig`. :meth:`RecoveryPlanner.plan`
 finds the least-cost plan for one *method*:
@@ -450,7 +450,7 @@ class CachedPredictor:
     Parameters
     ----------
     predictor : object
-        Stability predictor (docs/interfaces.md).
+        Stability predictor (Interfaces documentation).
     decimals : int
         Conditions equal after rounding to this many decimals share an entry.
     """
@@ -497,7 +497,7 @@ class RecoveryPlanner:
     Parameters
     ----------
     predictor : object
-        Stability predictor (docs/interfaces.md).
+        Stability predictor (Interfaces documentation).
     drag : DragModel
     descent : DescentConfig
     config : PlannerConfig

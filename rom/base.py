@@ -92,7 +92,7 @@ class GAFModel(BaseEstimator):
             Run records (list), a ``data.Dataset``, a dataset path, or
             :class:`~rom.scaling.AeroSequence` objects. Runs must have
             histories ``t``, ``q``, ``qdot``, ``gaf`` and the summary keys
-            ``reference`` and ``mode_scale`` (docs/interfaces.md).
+            ``reference`` and ``mode_scale`` (Interfaces documentation).
         y : None
             Unused (the targets are the runs' GAF histories).
         kinds : iterable of str, optional

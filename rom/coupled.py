@@ -1,6 +1,6 @@
 r"""ROM-coupled aeroelastic response: the modal equations (Eq. 8) with a ROM in place of CFD.
 
-The loop is the full solver's weak (staggered) scheme (docs/interfaces.md): at step
+The loop is the full solver's weak (staggered) scheme (Interfaces documentation): at step
 n the aerodynamic force :math:`F_n` is computed with the structure at
 :math:`(q_n, \dot q_n)`, then the structure is advanced from :math:`t_n` to
 :math:`t_{n+1}` by the same integrator as the full solver

@@ -47,7 +47,7 @@ def filter_sequence(phi, g0, g1, u, x0, out):
 # ---------------------------------------------------------------------------
 #
 # Every kernel below marches rows r = k * B + b (ensemble member k, condition b)
-# independently through the weak coupling loop of docs/interfaces.md:
+# independently through the weak coupling loop of the Interfaces documentation:
 #
 #   F_n = q_dyn S s C[eta_n, eta'_n]          (ROM in place of CFD; eta = s q / L, eta' = s qdot / V)
 #   guard: stop the row if F_n or q_n is not finite or |q_n| > q_limit

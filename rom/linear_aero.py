@@ -25,7 +25,7 @@ and ``C = F / (q_dyn S s_i)``, write ``Sc = diag(1 / (S s_i))``,
     C  = Sc D0 Lq eta + Sc D1 Lq eta' / r + Sc D2 Lq eta'' / r^2 + Sc C x
 
 (``'`` is ``d / d tau_r``). At a fixed Mach number this is the same for any
-velocity and dynamic pressure (docs/design.md, "Dimensional analysis of the surrogate"). The
+velocity and dynamic pressure (the design notes, "Dimensional analysis of the surrogate"). The
 stepper advances ``x`` exactly for an ``eta`` linear over the step
 (first-order hold, Franklin, Powell & Workman, Sec. 6.3.2), takes ``eta'``
 from the caller and ``eta''`` as the backward difference of ``eta'``; the

@@ -15,7 +15,7 @@ Method: pole-residue interpolation on a common basis
 1. **Reduced time.** For an Euler flow at fixed Mach number the GAF per unit
    ``q`` is a function of the reduced Laplace variable ``p = s L / V``
    (:func:`fsi_core.analysis.flutter.aero_at_velocity`;
-   docs/design.md "Dimensional analysis"); the conditions are brought to it
+   the design notes "Dimensional analysis"); the conditions are brought to it
    by ``f -> f L / V_c``, so that a pole common to all conditions is a
    reduced time scale of the flow, not a physical one (which moves with ``V``).
 2. **Common poles.** One vector fit of all conditions at once

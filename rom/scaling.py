@@ -42,7 +42,7 @@ where the GAF coefficient :math:`C_i` is a causal functional of
 Equivalently, with :math:`\eta` as generalized coordinate the generalized force
 is :math:`\tilde F_i = F_i\, \partial q_i / \partial \eta_i = F_i L / s_i` and
 :math:`C_i = \tilde F_i / (q_\infty S_\mathrm{ref} L_\mathrm{ref})`, the form in
-docs/design.md. Inputs of the ROM are :math:`\eta(s)` and its reduced-time
+the design notes. Inputs of the ROM are :math:`\eta(s)` and its reduced-time
 derivative :math:`\eta' = d\eta/ds = s_i \dot q_i / V`; its output is
 :math:`C(s)`, static (mean) part included.
 
@@ -307,7 +307,8 @@ class AeroSequence:
 def _get(d: dict, key: str, where: str, run_id: str):
     if not isinstance(d, dict) or key not in d:
         raise ConfigError(
-            f"run {run_id!r}: {where} has no {key!r} (needed by the ROM; see docs/interfaces.md)"
+            f"run {run_id!r}: {where} has no {key!r} (needed by the ROM; see the Interfaces "
+            "documentation)"
         )
     return d[key]
 

@@ -1,7 +1,7 @@
 """ROM-coupled stability: the planner's stability predictor and dense stability maps.
 
 :class:`ROMStabilityPredictor` implements the stability-predictor interface
-of docs/interfaces.md::
+of the Interfaces documentation::
 
     n_modes: int
     predict_delta(mach, alpha_deg, q_dyn, tau) -> (delta, sigma)   # shapes S + (n_modes,)
@@ -275,7 +275,7 @@ class ROMStabilityPredictor:
         }
 
     def predict_delta(self, mach, alpha_deg, q_dyn, tau=1.0):
-        """``(delta, sigma)``, each of shape S + (n_modes,) (docs/interfaces.md)."""
+        """``(delta, sigma)``, each of shape S + (n_modes,) (Interfaces documentation)."""
         out = self.predict(mach, alpha_deg, q_dyn, tau)
         return out["delta"], out["sigma"]
 

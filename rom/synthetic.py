@@ -5,7 +5,7 @@ loads, so that the non-dimensional scaling of :mod:`rom.scaling` is a
 prediction that the tests check, not an assumption:
 
 * :func:`synthetic_shell` - a half-cylinder shell (axis +x, nose at x = 0,
-  half-shell on y <= 0 as in docs/interfaces.md) with lumped masses and smooth,
+  half-shell on y <= 0 as in the Interfaces documentation) with lumped masses and smooth,
   mass-orthonormalised vector mode shapes at the paper's frequencies
   (2.2, 5.8, 9.1, 11.5 Hz ...): a :class:`~fsi_core.structure.modal.ModalModel`
   plus the wetted panels (node areas and normals).
@@ -42,7 +42,7 @@ prediction that the tests check, not an assumption:
 Time stepping follows the full solver: the aerodynamic state advances once
 per physical step with the surface motion linear in time over the step (the
 exact first-order-hold update of the lag states), and in free response the
-loads of step n use the structure at step n (weak coupling, docs/interfaces.md).
+loads of step n use the structure at step n (weak coupling, Interfaces documentation).
 """
 
 from __future__ import annotations

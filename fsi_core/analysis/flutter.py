@@ -308,7 +308,7 @@ def aero_at_velocity(aero: AeroStateSpace, velocity: float,
     """The same aerodynamics (same Mach number) at another free-stream velocity.
 
     For a fixed Mach number the GAF per unit ``q`` is a function of the reduced
-    frequency ``s L / V`` only (inviscid flow; docs/design.md "Dimensional
+    frequency ``s L / V`` only (inviscid flow; the design notes "Dimensional
     analysis"), so ``H_V(s) = H_{V0}(s V0 / V)``: with ``r = V / V0``,
     ``A -> r A``, ``B -> r B``, ``D1 -> D1 / r``, ``D2 -> D2 / r^2``.
     ``reference_velocity`` defaults to ``aero.meta["velocity"]``.

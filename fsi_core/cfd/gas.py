@@ -328,9 +328,9 @@ class FlightCondition(Config):
         return d
 
     def record_dict(self) -> dict:
-        """The run record's ``flight`` section (docs/interfaces.md): ``mach``, ``q_dyn``,
-        ``temperature`` and the angles, or for a non-dimensional condition ``mach``,
-        ``nondimensional``, ``density``, ``speed`` and the angles."""
+        """The run record's ``flight`` section (Interfaces documentation, *Flight condition*):
+        ``mach``, ``q_dyn``, ``temperature`` and the angles, or for a non-dimensional
+        condition ``mach``, ``nondimensional``, ``density``, ``speed`` and the angles."""
         d = {"mach": self.mach}
         if self.nondimensional:
             d.update(nondimensional=True, density=self.density, speed=self.speed)

@@ -1,4 +1,4 @@
-"""Residual-assembly kernels (race-free two-pass scheme of docs/design.md).
+"""Residual-assembly kernels (race-free two-pass scheme of the design notes).
 
 Pass 1 writes one flux per face into ``flux[f]`` (parallel over faces, each
 face owned by one iteration); pass 2 gathers, per cell, ``R_i = sum_k s_k

@@ -1174,8 +1174,11 @@ class FlowSolver:
         return f.sum(axis=0), np.cross(r, f).sum(axis=0)
 
     def coefficients(self, patch_names=None) -> dict:
-        """Force/moment coefficients: ``cd``, ``cl``, ``cs`` (wind axes of docs/interfaces.md),
-        ``cfx, cfy, cfz`` and ``cmx, cmy, cmz`` (``M / (q S L)``), ``cm`` = ``cmz``."""
+        """Force/moment coefficients in wind axes: ``cd`` along the flow direction
+        ``d = (cos a cos b, sin a cos b, sin b)``, ``cl`` along ``l = (-sin a, cos a, 0)``, ``cs``
+        along ``d x l`` (each ``F / (q S)``); ``cfx, cfy, cfz`` and ``cmx, cmy, cmz``
+        (``M / (q S L)`` about the reference point), ``cm`` = ``cmz`` (Interfaces documentation,
+        *Wind axes*)."""
         ref = self.settings.reference
         fs = self.freestream
         force, moment = self.forces(patch_names)
@@ -1197,7 +1200,8 @@ class FlowSolver:
         }
 
     def reference(self) -> dict:
-        """Reference quantities in the run-record layout (docs/interfaces.md): ``q_dyn``,
+        """Reference quantities in the run record's layout (Interfaces documentation, *Run config
+        and run record*): ``q_dyn``,
         ``velocity``, ``density``, ``pressure``, ``temperature``, ``mach``, ``length``, ``area``."""
         ref = self.settings.reference
         return self.freestream.reference(ref.length, ref.area)

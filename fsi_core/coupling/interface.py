@@ -1,6 +1,6 @@
 """The fluid-structure interface: mode shapes on the wetted surface, built once.
 
-Paper Sec. 2.2-2.3 and docs/design.md "Linear pieces are precomputed once": the
+Paper Sec. 2.2-2.3 and the design notes "Linear pieces are precomputed once": the
 TPS/RBF operator ``H`` from the structural nodes to the aerodynamic targets is
 factorised once, and every mode shape is interpolated once to
 
@@ -12,7 +12,7 @@ factorised once, and every mode shape is interpolated once to
   volume field per mode, precomputed by the deformer);
 * an optional monitor point.
 
-Transfer pairs (docs/design.md): the force transfer is the transpose of the
+Transfer pairs (the design notes): the force transfer is the transpose of the
 displacement transfer. Nodal structural forces ``f_s = H_f^T f_f`` do on any
 structural displacement ``u_s`` the work the face forces ``f_f`` do on the
 interpolated displacement ``H_f u_s``; and ``F_i = phi_i . f_s`` (structure

@@ -8,7 +8,7 @@ strongly coupled sub-iterations) and checkpoints. :class:`CFDPartner` is the
 full solver: :class:`fsi_core.cfd.FlowSolver` + the TPS interface + the
 spring-analogy deformation with one precomputed volume field per mode.
 
-Per step the CFD partner does (paper Sec. 2.4-2.5, docs/design.md):
+Per step the CFD partner does (paper Sec. 2.4-2.5, the design notes):
 
 1. mesh update ``x_{n+1} = x0 + sum_i q_i D_i`` (modal) or the incremental
    spring solve;

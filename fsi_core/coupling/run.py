@@ -2,7 +2,7 @@
 
 :func:`run_case` is generic over cases: a case supplies a mesh, a modal model
 and a flight condition (the sections of :class:`~fsi_core.coupling.settings.CaseConfig`),
-and the same procedure runs (docs/design.md "Run procedure"):
+and the same procedure runs (the design notes "Run procedure"):
 
 1. build the mesh (:data:`mesh_builders` or a dotted path), the modal model
    (:data:`model_builders` or a dotted path, thickness factor ``tau``, mode
@@ -594,7 +594,7 @@ class CoupledSimulation:
         t0 = an.t_start if an.t_start is not None else an.transient_fraction * float(t[-1])
         win = t >= t0
         out["window"] = [float(t0), float(t[-1])]
-        # mean coefficients over the window (wind axes of docs/interfaces.md)
+        # mean coefficients over the window, wind axes: drag along d, lift along (-sin a, cos a, 0)
         qs = fs.q_dyn * ref.area
         F = h["force"][win].mean(axis=0) if win.any() else h["force"][-1]
         M = h["moment"][win].mean(axis=0) if win.any() else h["moment"][-1]

@@ -1,7 +1,7 @@
 """Validated configuration of a coupled run (one frozen :class:`Config` per section).
 
 A case is one :class:`CaseConfig`, a TOML file or dict with the run-record
-sections of docs/interfaces.md::
+sections (Interfaces documentation, *Run config and run record*)::
 
     runner = "fsi_core.coupling:run_case"      # optional (the data layer's dispatch)
 
@@ -299,7 +299,7 @@ class ExcitationSettings(Config):
 
 @dataclass(frozen=True)
 class RunSettings(Config):
-    """Run kind and procedure (docs/design.md "Run procedure").
+    """Run kind and procedure (the design notes "Run procedure").
 
     1. ``steady_iterations`` (> 0) steady iterations with the structure frozen
        (stop at ``steady_orders`` orders of residual drop), or ``initial_state``:

@@ -26,7 +26,7 @@ from the :data:`~fsi_core.interpolation.rbf.rbf_kernels` registry:
 * ``lambda > 0`` smooths (regularised TPS); affine fields are still reproduced
   exactly, because the polynomial part is not penalised.
 
-Build once, apply many (docs/design.md): :class:`InterpolationOperator` holds the
+Build once, apply many (the design notes): :class:`InterpolationOperator` holds the
 factorisation and the target-side evaluation matrix, so that a field at the
 targets is ``H @ field`` with
 

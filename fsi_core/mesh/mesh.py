@@ -1,8 +1,8 @@
 """The face-based unstructured mesh shared by the CFD solver and the mesh deformation.
 
-See the mesh contract (docs/mesh_contract.md): flat C-contiguous float64/int64
-arrays; a 2-D mesh is a one-cell-thick extrusion in z whose front/back faces are
-in patches of kind "empty" (``mesh.ndim == 2``); interior faces come first,
+The mesh contract (the project's Mesh contract documentation), in short: flat
+C-contiguous float64/int64 arrays; a 2-D mesh is a one-cell-thick extrusion in z
+whose front/back faces are in patches of kind "empty" (``mesh.ndim == 2``); interior faces come first,
 sorted by left cell, then the boundary faces grouped by patch; baffles (embedded
 zero-thickness surfaces) become two boundary faces per face, twins of each
 other, in the baffle's patch.

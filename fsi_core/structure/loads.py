@@ -23,7 +23,7 @@ coupled energy balance right, and it is tested.
 
 For a run on a fixed set of faces the mode shapes never change, so
 :class:`GeneralizedForceOperator` precomputes ``G = [phi_i(x_f) S_f]`` once;
-each step is then one small dense matrix-vector product (``docs/design.md``:
+each step is then one small dense matrix-vector product (``the design notes``:
 "Linear pieces are precomputed once").
 """
 

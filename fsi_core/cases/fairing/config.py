@@ -95,7 +95,7 @@ field fixed; the monitor point is the end of the fairing, ``(L, 0, R)``
 [alpha]``, ``wake_beta_deg = beta``), so each condition's separated wake is
 resolved.
 
-**Run procedure** (docs/design.md). (1) Converge the flow with the structure
+**Run procedure** (the design notes). (1) Converge the flow with the structure
 frozen: ``steady_iterations = 150`` implicit local-time-stepping iterations
 (stop at ``steady_orders = 3``; the separated flow of this bluff body does not
 converge to a steady state, it reaches ~2 orders), then ``frozen_steps = 60``

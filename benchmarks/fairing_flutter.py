@@ -39,7 +39,6 @@ band) is listed under ``refused`` with the reason. Writes
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -50,106 +49,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
 
 from data import Dataset  # noqa: E402
-from fsi_core.analysis import identify_gaf_from_record  # noqa: E402
-from fsi_core.analysis.frf import IdentificationError  # noqa: E402
 from fsi_core.analysis.calibration import (  # noqa: E402
     AeroelasticSystem,
     calibrate_decay,
-    held_force_eigenvalues,
 )
-from fsi_core.analysis.flutter import ModalStructure, damping_measures, eigen_sweep, plot_vg  # noqa: E402
+from fsi_core.analysis.flutter import damping_measures, plot_vg  # noqa: E402
+from fsi_core.analysis.frf import IdentificationError  # noqa: E402
 from fsi_core.analysis.verdict import classify_interval  # noqa: E402
+from fsi_core.cases.fairing.flutter import (  # noqa: E402
+    Q_GRID,
+    analyse_record,
+    record_condition,
+)
+from fsi_core.cases.fairing.flutter import finite as _f  # noqa: E402
 from fsi_core.cases.fairing.studies import FREE_RELEASE_ETA  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-Q_REPORT = (400.0, 700.0, 800.0, 1000.0, 1200.0)
 #: The paper's Table 2 working conditions: (Mach, q [Pa], T [K]).
 TABLE2 = ((0.5, 700.0, 218.6), (0.6, 1000.0, 220.0))
-Q_GRID = np.geomspace(50.0, 20000.0, 80)
 TARGETS = {"eigen_rel_error": 0.05, "reproducibility": 0.95, "q_flutter_change": 0.10,
            "free_response_agreement": 0.95, "calibration_coverage": [0.90, 0.98]}
-
-
-def _structure(rec, damping: float) -> ModalStructure:
-    """Mass-normalised modes at the run's frequencies (its thickness factor already applied)."""
-    w = 2.0 * np.pi * np.asarray(rec.summary["mode_frequencies_hz"], dtype=float)
-    return ModalStructure(np.eye(w.size), np.diag(w**2), damping_ratios=damping,
-                          meta={"source": f"run {rec.run_id}"})
-
-
-def _f(x):
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
-
-
-def _condition(rec) -> dict:
-    cfg = rec.config
-    ex = cfg["run"]["excitation"] if cfg["run"].get("excitation") else {}
-    return {"mach": cfg["flight"]["mach"], "alpha": cfg["flight"]["alpha_deg"],
-            "q_run": cfg["flight"]["q_dyn"], "tau": cfg["structure"]["tau"],
-            "temperature": cfg["flight"].get("temperature"),
-            "dt": cfg["run"]["dt"], "seed": ex.get("seed"), "displacement": ex.get("displacement"),
-            "size_factor": cfg["mesh"].get("size_factor"), "preset": cfg["mesh"]["preset"]}
-
-
-def analyse_identification(rec, damping: float, extra_damping=()) -> tuple[dict, object]:
-    t0 = time.perf_counter()
-    ident = identify_gaf_from_record(rec)
-    st = _structure(rec, damping)
-    sweep = eigen_sweep(st, ident.model, Q_GRID, replicates=ident.replicates)
-    fp = sweep.flutter
-    damping_at = {}
-    for q in Q_REPORT:
-        d = sweep.damping_at(q)
-        ci = np.asarray(d.get("delta_ci")) if d.get("delta_ci") is not None else None
-        fci = np.asarray(d.get("frequency_ci")) if d.get("frequency_ci") is not None else None
-        damping_at[f"{q:g}"] = {
-            "delta": [_f(v) for v in d["delta"]],
-            "delta_ci": None if ci is None else [[_f(a), _f(b)] for a, b in zip(ci[0], ci[1], strict=True)],
-            "frequency_hz": [_f(v) for v in d["frequency_hz"]],
-            "frequency_ci": (None if fci is None else
-                             [[_f(a), _f(b)] for a, b in zip(fci[0], fci[1], strict=True)]),
-            "class": (None if ci is None else
-                      [str(classify_interval(a, b)) for a, b in zip(ci[0], ci[1], strict=True)]),
-        }
-    bands = ident.frf.band_checks
-    # the weak coupling's hold lag on the identified system, mode 1 at 800 Pa
-    system = AeroelasticSystem(st.M, st.C, st.K, ident.model, 800.0)
-    exact = system.eigenvalues()
-    exact = exact[exact.imag > 0]
-    w1 = st.omega[0]
-    e1 = exact[np.argmin(np.abs(exact.imag - w1))]
-    bias = {}
-    for hold in ("zero", "linear"):
-        lam = held_force_eigenvalues(system, rec.config["run"]["dt"], hold)
-        lam = lam[lam.imag > 0]
-        bias[hold] = _f(damping_measures(lam[np.argmin(np.abs(lam - e1))])["delta"]
-                        - damping_measures(e1)["delta"])
-    by_damping = {}
-    for z in extra_damping:
-        fz = eigen_sweep(_structure(rec, z), ident.model, Q_GRID, replicates=ident.replicates).flutter
-        by_damping[f"{z:g}"] = {"q_flutter_pa": _f(fz.q_flutter),
-                                "q_flutter_ci": [_f(v) for v in (fz.q_flutter_ci or (None, None))],
-                                "flutter_mode": None if fz.mode is None else int(fz.mode) + 1,
-                                "status": fz.status, "bound": fz.bound}
-    point = {
-        **_condition(rec), "run_id": rec.run_id, "q_flutter_by_damping": by_damping,
-        "q_flutter_pa": _f(fp.q_flutter), "q_flutter_ci": [_f(v) for v in (fp.q_flutter_ci or (None, None))],
-        "flutter_status": fp.status, "flutter_bound": fp.bound,
-        "flutter_mode": None if fp.mode is None else int(fp.mode) + 1,
-        "flutter_frequency_hz": _f(fp.frequency_hz),
-        "damping_at_q": damping_at,
-        "coherence_min": _f(min(b["coherence_mean"] for b in bands)),
-        "band_checks": bands,
-        "fit": {k: ident.fit_report.get(k) for k in ("n_poles", "z", "chi2_per_dof", "consistent_with_noise")},
-        "nonlinear_ratio": _f(ident.frf.nonlinear_ratio),
-        "structural_damping": damping,
-        "hold_bias_mode1_800pa": bias,
-        "wall_s_run": _f(rec.summary.get("wall_s")),
-        "mode_scale": [float(v) for v in rec.summary["mode_scale"]],
-        "length": float(rec.summary["reference"]["length"]),
-        "analysis_s": time.perf_counter() - t0,
-    }
-    return point, (ident, sweep, st)
 
 
 def _key(p, *drop):
@@ -242,7 +161,7 @@ def free_response_agreement(ds, points, objs, n_samples: int) -> dict:
     rows = []
     for _, r in free.iterrows():
         rec = ds.record(r["run_id"], histories=False)
-        c = _condition(rec)
+        c = record_condition(rec)
         p = _primary(points, c)
         if p is None:
             continue
@@ -415,9 +334,9 @@ def main(argv=None) -> int:
     points, objs, refused = [], [], []
     for rec in recs:
         try:
-            p, o = analyse_identification(rec, args.damping, args.also_damping)
+            p, o = analyse_record(rec, args.damping, args.also_damping)
         except IdentificationError as exc:  # e.g. coherence too low: reported, not analysed
-            refused.append({**_condition(rec), "run_id": rec.run_id, "identification_error": str(exc)})
+            refused.append({**record_condition(rec), "run_id": rec.run_id, "identification_error": str(exc)})
             print(f"{rec.run_id}: {exc}", flush=True)
             continue
         points.append(p)

@@ -40,22 +40,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
-from fairing_flutter import (  # noqa: E402
-    Q_GRID,
-    _structure,
-    analyse_identification,
-    free_response_agreement,
-)
+from fairing_flutter import free_response_agreement  # noqa: E402
 from fairing_studies import study_dataset  # noqa: E402
 
 from data import Dataset, study  # noqa: E402
 from data.schema import run_id_for  # noqa: E402
 from data.spec import load_spec  # noqa: E402
 from fsi_core.analysis import DEFAULT_TOL  # noqa: E402
-from fsi_core.analysis.flutter import eigen_sweep  # noqa: E402
 from fsi_core.analysis.frf import IdentificationError  # noqa: E402
-from fsi_core.analysis.verdict import classify_interval  # noqa: E402
 from fsi_core.cases.fairing import studies  # noqa: E402
+from fsi_core.cases.fairing.flutter import analyse_record, thickness_rows  # noqa: E402
 
 NAME = "fairing_flutter_map"
 TAUS = tuple(studies.TAUS)
@@ -71,67 +65,20 @@ MODEL_WHY = (
 )
 
 
-def _fin(v):
-    return None if v is None or not math.isfinite(float(v)) else float(v)
-
-
-def _flutter(fp) -> dict:
-    return {
-        "q_flutter_pa": _fin(fp.q_flutter),
-        "q_flutter_ci": [_fin(v) for v in (fp.q_flutter_ci or (None, None))],
-        "mode": None if fp.mode is None else int(fp.mode) + 1,
-        "status": fp.status,
-        "bound": fp.bound,
-    }
-
-
-def _damping(sweep, q) -> dict:
-    d = sweep.damping_at(q)
-    ci = d.get("delta_ci")
-    out = {
-        "delta": [_fin(v) for v in d["delta"]],
-        "frequency_hz": [_fin(v) for v in d["frequency_hz"]],
-    }
-    if ci is not None:
-        out["delta_ci"] = [[_fin(a), _fin(b)] for a, b in zip(ci[0], ci[1], strict=True)]
-        out["class"] = [str(classify_interval(a, b)) for a, b in zip(ci[0], ci[1], strict=True)]
-    return out
-
-
 def analyse_point(rec) -> tuple[dict, list, object]:
     """One map point: the flutter rows (tau x zeta) and the decay rates at ``Q_READ``."""
-    p, (ident, sweep, st) = analyse_identification(rec, 0.0, ())
-    rows = []
-    for tau in TAUS:
-        for z in ZETAS:
-            s = _structure(rec, z)
-            s = s.with_thickness(tau) if tau != 1.0 else s
-            sw = (
-                sweep
-                if (tau == 1.0 and z == 0.0)
-                else eigen_sweep(s, ident.model, Q_GRID, replicates=ident.replicates)
-            )
-            row = {
-                "mach": p["mach"],
-                "alpha": p["alpha"],
-                "tau": tau,
-                "zeta": z,
-                **_flutter(sw.flutter),
-                "run_id": rec.run_id,
-            }
-            if z == 0.0:
-                row["damping_800"] = _damping(sw, 800.0)
-            rows.append(row)
+    p, (ident, sweep, st) = analyse_record(rec, 0.0, (), q_report=Q_READ)
+    rows = thickness_rows(rec, ident, TAUS, ZETAS, sweeps={(1.0, 0.0): sweep})
     point = {
         "mach": p["mach"],
         "alpha": p["alpha"],
         "run_id": rec.run_id,
-        "damping_at_q": {f"{q:g}": _damping(sweep, q) for q in Q_READ},
+        "damping_at_q": p["damping_at_q"],
         "coherence_min": p["coherence_min"],
         "fit": p["fit"],
-        "inner_convergence": rec.summary.get("inner_convergence"),
+        "inner_convergence": p["inner_convergence"],
         "wall_s_run": p["wall_s_run"],
-        "cpu_s_run": rec.summary.get("cpu_s"),
+        "cpu_s_run": p["cpu_s_run"],
     }
     return point, rows, (p, (ident, sweep, st))
 

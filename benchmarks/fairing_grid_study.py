@@ -43,7 +43,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
-from fairing_flutter import analyse_identification  # noqa: E402
 from fairing_studies import study_dataset  # noqa: E402
 
 from data import Dataset, study  # noqa: E402
@@ -51,6 +50,7 @@ from data.schema import run_id_for  # noqa: E402
 from fsi_core.analysis.convergence import first_converged, refinement_study  # noqa: E402
 from fsi_core.analysis.frf import IdentificationError  # noqa: E402
 from fsi_core.cases.fairing import studies  # noqa: E402
+from fsi_core.cases.fairing.flutter import aero_mode, analyse_record  # noqa: E402
 
 NAME = "fairing_grid_study"
 Q_REF = 800.0
@@ -94,36 +94,6 @@ def _resolved_ids(planned: dict) -> dict:
     return ids
 
 
-def _fin(v):
-    return None if not math.isfinite(v) else float(v)
-
-
-def aero_mode1(ident, st, q: float) -> dict:
-    """Mode-1 aerodynamic damping ratio and stiffness ratio at ``q`` from ``H_11(i w_1)``.
-
-    With mass-normalised modes ``eta'' + (C - q Im H / w) eta' + (K - q Re H) eta = 0`` at
-    ``s = i w``: the aerodynamic damping ratio is ``-q Im H_11 / (2 w_1^2)`` (positive =
-    damping) and the aerodynamic stiffness ratio ``-q Re H_11 / w_1^2`` (relative change of
-    ``w_1^2``). The interval is the 2.5-97.5 % range over the identification's replicates.
-    """
-    w1 = float(st.omega[0])
-
-    def both(model):
-        h = complex(model.transfer(1j * w1)[0, 0])
-        return -q * h.imag / (2.0 * w1**2), -q * h.real / w1**2
-
-    z, k = both(ident.model)
-    reps = np.array([both(m) for m in ident.replicates]) if ident.replicates else np.empty((0, 2))
-    ci = np.percentile(reps, [2.5, 97.5], axis=0) if len(reps) >= 2 else np.full((2, 2), np.nan)
-    return {
-        "damping_ratio": _fin(z),
-        "damping_ratio_ci": [_fin(ci[0, 0]), _fin(ci[1, 0])],
-        "stiffness_ratio": _fin(k),
-        "stiffness_ratio_ci": [_fin(ci[0, 1]), _fin(ci[1, 1])],
-        "omega_1_rad_s": w1,
-    }
-
-
 def _level_name(f: float) -> str:
     from fsi_core.cases.fairing.mesh import PRESETS
 
@@ -143,7 +113,7 @@ def analyse(ds, ids: dict) -> tuple[list, list, list]:
             continue
         rec = ds.record(rid)
         try:
-            p, (ident, sweep, st) = analyse_identification(rec, 0.0, (0.01,))
+            p, (ident, sweep, st) = analyse_record(rec, 0.0, (0.01,))
         except IdentificationError as exc:
             refused.append(
                 {
@@ -169,7 +139,7 @@ def analyse(ds, ids: dict) -> tuple[list, list, list]:
                 "cells_across_diameter": diameter / float(s["mesh"]["sizes"]["surface"]),
                 "cd": float(s["cd"]),
                 "cm": float(s["cm"]),
-                "mode1_aero": aero_mode1(ident, st, Q_REF),
+                "mode1_aero": aero_mode(ident, st, Q_REF),
                 "mode1_delta_800": d800["delta"][0],
                 "mode1_delta_ci_800": (d800["delta_ci"] or [None])[0],
                 "mode1_frequency_hz_800": d800["frequency_hz"][0],

@@ -22,7 +22,8 @@ start at release.
 Runs go to the studies' working dataset (``runs/fairing_studies`` or
 ``$FAIRING_STUDY_DATASET``; ``--dataset`` for another). Writes
 ``benchmarks/results/fairing_timestep.json`` (keys ``variants``, ``reference``,
-``holds``, ``recommended_dt_s``, ``inner_converged``, ``converged``, ``missing``,
+``holds``, ``recommended_dt_s``, ``dt_axis_by_solver``,
+``inner_converged``, ``converged``, ``missing``,
 ``cost``) and
 ``fairing_timestep.png``.
 """
@@ -37,7 +38,6 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
-from fairing_flutter import analyse_identification  # noqa: E402
 from fairing_studies import study_dataset  # noqa: E402
 
 from data import Dataset, study  # noqa: E402
@@ -45,6 +45,7 @@ from data.schema import run_id_for  # noqa: E402
 from data.spec import load_spec  # noqa: E402
 from fsi_core.analysis.frf import IdentificationError  # noqa: E402
 from fsi_core.cases.fairing import studies  # noqa: E402
+from fsi_core.cases.fairing.flutter import analyse_record  # noqa: E402
 
 NAME = "fairing_timestep"
 STUDY = "flutter_timestep"
@@ -104,7 +105,7 @@ def analyse(ds, cfgs) -> tuple[list, list]:
             continue
         rec = ds.record(rid)
         try:
-            p, _ = analyse_identification(rec, 0.0, (0.01,))
+            p, _ = analyse_record(rec, 0.0, (0.01,))
         except IdentificationError as exc:
             rows.append({**base, "identification_error": str(exc)})
             continue
@@ -166,9 +167,30 @@ def main(argv=None) -> int:
     def is_default(r):
         return r["inner_iterations"] == default_inner and r["inner_solver"] == default_solver
 
-    on_dt = [r for r in ok if is_default(r)]
+    def dt_axis(solver):
+        """The step axis of one inner solver at the default cap: reference, holds, passing."""
+        on = [
+            r for r in ok
+            if r["inner_iterations"] == default_inner and r["inner_solver"] == solver
+        ]
+        ref = min(on, key=lambda r: r["dt_s"]) if on else None
+        held = [_against(r, ref) for r in on if r is not ref]
+        return on, ref, held, [h["dt_s"] for h in held if h["holds"]]
+
+    # the step axis of every inner solver run at more than one step (the default's is the headline)
+    by_solver = {}
+    for solver in sorted({r["inner_solver"] for r in ok}):
+        on, ref, held, ok_dt = dt_axis(solver)
+        if len(on) < 2:
+            continue
+        by_solver[solver] = {
+            "reference": _ref(ref),
+            "holds": held,
+            "recommended_dt_s": max(ok_dt) if ok_dt else ref["dt_s"],
+            "coarser_step_holds": bool(ok_dt),
+        }
+    on_dt, ref_dt, _, _ = dt_axis(default_solver)
     on_inner = [r for r in ok if abs(r["dt_s"] - default_dt) < 1e-12]
-    ref_dt = min(on_dt, key=lambda r: r["dt_s"]) if on_dt else None
     # the inner axis' reference: the most converged inner solve (largest median drop per step)
     ref_inner = (
         max(on_inner, key=lambda r: r["median_residual_drop"] or -math.inf) if on_inner else None
@@ -202,6 +224,7 @@ def main(argv=None) -> int:
         "reference": {"dt_axis": _ref(ref_dt), "inner_axis": _ref(ref_inner)},
         "holds": {"dt_axis": holds_dt, "inner_axis": holds_inner},
         "recommended_dt_s": rec_dt,
+        "dt_axis_by_solver": by_solver,
         "inner_converged": inner_converged,
         "converged": converged,
         "default_dt_s": default_dt,
@@ -210,7 +233,8 @@ def main(argv=None) -> int:
             "a variant holds when its mode-1 decay rate and frequency at 800 Pa lie inside the "
             "reference's 95 % intervals; dt axis (default inner cap): reference = the smallest "
             "step; inner axis (default step): reference = the most converged inner solve "
-            "(largest median residual drop per step); recommended "
+            "(largest median residual drop per step); dt_axis_by_solver repeats the dt axis for "
+            "every inner solver run at two or more steps; recommended "
             "= the largest step that holds on the dt axis; converged = such a step exists and "
             "the default inner cap holds on the inner axis"
         ),
@@ -261,7 +285,7 @@ def main(argv=None) -> int:
     path = write_result(NAME, payload)
     for r in ok:
         print(
-            f"dt {r['dt_s']:<7g} inner {r['inner_iterations']:>3}: "
+            f"dt {r['dt_s']:<7g} {r['inner_solver']} {r['inner_iterations']:>3}: "
             f"delta1 {r['mode1_delta_800']:+.4f} "
             f"{r['mode1_delta_ci_800']}  f1 {r['mode1_frequency_hz_800']:.4f} Hz "
             f"{r['mode1_frequency_ci_800']}  capped {r['capped_fraction']}"

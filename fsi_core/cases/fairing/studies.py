@@ -198,7 +198,8 @@ BIAS_POINTS = [(0.6, 90.0), (0.4, 45.0)]
 #: inner solver; None = the preset's).
 TIMESTEP_POINTS = [(0.2, 90.0)]
 TIMESTEP_VARIANTS = [(0.01, None, None), (0.005, None, None), (0.0025, None, None),
-                     (0.005, 20, None), (0.005, 40, None), (0.005, None, "newton_krylov")]
+                     (0.005, 20, None), (0.005, 40, None), (0.005, None, "newton_krylov"),
+                     (0.01, None, "newton_krylov")]
 FLUTTER_ORDER = ("flutter_map", "flutter_repeat", "flutter_linear", "flutter_grid", "flutter_free",
                  "flutter_timestep")
 

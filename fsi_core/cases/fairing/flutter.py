@@ -1,0 +1,233 @@
+"""The fairing's flutter from one identification run: the eigen route on a run record.
+
+An identification run (a forced periodic-multisine run, see
+:func:`fsi_core.cases.fairing.studies.identification_run`) is turned into a
+stability answer in four steps, all of them here so that every study (the
+flutter points, the grid study, the time-step study, the map) reads a run the
+same way:
+
+1. identify the motion-induced GAF response per unit q, its noise, coherence
+   and the buffet spectrum, and fit a stable state-space with its replicates
+   (:func:`fsi_core.analysis.frf.identify_gaf_from_record`);
+2. couple it to the run's modal structure (:func:`record_structure`:
+   mass-normalised modes at the run's frequencies, so at its thickness factor,
+   with a stated structural damping ratio) and sweep q
+   (:func:`fsi_core.analysis.flutter.eigen_sweep`): per-mode decay rate per
+   cycle and frequency with their intervals (:func:`damping_summary`), q_f with
+   its interval and the flutter mode (:func:`flutter_summary`);
+3. the weak coupling's hold lag on the identified system (mode-1 decay rate
+   with the held force and with the ``force_linear`` predictor, minus the exact
+   one);
+4. optionally, q_f at other structural damping ratios, the thickness factor by
+   the paper's shortcut (:func:`thickness_rows`) and the mode-1 aerodynamic
+   damping and stiffness at one q (:func:`aero_mode`).
+
+Values that are not finite (q_f beyond the swept range, an interval bound that
+does not exist) are reported as ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from fsi_core.analysis.calibration import AeroelasticSystem, held_force_eigenvalues
+from fsi_core.analysis.flutter import ModalStructure, damping_measures, eigen_sweep
+from fsi_core.analysis.frf import identify_gaf_from_record
+from fsi_core.analysis.verdict import classify_interval
+
+__all__ = ["Q_GRID", "Q_REPORT", "finite", "record_structure", "record_condition",
+           "flutter_summary", "damping_summary", "aero_mode", "analyse_record", "thickness_rows"]
+
+#: Dynamic pressures [Pa] of the q sweep (log-spaced; q_f outside it is a bound).
+Q_GRID = np.geomspace(50.0, 20000.0, 80)
+#: Dynamic pressures [Pa] at which the per-mode decay rates are reported.
+Q_REPORT = (400.0, 700.0, 800.0, 1000.0, 1200.0)
+
+
+def finite(x):
+    """``float(x)``, or ``None`` for ``None`` and non-finite values (JSON-safe)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def record_structure(rec, damping: float = 0.0, tau: float = 1.0) -> ModalStructure:
+    """Mass-normalised modes at the run's frequencies (its thickness factor already applied).
+
+    ``tau`` scales them further by the paper's shortcut
+    (:meth:`ModalStructure.with_thickness`).
+    """
+    w = 2.0 * np.pi * np.asarray(rec.summary["mode_frequencies_hz"], dtype=float)
+    st = ModalStructure(np.eye(w.size), np.diag(w**2), damping_ratios=damping,
+                        meta={"source": f"run {rec.run_id}"})
+    return st.with_thickness(tau) if tau != 1.0 else st
+
+
+def record_condition(rec) -> dict:
+    """The flight condition and run settings that tell identification runs apart."""
+    cfg = rec.config
+    ex = cfg["run"]["excitation"] if cfg["run"].get("excitation") else {}
+    return {"mach": cfg["flight"]["mach"], "alpha": cfg["flight"]["alpha_deg"],
+            "q_run": cfg["flight"]["q_dyn"], "tau": cfg["structure"]["tau"],
+            "temperature": cfg["flight"].get("temperature"),
+            "dt": cfg["run"]["dt"], "seed": ex.get("seed"), "displacement": ex.get("displacement"),
+            "size_factor": cfg["mesh"].get("size_factor"), "preset": cfg["mesh"]["preset"]}
+
+
+def flutter_summary(fp) -> dict:
+    """q_f [Pa], its interval, the flutter mode (1-based), status and bound of a sweep's flutter."""
+    return {
+        "q_flutter_pa": finite(fp.q_flutter),
+        "q_flutter_ci": [finite(v) for v in (fp.q_flutter_ci or (None, None))],
+        "mode": None if fp.mode is None else int(fp.mode) + 1,
+        "status": fp.status,
+        "bound": fp.bound,
+        "frequency_hz": finite(fp.frequency_hz),
+    }
+
+
+def damping_summary(sweep, q: float) -> dict:
+    """Per-mode decay rate per cycle and frequency at ``q``, their intervals and classes.
+
+    ``class`` is :func:`fsi_core.analysis.verdict.classify_interval` of each
+    mode's decay-rate interval (``undetermined`` when it straddles zero);
+    ``None`` when the sweep has no replicates.
+    """
+    d = sweep.damping_at(q)
+    ci = d.get("delta_ci")
+    fci = d.get("frequency_ci")
+    ci = None if ci is None else np.asarray(ci)
+    fci = None if fci is None else np.asarray(fci)
+    pairs = None if ci is None else list(zip(ci[0], ci[1], strict=True))
+    return {
+        "delta": [finite(v) for v in d["delta"]],
+        "delta_ci": None if pairs is None else [[finite(a), finite(b)] for a, b in pairs],
+        "frequency_hz": [finite(v) for v in d["frequency_hz"]],
+        "frequency_ci": (None if fci is None else
+                         [[finite(a), finite(b)] for a, b in zip(fci[0], fci[1], strict=True)]),
+        "class": None if pairs is None else [str(classify_interval(a, b)) for a, b in pairs],
+    }
+
+
+def aero_mode(ident, st: ModalStructure, q: float, mode: int = 0) -> dict:
+    """A mode's aerodynamic damping ratio and stiffness ratio at ``q`` from ``H_ii(i w_i)``.
+
+    With mass-normalised modes ``eta'' + (C - q Im H / w) eta' + (K - q Re H) eta = 0`` at
+    ``s = i w``: the aerodynamic damping ratio is ``-q Im H_ii / (2 w_i^2)`` (positive =
+    damping) and the aerodynamic stiffness ratio ``-q Re H_ii / w_i^2`` (relative change of
+    ``w_i^2``). The interval is the 2.5-97.5 % range over the identification's replicates
+    (``None`` with fewer than two).
+    """
+    w = float(st.omega[mode])
+
+    def both(model):
+        h = complex(model.transfer(1j * w)[mode, mode])
+        return -q * h.imag / (2.0 * w**2), -q * h.real / w**2
+
+    z, k = both(ident.model)
+    reps = np.array([both(m) for m in ident.replicates]) if ident.replicates else np.empty((0, 2))
+    ci = np.percentile(reps, [2.5, 97.5], axis=0) if len(reps) >= 2 else np.full((2, 2), np.nan)
+    return {
+        "damping_ratio": finite(z),
+        "damping_ratio_ci": [finite(ci[0, 0]), finite(ci[1, 0])],
+        "stiffness_ratio": finite(k),
+        "stiffness_ratio_ci": [finite(ci[0, 1]), finite(ci[1, 1])],
+        "omega_rad_s": w,
+    }
+
+
+def _hold_bias(st, model, dt: float, q: float = 800.0) -> dict:
+    """Mode-1 decay rate with the held force (``zero``) and ``force_linear``, minus the exact."""
+    system = AeroelasticSystem(st.M, st.C, st.K, model, q)
+    exact = system.eigenvalues()
+    exact = exact[exact.imag > 0]
+    e1 = exact[np.argmin(np.abs(exact.imag - st.omega[0]))]
+    bias = {}
+    for hold in ("zero", "linear"):
+        lam = held_force_eigenvalues(system, dt, hold)
+        lam = lam[lam.imag > 0]
+        bias[hold] = finite(damping_measures(lam[np.argmin(np.abs(lam - e1))])["delta"]
+                            - damping_measures(e1)["delta"])
+    return bias
+
+
+def analyse_record(rec, damping: float = 0.0, extra_damping=(0.01,), *, q_grid=Q_GRID,
+                   q_report=Q_REPORT, identify: dict | None = None) -> tuple[dict, tuple]:
+    """The eigen-route flutter point of one identification run.
+
+    ``damping``: the structural damping ratio of the headline sweep (0 = the
+    paper's setting); ``extra_damping``: further ratios at which q_f is also
+    reported (``q_flutter_by_damping``; with no structural damping a mode whose
+    aerodynamic damping is negative grows at every q, so q_f is "below the
+    range"). ``identify``: keywords of
+    :func:`~fsi_core.analysis.frf.identify_gaf_from_record`.
+
+    Returns ``(point, (identification, sweep, structure))``; ``point`` is a
+    JSON-ready dict (condition, q_f and its interval, ``damping_at_q`` at every
+    ``q_report``, coherence, fit report, hold bias at 800 Pa, run cost). Raises
+    :class:`~fsi_core.analysis.frf.IdentificationError` for a run the
+    identification refuses.
+    """
+    t0 = time.perf_counter()
+    ident = identify_gaf_from_record(rec, **(identify or {}))
+    st = record_structure(rec, damping)
+    sweep = eigen_sweep(st, ident.model, q_grid, replicates=ident.replicates)
+    fp = flutter_summary(sweep.flutter)
+    by_damping = {}
+    for z in extra_damping:
+        fz = flutter_summary(eigen_sweep(record_structure(rec, z), ident.model, q_grid,
+                                         replicates=ident.replicates).flutter)
+        by_damping[f"{z:g}"] = {"q_flutter_pa": fz["q_flutter_pa"],
+                                "q_flutter_ci": fz["q_flutter_ci"], "flutter_mode": fz["mode"],
+                                "status": fz["status"], "bound": fz["bound"]}
+    bands = ident.frf.band_checks
+    point = {
+        **record_condition(rec), "run_id": rec.run_id, "q_flutter_by_damping": by_damping,
+        "q_flutter_pa": fp["q_flutter_pa"], "q_flutter_ci": fp["q_flutter_ci"],
+        "flutter_status": fp["status"], "flutter_bound": fp["bound"],
+        "flutter_mode": fp["mode"], "flutter_frequency_hz": fp["frequency_hz"],
+        "damping_at_q": {f"{q:g}": damping_summary(sweep, q) for q in q_report},
+        "coherence_min": finite(min(b["coherence_mean"] for b in bands)),
+        "band_checks": bands,
+        "fit": {k: ident.fit_report.get(k)
+                for k in ("n_poles", "z", "chi2_per_dof", "consistent_with_noise")},
+        "nonlinear_ratio": finite(ident.frf.nonlinear_ratio),
+        "structural_damping": damping,
+        "hold_bias_mode1_800pa": _hold_bias(st, ident.model, rec.config["run"]["dt"]),
+        "wall_s_run": finite(rec.summary.get("wall_s")),
+        "cpu_s_run": finite(rec.summary.get("cpu_s")),
+        "inner_convergence": rec.summary.get("inner_convergence"),
+        "mode_scale": [float(v) for v in rec.summary["mode_scale"]],
+        "length": float(rec.summary["reference"]["length"]),
+        "analysis_s": time.perf_counter() - t0,
+    }
+    return point, (ident, sweep, st)
+
+
+def thickness_rows(rec, ident, taus, zetas, *, q_grid=Q_GRID, q_damping: float = 800.0,
+                   sweeps: dict | None = None) -> list:
+    """q_f per thickness factor (the paper's shortcut) and structural damping ratio.
+
+    One row per ``(tau, zeta)``: :func:`flutter_summary` of the sweep with the
+    run's structure scaled by ``tau`` (:func:`record_structure`) and damping
+    ``zeta``, plus the per-mode decay rates at ``q_damping`` for ``zeta`` 0.
+    ``sweeps``: sweeps already made, keyed by ``(tau, zeta)``, reused as they are.
+    """
+    cond = record_condition(rec)
+    rows = []
+    for tau in taus:
+        for z in zetas:
+            sw = (sweeps or {}).get((tau, z))
+            if sw is None:
+                sw = eigen_sweep(record_structure(rec, z, tau), ident.model, q_grid,
+                                 replicates=ident.replicates)
+            row = {"mach": cond["mach"], "alpha": cond["alpha"], "tau": tau, "zeta": z,
+                   **flutter_summary(sw.flutter), "run_id": rec.run_id}
+            if z == 0.0:
+                row[f"damping_{q_damping:g}"] = damping_summary(sw, q_damping)
+            rows.append(row)
+    return rows

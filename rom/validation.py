@@ -506,8 +506,12 @@ def flutter_reference(records, *, identify=None, progress=None) -> list[dict]:
     return out
 
 
-def _qf_capped(fp, qmax) -> float:
-    return float(fp.q_flutter) if fp.found else float(qmax)
+def _qf_capped(fp, qmin, qmax) -> float:
+    """q_f, or the end of the swept range it lies beyond (censored): the bottom when a mode
+    already grows at the first q (``unstable_at_start``), else the top."""
+    if fp.found:
+        return float(fp.q_flutter)
+    return float(qmin) if fp.unstable_at_start else float(qmax)
 
 
 def _governing_class(verdicts) -> str:
@@ -550,7 +554,11 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
     -------
     dict
         Per family: ``q_flutter_rel_error`` (mean over held-out conditions of
-        ``|q_f - q_f,ref| / q_f,ref``, q_f capped at the sweep's top), its max,
+        ``|q_f - q_f,ref| / q_f,ref``; a q_f beyond the sweep counts as the end it lies
+        beyond: the top for no crossing, the bottom when a mode already grows at the
+        first q), its max, ``n_reference_crossing`` (held-out conditions whose
+        reference crosses inside the sweep) and ``n_both_censored`` (model and
+        reference beyond the same end: error 0 by censoring, not a measured agreement),
         ``mode1_damping_mae`` (mean ``|delta_1 - delta_1,ref|`` per cycle at
         ``q_damping``), ``frf_rel_error`` (:func:`rom.parametric.frf_error` on the
         reference's coherent samples, mean), ``class_agreement_decisive`` (fraction of
@@ -566,7 +574,7 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
     from .scaling import mode_scale as _mode_scale
 
     q = np.asarray(q_dyn, dtype=float)
-    qmax = float(q.max())
+    qmin, qmax = float(q.min()), float(q.max())
     base = model if model.is_mass_normalised else model.mass_normalised()
     s = _mode_scale(base)
     st = _structure(base, 1.0, damping_ratios)
@@ -576,8 +584,9 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
         true_qf = None
         if truth is not None:
             true_qf = _qf_capped(eigen_sweep(st, truth(r["mach"], r["alpha_deg"], r["velocity"]),
-                                             q).flutter, qmax)
-        ref_rows.append({"qf": _qf_capped(sw.flutter, qmax), "ci": sw.flutter.q_flutter_ci,
+                                             q).flutter, qmin, qmax)
+        ref_rows.append({"qf": _qf_capped(sw.flutter, qmin, qmax), "ci": sw.flutter.q_flutter_ci,
+                         "status": sw.flutter.status,
                          "delta1": float(sw.damping_at(q_damping)["delta"][0]),
                          "true_qf": true_qf})
     decisive = []
@@ -591,6 +600,7 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
     out = {}
     for name, rom in models.items():
         pts, errs, dmae, frf, evs, errs_t = [], [], [], [], [], []
+        both_censored = 0
         for r, rr in zip(reference, ref_rows, strict=True):
             t0 = time.perf_counter()
             nominal, _ = rom_replicates(rom, r["mach"], r["alpha_deg"], velocity=r["velocity"],
@@ -604,15 +614,18 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
                                       f"fails: {exc}", "rel_error": math.inf})
                 continue
             evs.append(time.perf_counter() - t0)
-            qf = _qf_capped(sw.flutter, qmax)
+            qf = _qf_capped(sw.flutter, qmin, qmax)
             e = abs(qf - rr["qf"]) / rr["qf"]
+            if sw.flutter.status == rr["status"] != "flutter":
+                both_censored += 1  # both beyond the same end of the range: error 0 by censoring
             d1 = float(sw.damping_at(q_damping)["delta"][0])
             fe = frf_error(nominal, r["frf"])
             errs.append(e)
             dmae.append(abs(d1 - rr["delta1"]))
             frf.append(fe)
             row = {"mach": r["mach"], "alpha_deg": r["alpha_deg"], "q_flutter_pa": qf,
-                   "q_flutter_ref_pa": rr["qf"], "q_flutter_ref_ci": rr["ci"], "rel_error": e,
+                   "status": sw.flutter.status, "q_flutter_ref_pa": rr["qf"],
+                   "q_flutter_ref_ci": rr["ci"], "reference_status": rr["status"], "rel_error": e,
                    "mode1_delta": d1, "mode1_delta_ref": rr["delta1"], "frf_rel_error": fe}
             if rr["true_qf"] is not None:
                 row["q_flutter_true_pa"] = rr["true_qf"]
@@ -650,6 +663,8 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
             "frf_rel_error": float(np.nanmean(frf)) if frf else float("nan"),
             "class_agreement_decisive": float(np.mean(agree)) if agree else float("nan"),
             "n_decisive": len(agree),
+            "n_reference_crossing": sum(rr["status"] == "flutter" for rr in ref_rows),
+            "n_both_censored": both_censored,
             "eval_s": float(np.median(evs)) if evs else float("nan"),
             "points": pts,
         }

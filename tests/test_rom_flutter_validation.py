@@ -109,3 +109,16 @@ def test_a_model_that_cannot_be_swept_is_counted_failed_not_raised(setup):
     assert "M - q D2" in res["bad"]["failures"][0]
     assert res["bad"]["q_flutter_rel_error"] == float("inf")
     assert res["good"]["n_failed"] == 0 and np.isfinite(res["good"]["q_flutter_rel_error"])
+
+
+def test_a_reference_unstable_at_the_first_q_counts_as_the_bottom_of_the_range(setup):
+    """With no structural damping the held-out system's mode 1 already grows at the first q:
+    its q_f lies below the sweep, so it counts as the bottom of the range (not the top, which
+    would call it stable), and a model beyond the same end is counted as censored."""
+    *_, ref, _, own = setup
+    res = flutter_validation({"quasi_steady": own}, ref, MODEL, Q, damping_ratios=0.0)
+    p = res["quasi_steady"]["points"][0]
+    assert p["reference_status"] == "unstable_at_start"
+    assert p["q_flutter_ref_pa"] == pytest.approx(Q[0])
+    assert res["quasi_steady"]["n_reference_crossing"] == 0
+    assert res["quasi_steady"]["n_both_censored"] == (p["status"] == "unstable_at_start")

@@ -24,7 +24,10 @@ file's content, not by where the file lies.
 Entries that only say how a run is executed (:data:`EXECUTION_PATHS`:
 ``run.directory``, ``run.checkpoint_every``, ``run.resume``,
 ``run.show_progress``, ``solver.output.directory``) are left out of the run
-id: a run checkpointed elsewhere or more often is the same run.
+id: a run checkpointed elsewhere or more often is the same run. So are settings
+added after runs were stored while they hold the value that reproduces those runs
+(:data:`fsi_core.coupling.record.NEUTRAL_DEFAULTS`): adding a setting does not
+re-key the stored runs.
 
 The *settings hash* groups runs made with the same numerics: it is the same
 hash restricted to the config's ``runner``, ``mesh`` and ``solver`` entries

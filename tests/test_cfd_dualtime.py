@@ -168,3 +168,47 @@ def test_lusgs_limiter_is_frozen_within_a_step():
     phi_free = free.disc.phi.copy()
     free.disc.residual(free.u)
     assert np.array_equal(free.disc.phi, phi_free)
+
+
+def _converged_vortex(guess):
+    return _vortex_solver(
+        TimeSettings(
+            mode="unsteady",
+            dt=0.05,
+            inner_iterations=100,
+            inner_orders=5.0,
+            min_inner_iterations=3,
+            pseudo_cfl=1e3,
+            initial_guess=guess,
+        )
+    )
+
+
+def test_extrapolated_initial_guess_starts_closer_and_ends_at_the_same_state():
+    """On a smooth flow with converged steps, ``initial_guess = "extrapolate"`` starts the
+    inner iterations of every BDF2 step from a first-order predictor: its first inner
+    residual is smaller than from the previous state, and the converged states agree to the
+    inner tolerance. The BDF1 first step starts from U_n either way."""
+    prev, extr = _converged_vortex("previous"), _converged_vortex("extrapolate")
+    rp = [prev.step() for _ in range(8)]
+    re = [extr.step() for _ in range(8)]
+    assert all(r.converged for r in rp + re)
+    assert re[0].residuals[0] == rp[0].residuals[0]
+    for a, b in zip(rp[2:], re[2:], strict=True):
+        assert b.residuals[0] < 0.5 * a.residuals[0], (a.residuals[0], b.residuals[0])
+    diff = np.linalg.norm(extr.u - prev.u) / np.linalg.norm(prev.u - prev.u.mean(axis=0))
+    assert diff < 1e-3, diff
+
+
+def test_extrapolation_keeps_the_previous_state_where_it_would_halve_density_or_pressure():
+    sol = _converged_vortex("extrapolate")
+    sol.step()
+    sol.step()
+    un = sol.u_n.copy()
+    sol.u_nm1[0, 0] = 3.0 * un[0, 0]  # extrapolated density would be negative in cell 0
+    sol.u_nm1[1, 4] = 2.0 * un[1, 4]  # and the energy (so the pressure) far lower in cell 1
+    sol.u[:] = un
+    sol._extrapolate_guess(sol.dt_prev)
+    assert np.array_equal(sol.u[:2], un[:2])
+    w = np.arange(2, un.shape[0])
+    assert np.allclose(sol.u[w], 2.0 * un[w] - sol.u_nm1[w])

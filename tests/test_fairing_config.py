@@ -525,3 +525,17 @@ def _literal(words: str) -> str:
     import re
 
     return re.escape(words)
+
+
+def test_a_setting_at_its_neutral_default_does_not_change_the_run_id():
+    """A setting added after runs were stored (fsi_core.coupling.record.NEUTRAL_DEFAULTS)
+    leaves the identity of a config that holds its neutral value unchanged, so stored runs
+    keep their ids; another value is a different run."""
+    cfg = resolve_config(default_config())
+    assert cfg["solver"]["time"]["initial_guess"] == "previous"
+    without = copy.deepcopy(cfg)
+    del without["solver"]["time"]["initial_guess"]
+    assert run_id_for(cfg) == run_id_for(without)
+    other = copy.deepcopy(cfg)
+    other["solver"]["time"]["initial_guess"] = "extrapolate"
+    assert run_id_for(other) != run_id_for(cfg)

@@ -290,6 +290,20 @@ class TimeSettings(Config):
     reached the unlagged equations (Newton-Krylov: 2 orders in 2 iterations on the lagged
     ones, ending at 2.8 and 1.5 on the re-evaluated ones).
 
+    ``initial_guess``: the state the inner iterations of a physical step start from:
+    ``"previous"`` (the state at ``t_n``) or ``"extrapolate"`` (linear extrapolation
+    from ``t_{n-1}`` and ``t_n``, ``U_n + (dt / dt_prev) (U_n - U_{n-1})``, a first-order
+    accurate predictor of ``U_{n+1}`` where the previous guess is zeroth order; cells
+    where it would lower the density or the pressure below half their ``t_n`` values
+    start from ``U_n``). The residual target ``inner_orders`` is relative to the first
+    inner residual, so a closer guess ends a step closer to its solution for the same
+    relative drop. The first step after a start (BDF1) starts from ``U_n``. Measured on
+    the coarse fairing's identification run (Ma 0.6 / 90 deg, dt 0.005 s, first 40-60
+    steps): with Newton-Krylov, whose steps converge, it cut the residual evaluations
+    from 5034 to 3550 and the capped steps from 10 to 5 of 40; with LU-SGS capped at
+    10 iterations (1.1 orders per step) it made the first inner residual 3.5x and the
+    last 4x larger (the extrapolation amplifies the error the capped steps leave).
+
     ``steady_solver``: the solver of :meth:`FlowSolver.solve_steady` (same choices).
     Default ``"lusgs"``, measured: on the coarse fairing (separated flow, no steady
     state) Newton-Krylov pseudo-time stagnated at 1-2 orders at ~10x the cost of an
@@ -326,6 +340,9 @@ class TimeSettings(Config):
         default="newton_krylov", metadata={"check": one_of("newton_krylov", "lusgs")}
     )
     stall_orders: float = field(default=0.1, metadata={"check": nonnegative})
+    initial_guess: str = field(
+        default="previous", metadata={"check": one_of("previous", "extrapolate")}
+    )
     steady_solver: str = field(
         default="lusgs", metadata={"check": one_of("newton_krylov", "lusgs")}
     )

@@ -938,6 +938,8 @@ class FlowSolver:
         bdf = (a0, a1, a2, dt)
         if self._nk is not None and nodes_next is not None:
             self._nk.set_geometry()
+        if ts.initial_guess == "extrapolate" and self.dt_prev is not None:
+            self._extrapolate_guess(dt)
         if ts.inner_solver == "newton_krylov":
             k, drop, converged, residuals, lin, evals = self._inner_newton(bdf)
         else:
@@ -978,6 +980,26 @@ class FlowSolver:
         return StepResult(
             self.step_count, self.time, k, drop, converged, wall, lin, evals, residuals
         )
+
+    def _extrapolate_guess(self, dt: float) -> None:
+        """Start the inner iterations from ``U_n + w (U_n - U_{n-1})``, ``w = dt / dt_prev``
+        (TimeSettings.initial_guess); cells where that lowers the density or the pressure
+        below half their ``t_n`` values keep ``U_n``."""
+        w = dt / self.dt_prev
+        un, g = self.u_n, self.u
+        np.subtract(un, self.u_nm1, out=g)
+        g *= w
+        g += un
+        gm1 = self.disc.gamma - 1.0
+
+        def pressure(v):
+            return gm1 * (v[:, 4] - 0.5 * np.einsum("ij,ij->i", v[:, 1:4], v[:, 1:4]) / v[:, 0])
+
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bad = ~((g[:, 0] > 0.5 * un[:, 0]) & (pressure(g) > 0.5 * pressure(un)))
+        if bad.any():
+            g[bad] = un[bad]
+        self._flux_valid = False
 
     def _inner_lusgs(self, bdf):
         """LU-SGS inner iterations of one physical step; returns ``(k, drop, converged,

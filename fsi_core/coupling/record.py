@@ -117,19 +117,36 @@ EXECUTION_PATHS = (
 )
 
 
+#: Settings added after runs were stored, with the value that reproduces the computation
+#: those runs made (bit for bit). An entry at that value is left out of a run's identity, so
+#: adding the setting does not change the id of any run made before it; any other value
+#: is part of the identity.
+NEUTRAL_DEFAULTS = (
+    (("solver", "time", "initial_guess"), "previous"),
+)
+
+
+def _pop(cfg: dict, path, value=None, only_if_equal: bool = False) -> None:
+    node = cfg
+    for k in path[:-1]:
+        node = node.get(k) if isinstance(node, dict) else None
+        if node is None:
+            return
+    if isinstance(node, dict) and path[-1] in node:
+        if not only_if_equal or node[path[-1]] == value:
+            node.pop(path[-1])
+
+
 def physics_config(config: dict) -> dict:
-    """A deep copy of ``config`` without its :data:`EXECUTION_PATHS` entries."""
+    """A deep copy of ``config`` without its :data:`EXECUTION_PATHS` entries and without
+    the :data:`NEUTRAL_DEFAULTS` entries that hold their neutral value."""
     import copy
 
     cfg = copy.deepcopy(config)
     for path in EXECUTION_PATHS:
-        node = cfg
-        for k in path[:-1]:
-            node = node.get(k) if isinstance(node, dict) else None
-            if node is None:
-                break
-        if isinstance(node, dict):
-            node.pop(path[-1], None)
+        _pop(cfg, path)
+    for path, value in NEUTRAL_DEFAULTS:
+        _pop(cfg, path, value, only_if_equal=True)
     return cfg
 
 

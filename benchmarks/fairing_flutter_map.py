@@ -6,10 +6,14 @@ at Mach {0.2, ..., 0.85} x alpha {0, 20, 45, 70, 90} deg, the coarse Mach grid
 
 - q_f with its interval and the flutter mode, at structural damping 0 (the
   paper's setting) and 1 % (a realistic value), and at the thickness factors
-  1.0 / 1.2 / 1.5 / 1.8 by the paper's shortcut (mass x tau, stiffness x tau^3,
-  shapes kept; Figs. 22-23);
+  1.0 / 1.2 / 1.5 / 1.8 (Figs. 22-23) by the paper's shortcut (mass x tau,
+  stiffness x tau^3, shapes kept) and by the FE re-analysis of the thickened skin
+  projected on the run's modes (:class:`fsi_core.cases.fairing.flutter.ThicknessReanalysis`;
+  rows ``method`` "shortcut" / "reanalysis");
 - the decay rate per cycle of every mode with its interval at 400-1200 Pa
-  (Figs. 17-20 read off the eigenvalues).
+  (Figs. 17-20 read off the eigenvalues);
+- where the buffet peaks against each mode's frequency: ``lock_in_check`` at
+  Ma 0.2 / 70 and 90 deg, where the earlier free responses diverged.
 
 Free responses of the dataset at map points are judged with calibrated intervals
 against the eigen route (``free_response_checks``). ``paper_comparison`` sets the
@@ -23,8 +27,8 @@ beside ours, point by point; a finding whose points are not all run yet is
 
 Runs go to the studies' working dataset (``runs/fairing_studies`` or
 ``$FAIRING_STUDY_DATASET``). Writes ``benchmarks/results/fairing_flutter_map.json``
-(keys ``points``, ``paper_comparison``, ``free_response_checks``, ``missing``,
-``wall_s``, ``cost``) and ``fairing_flutter_map.png``.
+(keys ``points``, ``paper_comparison``, ``free_response_checks``, ``lock_in_check``,
+``thickness_method``, ``missing``, ``wall_s``, ``cost``) and ``fairing_flutter_map.png``.
 """
 
 from __future__ import annotations
@@ -49,7 +53,12 @@ from data.spec import load_spec  # noqa: E402
 from fsi_core.analysis import DEFAULT_TOL  # noqa: E402
 from fsi_core.analysis.frf import IdentificationError  # noqa: E402
 from fsi_core.cases.fairing import studies  # noqa: E402
-from fsi_core.cases.fairing.flutter import analyse_record, thickness_rows  # noqa: E402
+from fsi_core.cases.fairing.flutter import (  # noqa: E402
+    ThicknessReanalysis,
+    analyse_record,
+    thickness_rows,
+)
+from fsi_core.config import ConfigError  # noqa: E402
 
 NAME = "fairing_flutter_map"
 TAUS = tuple(studies.TAUS)
@@ -65,10 +74,11 @@ MODEL_WHY = (
 )
 
 
-def analyse_point(rec) -> tuple[dict, list, object]:
-    """One map point: the flutter rows (tau x zeta) and the decay rates at ``Q_READ``."""
+def analyse_point(rec, reanalysis=None) -> tuple[dict, list, object]:
+    """One map point: the flutter rows (method x tau x zeta) and the decay rates at ``Q_READ``."""
     p, (ident, sweep, st) = analyse_record(rec, 0.0, (), q_report=Q_READ)
-    rows = thickness_rows(rec, ident, TAUS, ZETAS, sweeps={(1.0, 0.0): sweep})
+    rows = thickness_rows(rec, ident, TAUS, ZETAS, sweeps={(1.0, 0.0): sweep},
+                          reanalysis=reanalysis)
     point = {
         "mach": p["mach"],
         "alpha": p["alpha"],
@@ -76,6 +86,7 @@ def analyse_point(rec) -> tuple[dict, list, object]:
         "damping_at_q": p["damping_at_q"],
         "coherence_min": p["coherence_min"],
         "fit": p["fit"],
+        "buffet": p["buffet"],
         "inner_convergence": p["inner_convergence"],
         "wall_s_run": p["wall_s_run"],
         "cpu_s_run": p["cpu_s_run"],
@@ -207,6 +218,23 @@ def paper_comparison(points, rows) -> list:
         )
     )
     # thickening stabilises (Figs. 22-23): q_f at 1 % damping, mode-1 delta at 800 Pa, against tau
+    for method in sorted({r["method"] for r in rows}, reverse=True):
+        out.extend(_thickening([r for r in rows if r["method"] == method], method))
+    # danger zones (Fig. 21, conclusions): alpha <= 45 near Ma 0.4; alpha >= 45 at Ma 0.6-0.8
+    out.append(_danger_zones(points))
+    return out
+
+
+THICKNESS_METHODS = {
+    "shortcut": "the paper's shortcut (mass x tau, stiffness x tau^3, shapes kept)",
+    "reanalysis": "FE re-analysis of the thickened skin (membrane ~ tau, bending ~ tau^3, "
+    "stiffeners and non-structural mass unchanged) projected on the run's modes",
+}
+
+
+def _thickening(rows, method) -> list:
+    """Figs. 22-23 (thickening stabilises): q_f at 1 % damping and mode-1 delta against tau."""
+    out = []
     by = {(r["mach"], r["alpha"], r["tau"], r["zeta"]): r for r in rows}
     keys = sorted({(m, a) for (m, a, t, z) in by if t == 1.0})
     if keys:
@@ -240,20 +268,23 @@ def paper_comparison(points, rows) -> list:
         frac = float(np.mean(ok))
         out.append(
             {
-                "finding": "Figs. 22-23: thickening stabilises",
-                "paper": "tau 1.5-1.8 makes mode 1 converge",
+                "finding": f"Figs. 22-23: thickening stabilises ({method})",
+                "paper": "tau 1.5-1.8 makes mode 1 converge (the paper: shortcut only)",
                 "ours": {
                     "points": ours,
                     "fraction_stabilised": frac,
-                    "method": "shortcut (mass x tau, stiffness x tau^3); q_f at 1 % structural "
-                    "damping never falls with tau, and a mode 1 divergent at tau 1 "
+                    "method": THICKNESS_METHODS[method] + "; stabilising: q_f at 1 % "
+                    "structural damping never falls with tau, and a mode 1 divergent at tau 1 "
                     "(damping 0, 800 Pa) has a lower decay rate at 1.8",
                 },
                 "agree": bool(frac == 1.0),
                 "why": "same trend at every point run" if frac == 1.0 else MODEL_WHY,
             }
         )
-    # danger zones (Fig. 21, conclusions): alpha <= 45 near Ma 0.4; alpha >= 45 at Ma 0.6-0.8
+    return out
+
+
+def _danger_zones(points) -> dict:
     grid = [(m, a) for m in studies.MACHS for a in studies.ALPHAS]
     missing = [k for k in grid if _at(points, *k) is None]
     danger = sorted(
@@ -265,33 +296,52 @@ def paper_comparison(points, rows) -> list:
         "n_points_grid": len(grid),
     }
     if missing:
-        out.append(
-            {
-                "finding": "Fig. 21: danger zones",
-                "paper": "alpha <= 45: near Ma 0.4; alpha >= 45: Ma 0.6-0.8",
-                "ours": zone,
-                "agree": None,
-                "why": f"not evaluated: {len(missing)} of {len(grid)} map points not run yet",
-            }
-        )
-    else:
-        low = {m for m, a in danger if a <= 45.0}
-        high = {m for m, a in danger if a >= 45.0}
-        agree = (
-            bool(low)
-            and all(abs(m - 0.4) < 0.051 for m in low)
-            and bool(high)
-            and all(0.6 - 1e-9 <= m <= 0.8 + 1e-9 for m in high)
-        )
-        out.append(
-            {
-                "finding": "Fig. 21: danger zones",
-                "paper": "alpha <= 45: near Ma 0.4; alpha >= 45: Ma 0.6-0.8",
-                "ours": zone,
-                "agree": bool(agree),
-                "why": "same zones" if agree else MODEL_WHY,
-            }
-        )
+        return {
+            "finding": "Fig. 21: danger zones",
+            "paper": "alpha <= 45: near Ma 0.4; alpha >= 45: Ma 0.6-0.8",
+            "ours": zone,
+            "agree": None,
+            "why": f"not evaluated: {len(missing)} of {len(grid)} map points not run yet",
+        }
+    low = {m for m, a in danger if a <= 45.0}
+    high = {m for m, a in danger if a >= 45.0}
+    agree = (
+        bool(low)
+        and all(abs(m - 0.4) < 0.051 for m in low)
+        and bool(high)
+        and all(0.6 - 1e-9 <= m <= 0.8 + 1e-9 for m in high)
+    )
+    return {
+        "finding": "Fig. 21: danger zones",
+        "paper": "alpha <= 45: near Ma 0.4; alpha >= 45: Ma 0.6-0.8",
+        "ours": zone,
+        "agree": bool(agree),
+        "why": "same zones" if agree else MODEL_WHY,
+    }
+
+
+def lock_in_check(points) -> dict:
+    """Issue 13's Ma 0.2 / 70-90 deg check: the coarse-mesh free responses of the earlier method
+    diverged there (U / (f_1 D) ~ 8.6); the eigen route's verdict and whether the buffet peaks
+    on mode 1's frequency (vortex-shedding lock-in)."""
+    out = {}
+    for a in (70.0, 90.0):
+        p = _at(points, 0.2, a)
+        if p is None:
+            out[f"Ma 0.2 / {a:g}"] = None
+            continue
+        b = p["buffet"]
+        out[f"Ma 0.2 / {a:g}"] = {
+            "mode1_800": _mode1(p, 800.0),
+            "buffet_peak_hz_mode1": (b.get("peak_hz") or [None])[0],
+            "peak_over_f1": (b.get("peak_over_mode_frequency") or [None])[0],
+            "strouhal_diameter": (b.get("strouhal_diameter") or [None])[0],
+            "reduced_velocity_u_over_f1_d": (
+                b["velocity_m_s"] / (b["mode_frequencies_hz"][0] * b["diameter_m"])
+                if b.get("peak_hz") else None
+            ),
+            "frequency_resolution_hz": b.get("frequency_resolution_hz"),
+        }
     return out
 
 
@@ -321,6 +371,7 @@ def plot(points, rows, path):
             and x["alpha"] == p["alpha"]
             and x["tau"] == 1.0
             and x["zeta"] == 0.01
+            and x["method"] == "shortcut"
         ]
         if r and r[0]["q_flutter_pa"] is not None:
             ax.annotate(
@@ -396,6 +447,7 @@ def main(argv=None) -> int:
     runs = ds.runs
     done = set(runs[runs["status"] == "completed"]["run_id"])
     points, rows, ids_points, objs, refused, missing = [], [], [], [], [], []
+    reanalysis, reanalysis_error = None, None
     for cfg in load_spec(spec).expand():
         rid = run_id_for(cfg)
         key = {"mach": cfg["flight"]["mach"], "alpha": cfg["flight"]["alpha_deg"], "run_id": rid}
@@ -406,7 +458,13 @@ def main(argv=None) -> int:
             missing.append(key)
             continue
         try:
-            point, prow, (p, o) = analyse_point(ds.record(rid))
+            rec = ds.record(rid)
+            if reanalysis is None and reanalysis_error is None:
+                try:
+                    reanalysis = ThicknessReanalysis(rec)
+                except ConfigError as exc:  # e.g. a Nastran structure: the shortcut only
+                    reanalysis_error = str(exc)
+            point, prow, (p, o) = analyse_point(rec, reanalysis)
         except IdentificationError as exc:
             refused.append({**key, "identification_error": str(exc)})
             continue
@@ -418,7 +476,7 @@ def main(argv=None) -> int:
         print(
             f"Ma {point['mach']} / {point['alpha']:g}: mode-1 at 800 Pa {m1['class']} "
             f"({m1['delta']:+.4f}); "
-            f"q_f(tau 1) {[r['q_flutter_pa'] for r in prow if r['tau'] == 1.0]}",
+            f"q_f(tau 1) {[r['q_flutter_pa'] for r in prow if r['tau'] == 1.0][:2]}",
             flush=True,
         )
     fra = (
@@ -435,8 +493,15 @@ def main(argv=None) -> int:
         "refused": refused,
         "missing": missing,
         "n_points_grid": len(studies.MACHS) * len(studies.ALPHAS),
-        "thickness_method": "the paper's shortcut (mass x tau, stiffness x tau^3, shapes kept); "
-        "the FE re-analysis is not in this map",
+        "thickness_method": {
+            **THICKNESS_METHODS,
+            "reanalysis_frequencies_hz": (
+                None if reanalysis is None
+                else {f"{t:g}": reanalysis.frequencies_hz(t) for t in TAUS}
+            ),
+            "reanalysis_error": reanalysis_error,
+        },
+        "lock_in_check": lock_in_check(points),
         "cost": {
             "runs_analysed": len(points),
             "cpu_s_runs": float(sum(cpu)),

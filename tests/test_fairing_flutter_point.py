@@ -108,3 +108,68 @@ def test_aero_mode_matches_the_exact_transfer(analysed):
 def test_finite_maps_missing_and_non_finite_to_none():
     assert finite(None) is None and finite(math.inf) is None and finite(np.nan) is None
     assert finite(np.float64(2.5)) == 2.5 and isinstance(finite(np.int64(3)), float)
+
+
+def test_buffet_peak_is_found_at_the_frequency_it_was_made_at(analysed):
+    """The synthetic buffet is coloured with its peak on mode 1's natural frequency (as the
+    fairing's): the summary finds it there for both modes, within two spectral lines."""
+    rec, point, *_ = analysed
+    b = point["buffet"]
+    f1 = rec.summary["mode_frequencies_hz"][0]
+    df = b["frequency_resolution_hz"]
+    for p in b["peak_hz"]:
+        assert abs(p - f1) <= 2.0 * df, (p, f1, df)
+    assert b["peak_over_mode_frequency"][0] == pytest.approx(b["peak_hz"][0] / f1)
+    ref = rec.summary["reference"]
+    assert b["strouhal_diameter"][0] == pytest.approx(
+        b["peak_hz"][0] * 2.0 * math.sqrt(ref["area"] / math.pi) / ref["velocity"])
+
+
+@pytest.fixture(scope="module")
+def fe_run():
+    """A stand-in for a fairing run record with our FE structure at tau = 1 (what
+    ThicknessReanalysis reads: the structure section, the mode frequencies, the run id)."""
+    from types import SimpleNamespace
+
+    from fsi_core.cases.fairing.case import default_config, resolve_config, structure_model
+
+    cfg = resolve_config(default_config())
+    model, _ = structure_model(cfg["structure"])
+    return SimpleNamespace(run_id="fe-stand-in", config=cfg,
+                           summary={"mode_frequencies_hz": model.frequencies_hz.tolist()})
+
+
+def test_reanalysis_is_the_identity_at_tau_1_and_bounds_the_fe_frequencies(fe_run):
+    from fsi_core.cases.fairing.config import FairingStructureSettings
+    from fsi_core.cases.fairing.flutter import ThicknessReanalysis
+    from fsi_core.cases.fairing.structure import thickness_reanalysis
+
+    ra = ThicknessReanalysis(fe_run)
+    M1, K1 = ra.matrices(1.0)
+    w = 2 * np.pi * np.asarray(fe_run.summary["mode_frequencies_hz"])
+    assert np.allclose(M1, np.eye(w.size), atol=1e-10)
+    assert np.allclose(K1, np.diag(w**2), rtol=1e-8, atol=1e-8 * w.max() ** 2)
+    st = FairingStructureSettings.from_dict(dict(fe_run.config["structure"]), name="structure")
+    fe = thickness_reanalysis(st.model.replace(tau=1.0), taus=(1.5,))[0]["frequencies_hz"]
+    rr = ra.frequencies_hz(1.5)
+    for got, exact in zip(rr, fe[: len(rr)], strict=True):
+        assert got >= exact * (1 - 1e-9)  # Rayleigh-Ritz: an upper bound
+    # a thicker skin is stiffer in bending than in mass: every frequency rises, but less than
+    # the shortcut's tau x (membrane stiffness and the stiffeners grow slower than tau^3)
+    f1 = np.asarray(fe_run.summary["mode_frequencies_hz"])
+    assert np.all(np.asarray(rr) > f1) and np.all(np.asarray(rr) < 1.5 * f1)
+
+
+def test_reanalysis_refuses_a_structure_it_cannot_rebuild(fe_run, analysed):
+    import copy
+
+    from fsi_core.cases.fairing.flutter import ThicknessReanalysis
+    from fsi_core.config import ConfigError
+
+    rec, *_ = analysed  # synthetic structure: no FE matrices
+    with pytest.raises(ConfigError, match="structure.source"):
+        ThicknessReanalysis(rec)
+    moved = copy.deepcopy(fe_run)
+    moved.summary["mode_frequencies_hz"] = [f * 1.01 for f in fe_run.summary["mode_frequencies_hz"]]
+    with pytest.raises(ConfigError, match="structure model changed"):
+        ThicknessReanalysis(moved)

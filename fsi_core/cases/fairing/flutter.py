@@ -18,7 +18,9 @@ same way:
 3. the weak coupling's hold lag on the identified system (mode-1 decay rate
    with the held force and with the ``force_linear`` predictor, minus the exact
    one);
-4. optionally, q_f at other structural damping ratios, the thickness factor by
+4. where the buffet peaks against each mode's frequency (:func:`buffet_summary`:
+   the lock-in check);
+5. optionally, q_f at other structural damping ratios, the thickness factor by
    the paper's shortcut (:func:`thickness_rows`) and the mode-1 aerodynamic
    damping and stiffness at one q (:func:`aero_mode`).
 
@@ -39,7 +41,8 @@ from fsi_core.analysis.frf import identify_gaf_from_record
 from fsi_core.analysis.verdict import classify_interval
 
 __all__ = ["Q_GRID", "Q_REPORT", "finite", "record_structure", "record_condition",
-           "flutter_summary", "damping_summary", "aero_mode", "analyse_record", "thickness_rows"]
+           "flutter_summary", "damping_summary", "aero_mode", "analyse_record", "thickness_rows",
+           "buffet_summary", "ThicknessReanalysis"]
 
 #: Dynamic pressures [Pa] of the q sweep (log-spaced; q_f outside it is a bound).
 Q_GRID = np.geomspace(50.0, 20000.0, 80)
@@ -140,6 +143,38 @@ def aero_mode(ident, st: ModalStructure, q: float, mode: int = 0) -> dict:
     }
 
 
+def buffet_summary(ident, rec) -> dict:
+    """Where the buffet (the motion-independent GAF) has its spectral peak, per mode.
+
+    ``peak_hz``: the frequency of the largest buffet auto-spectrum value of each
+    mode's generalized force, above twice the spectral resolution (the lowest lines
+    hold the slow drift of the run); ``peak_over_mode_frequency``: that over the
+    mode's natural frequency (near 1: the buffet drives the mode at resonance, a
+    lock-in candidate); ``strouhal_diameter``: ``f D / U`` with ``D`` the base
+    diameter (from the reference area) and ``U`` the flight speed.
+    """
+    f = np.asarray(ident.buffet_frequencies_hz, dtype=float)
+    psd = np.asarray(ident.buffet_psd, dtype=float)
+    df = float(f[1] - f[0]) if f.size > 1 else math.nan
+    sel = f > 2.0 * df
+    if not sel.any():
+        return {"frequency_resolution_hz": finite(df), "peak_hz": None}
+    ref = rec.summary["reference"]
+    d = 2.0 * math.sqrt(float(ref["area"]) / math.pi)
+    u = float(ref["velocity"])
+    fm = np.asarray(rec.summary["mode_frequencies_hz"], dtype=float)
+    peak = [float(f[sel][int(np.argmax(psd[sel, i]))]) for i in range(psd.shape[1])]
+    return {
+        "frequency_resolution_hz": finite(df),
+        "peak_hz": peak,
+        "peak_over_mode_frequency": [finite(p / fm[i]) for i, p in enumerate(peak)],
+        "strouhal_diameter": [finite(p * d / u) for p in peak],
+        "mode_frequencies_hz": fm.tolist(),
+        "diameter_m": d,
+        "velocity_m_s": u,
+    }
+
+
 def _hold_bias(st, model, dt: float, q: float = 800.0) -> dict:
     """Mode-1 decay rate with the held force (``zero``) and ``force_linear``, minus the exact."""
     system = AeroelasticSystem(st.M, st.C, st.K, model, q)
@@ -196,6 +231,7 @@ def analyse_record(rec, damping: float = 0.0, extra_damping=(0.01,), *, q_grid=Q
         "fit": {k: ident.fit_report.get(k)
                 for k in ("n_poles", "z", "chi2_per_dof", "consistent_with_noise")},
         "nonlinear_ratio": finite(ident.frf.nonlinear_ratio),
+        "buffet": buffet_summary(ident, rec),
         "structural_damping": damping,
         "hold_bias_mode1_800pa": _hold_bias(st, ident.model, rec.config["run"]["dt"]),
         "wall_s_run": finite(rec.summary.get("wall_s")),
@@ -208,26 +244,107 @@ def analyse_record(rec, damping: float = 0.0, extra_damping=(0.01,), *, q_grid=Q
     return point, (ident, sweep, st)
 
 
-def thickness_rows(rec, ident, taus, zetas, *, q_grid=Q_GRID, q_damping: float = 800.0,
-                   sweeps: dict | None = None) -> list:
-    """q_f per thickness factor (the paper's shortcut) and structural damping ratio.
+class ThicknessReanalysis:
+    """The FE re-analysis of a thickened shell in a run's modal coordinates.
 
-    One row per ``(tau, zeta)``: :func:`flutter_summary` of the sweep with the
-    run's structure scaled by ``tau`` (:func:`record_structure`) and damping
-    ``zeta``, plus the per-mode decay rates at ``q_damping`` for ``zeta`` 0.
-    ``sweeps``: sweeps already made, keyed by ``(tau, zeta)``, reused as they are.
+    The identified aerodynamics is written in the coordinates of the run's modes
+    (tau = 1). The skin thickened by ``tau`` is re-assembled (membrane stiffness
+    ~ tau, bending ~ tau^3, the stiffeners and non-structural mass unchanged:
+    :func:`fsi_core.cases.fairing.structure.thickened`) and projected on those
+    modes (Rayleigh-Ritz, :func:`fsi_core.structure.thickness.project_structure`):
+    full ``M(tau)``, ``K(tau)`` that go with the same aerodynamics, against the
+    shortcut's ``tau I``, ``tau^3 diag(w^2)``. The projected frequencies are upper
+    bounds of the re-analysed model's lowest ones (``frequencies_hz``).
+
+    Built once per structure (assembly and one eigen-solve, ~10 s on the default
+    model) from a run of our FE model at tau = 1; raises ``ConfigError`` for a
+    Nastran structure (no FE matrices to re-assemble), a run at tau != 1, or a
+    run whose mode frequencies are not this model's (the structure model changed
+    since the run).
+    """
+
+    def __init__(self, rec):
+        from fsi_core.config import ConfigError
+
+        from .config import FairingStructureSettings
+        from .structure import FairingAssembler, fairing_modal_model, fairing_modes
+
+        source = dict(rec.config.get("structure") or {}).get("source", "fe")
+        if source != "fe":
+            raise ConfigError(f"run {rec.run_id}: structure.source = {source!r}: the FE "
+                              "re-analysis needs the fairing's own FE model ('fe')")
+        st = FairingStructureSettings.from_dict(dict(rec.config["structure"]), name="structure")
+        if float(st.tau) != 1.0:
+            raise ConfigError(f"run {rec.run_id}: structure.tau = {st.tau!r}: the re-analysis "
+                              "thickens a run made at tau = 1")
+        m = int(st.n_modes)
+        self.base = st.model.replace(tau=1.0, n_modes=m)
+        self.assembler = FairingAssembler(self.base)
+        fe0 = self.assembler.fe_model(self.base)
+        sol0 = fairing_modes(fe0, m)
+        phi = np.array(sol0.shapes[:, :m])
+        # the run's own modes: same frequencies, and each shape of the same sign
+        f_run = np.asarray(rec.summary["mode_frequencies_hz"], dtype=float)
+        if not np.allclose(sol0.frequencies_hz[:m], f_run, rtol=1e-6):
+            raise ConfigError(f"run {rec.run_id}: its mode frequencies {f_run.tolist()} Hz are "
+                              f"not this FE model's {sol0.frequencies_hz[:m].tolist()} Hz: the "
+                              "structure model changed since the run")
+        run_shapes = fairing_modal_model(self.base).mode_shapes
+        mine = fe0.translations(phi)
+        sign = np.sign([float(np.sum(mine[i] * run_shapes[i])) for i in range(m)])
+        self.basis = phi * np.where(sign == 0, 1.0, sign)[None, :]
+        self._cache = {}
+
+    def matrices(self, tau: float):
+        """``(M(tau), K(tau))`` projected on the run's modes (``tau = 1``: ``I``, ``diag(w^2)``)."""
+        from fsi_core.structure.thickness import project_structure
+
+        from .structure import thickened
+
+        tau = float(tau)
+        if tau not in self._cache:
+            fe = self.assembler.fe_model(thickened(self.base, tau))
+            self._cache[tau] = project_structure(fe.M, fe.K, self.basis)
+        return self._cache[tau]
+
+    def structure(self, tau: float, damping: float = 0.0) -> ModalStructure:
+        Mp, Kp = self.matrices(tau)
+        return ModalStructure(Mp, Kp, damping_ratios=damping,
+                              meta={"thickness": "reanalysis", "tau": float(tau)})
+
+    def frequencies_hz(self, tau: float) -> list:
+        return self.structure(tau).frequencies_hz.tolist()
+
+
+def thickness_rows(rec, ident, taus, zetas, *, q_grid=Q_GRID, q_damping: float = 800.0,
+                   sweeps: dict | None = None,
+                   reanalysis: ThicknessReanalysis | None = None) -> list:
+    """q_f per thickness factor and structural damping ratio, by the shortcut and the FE.
+
+    One row per ``(method, tau, zeta)``: :func:`flutter_summary` of the sweep with
+    the run's structure thickened by ``tau`` and damping ``zeta``, plus the per-mode
+    decay rates at ``q_damping`` for ``zeta`` 0 and the structure's frequencies.
+    ``method`` ``"shortcut"``: the paper's scaling (:func:`record_structure`);
+    ``"reanalysis"`` (when ``reanalysis`` is given): the FE re-analysis projected on
+    the run's modes (:class:`ThicknessReanalysis`). ``sweeps``: shortcut sweeps already
+    made, keyed by ``(tau, zeta)``, reused as they are.
     """
     cond = record_condition(rec)
     rows = []
-    for tau in taus:
-        for z in zetas:
-            sw = (sweeps or {}).get((tau, z))
-            if sw is None:
-                sw = eigen_sweep(record_structure(rec, z, tau), ident.model, q_grid,
-                                 replicates=ident.replicates)
-            row = {"mach": cond["mach"], "alpha": cond["alpha"], "tau": tau, "zeta": z,
-                   **flutter_summary(sw.flutter), "run_id": rec.run_id}
-            if z == 0.0:
-                row[f"damping_{q_damping:g}"] = damping_summary(sw, q_damping)
-            rows.append(row)
+    methods = ("shortcut",) if reanalysis is None else ("shortcut", "reanalysis")
+    for method in methods:
+        for tau in taus:
+            for z in zetas:
+                sw = (sweeps or {}).get((tau, z)) if method == "shortcut" else None
+                if sw is None:
+                    st = (record_structure(rec, z, tau) if method == "shortcut"
+                          else reanalysis.structure(tau, z))
+                    sw = eigen_sweep(st, ident.model, q_grid, replicates=ident.replicates)
+                row = {"mach": cond["mach"], "alpha": cond["alpha"], "method": method,
+                       "tau": tau, "zeta": z, **flutter_summary(sw.flutter),
+                       "structure_frequencies_hz": sw.structure.frequencies_hz.tolist(),
+                       "run_id": rec.run_id}
+                if z == 0.0:
+                    row[f"damping_{q_damping:g}"] = damping_summary(sw, q_damping)
+                rows.append(row)
     return rows

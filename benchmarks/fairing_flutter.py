@@ -53,12 +53,12 @@ from fsi_core.analysis.calibration import (  # noqa: E402
     AeroelasticSystem,
     calibrate_decay,
 )
-from fsi_core.analysis.flutter import damping_measures, plot_vg  # noqa: E402
+from fsi_core.analysis.flutter import plot_vg  # noqa: E402
 from fsi_core.analysis.frf import IdentificationError  # noqa: E402
-from fsi_core.analysis.verdict import classify_interval  # noqa: E402
 from fsi_core.cases.fairing.flutter import (  # noqa: E402
     Q_GRID,
     analyse_record,
+    free_response_agreement,
     record_condition,
 )
 from fsi_core.cases.fairing.flutter import finite as _f  # noqa: E402
@@ -69,6 +69,13 @@ ROOT = Path(__file__).resolve().parent.parent
 TABLE2 = ((0.5, 700.0, 218.6), (0.6, 1000.0, 220.0))
 TARGETS = {"eigen_rel_error": 0.05, "reproducibility": 0.95, "q_flutter_change": 0.10,
            "free_response_agreement": 0.95, "calibration_coverage": [0.90, 0.98]}
+
+
+def _free_records(ds) -> list:
+    """The dataset's completed free responses (summaries only)."""
+    r = ds.runs
+    ids = r[(r["kind"] == "free_response") & (r["status"] == "completed")]["run_id"]
+    return [ds.record(i, histories=False) for i in ids]
 
 
 def _key(p, *drop):
@@ -131,103 +138,6 @@ def _within(d):
         return None
     lo, hi = a["delta_ci"][0]
     return bool(lo is not None and hi is not None and lo <= b["delta"][0] <= hi)
-
-
-def _primary(points, c):
-    """The identified point a free response at condition ``c`` is judged against: same
-    Mach, alpha, thickness and mesh; the free response's time step if identified there,
-    else the finest; then the first realisation."""
-    match = [p for p in points if abs(p["mach"] - c["mach"]) < 1e-9 and abs(p["alpha"] - c["alpha"]) < 1e-9
-             and p["tau"] == c["tau"] and p["preset"] == c["preset"]
-             and p["size_factor"] == c["size_factor"]]
-    return min(match, key=lambda p: (abs(p["dt"] - c["dt"]) > 1e-12, p["dt"], p["seed"] or 0)) if match else None
-
-
-def free_response_agreement(ds, points, objs, n_samples: int) -> dict:
-    """Free responses at identified conditions, judged with calibrated intervals, against the eigen route.
-
-    Each free response's delta per mode gets its interval from
-    :func:`calibrate_decay` on the identified system at the run's q, with the
-    buffet measured in the identification run, the run's own release, time step
-    and length: ``delta - bias +- 2 stderr``. A decisive verdict (the interval
-    excludes 0) agrees when its sign is the sign of the eigen route's delta at that
-    q; ``fraction_class_equal`` also asks the eigen route's own interval to be
-    decisive the same way.
-    """
-    from fsi_core.analysis.verdict import DEFAULT_K_SIGMA, mode_verdicts
-
-    runs = ds.runs
-    free = runs[(runs["kind"] == "free_response") & (runs["status"] == "completed")]
-    rows = []
-    for _, r in free.iterrows():
-        rec = ds.record(r["run_id"], histories=False)
-        c = record_condition(rec)
-        p = _primary(points, c)
-        if p is None:
-            continue
-        ident, _, st = objs[points.index(p)]
-        s = rec.summary
-        q = c["q_run"]
-        system = AeroelasticSystem(st.M, st.C, st.K, ident.model, q)
-        eig = system.eigenvalues()
-        eig = eig[eig.imag > 0]
-        lam = [eig[np.argmin(np.abs(eig.imag - w))] for w in st.omega]
-        eig_delta = [_f(damping_measures(v)["delta"]) for v in lam]
-        d = p["damping_at_q"].get(f"{q:g}")
-        eig_class = d["class"] if d else None
-        qdot0 = np.asarray(s["release_qdot0"], dtype=float)
-        dt, n = float(rec.config["run"]["dt"]), int(rec.config["run"]["n_steps"])
-        delta = np.asarray(s.get("delta"), dtype=float)
-        cal_rows, cls = [], []
-        for i in range(st.n_modes):
-            cal = calibrate_decay(system, ident.buffet_frequencies_hz, ident.buffet_csd_at(q), dt=dt,
-                                  n_steps=n, mode=i, etadot0=qdot0, n_samples=n_samples, seed=i)
-            centre = delta[i] - cal.bias
-            lo, hi = centre - DEFAULT_K_SIGMA * cal.stderr, centre + DEFAULT_K_SIGMA * cal.stderr
-            cls.append(str(classify_interval(lo, hi)))
-            cal_rows.append({"delta_ci": [_f(lo), _f(hi)], "bias": _f(cal.bias), "stderr": _f(cal.stderr),
-                             "inflation": _f(cal.inflation), "delta_model": _f(cal.delta_model)})
-        naive = list(mode_verdicts(s.get("class"), s.get("delta"), s.get("delta_stderr")))
-        eci = d["delta_ci"] if d else None
-        overlap = [None if eci is None or eci[i][0] is None else
-                   bool(cal_rows[i]["delta_ci"][0] <= eci[i][1] and eci[i][0] <= cal_rows[i]["delta_ci"][1])
-                   for i in range(st.n_modes)]
-        rows.append({"mach": c["mach"], "alpha": c["alpha"], "q": q, "run_id": rec.run_id,
-                     "predictor": rec.config["coupling"].get("predictor"),
-                     "release_eta": rec.config["run"].get("release_eta"),
-                     "identification_run": p["run_id"], "dt_free": c["dt"], "dt_identification": p["dt"],
-                     "free_delta": [_f(v) for v in delta], "free_class": cls, "calibrated": cal_rows,
-                     "free_class_naive": naive, "free_stderr_naive": s.get("delta_stderr"),
-                     "eigen_delta": eig_delta, "eigen_class": eig_class,
-                     "eigen_delta_ci": eci, "intervals_overlap": overlap})
-    judged = [r for r in rows if r["predictor"] != "none"]  # the held force is the bias check, not the check
-    decisive = [(r, i) for r in judged for i, k in enumerate(r["free_class"]) if k in ("convergent", "divergent")]
-    sign = [(r["free_class"][i] == "divergent") == (r["eigen_delta"][i] > 0) for r, i in decisive]
-    equal = [r["eigen_class"] is not None and r["free_class"][i] == r["eigen_class"][i] for r, i in decisive]
-    ov = [v for r in judged for v in r["intervals_overlap"] if v is not None]
-    same = [r for r in judged if abs(r["dt_free"] - r["dt_identification"]) < 1e-12]
-    ov_same = [v for r in same for v in r["intervals_overlap"] if v is not None]
-    mode1 = [(r, 0) for r in judged if r["free_class"][0] in ("convergent", "divergent")]
-    sign1 = [(r["free_class"][0] == "divergent") == (r["eigen_delta"][0] > 0) for r, _ in mode1]
-    return {"fraction": (float(np.mean(sign)) if sign else None), "n_decisive": len(decisive),
-            "n_judged": sum(len(r["free_class"]) for r in judged),
-            "fraction_class_equal": (float(np.mean(equal)) if equal else None),
-            "fraction_intervals_overlap": (float(np.mean(ov)) if ov else None),
-            "same_dt": {"n_runs": len(same),
-                        "fraction_intervals_overlap": (float(np.mean(ov_same)) if ov_same else None)},
-            "mode1": {"fraction": (float(np.mean(sign1)) if sign1 else None), "n_decisive": len(mode1),
-                      "n_runs": len(judged)},
-            "points": rows,
-            "note": "free responses (lag-free predictor) of the dataset at identified conditions, every "
-                    "mode: delta - bias +- 2 stderr calibrated by Monte Carlo on the identified system at "
-                    "the run's q under the buffet measured in the identification run, with the run's "
-                    "release, step and length; a decisive verdict agrees when its sign is the sign of the "
-                    "eigen route's delta at that q; fraction_class_equal asks the eigen route's interval "
-                    "to be decisive the same way; fraction_intervals_overlap: the free response's calibrated "
-                    "interval and the eigen route's overlap (a quantitative check beyond the sign), also "
-                    "over the runs whose time step is the identification's (same_dt); runs "
-                    "with the held force (predictor none) are the coupling-bias check and are not counted"
-                    + ("" if rows else "; none in this dataset yet")}
 
 
 def table2(points, fra_rows) -> dict:
@@ -352,7 +262,8 @@ def main(argv=None) -> int:
     bias = [{"mach": p["mach"], "alpha": p["alpha"], "dt": p["dt"],
              "mode1_delta_bias_held_force": p["hold_bias_mode1_800pa"]["zero"],
              "mode1_delta_bias_force_linear": p["hold_bias_mode1_800pa"]["linear"]} for p in points]
-    fra = free_response_agreement(ds, points, objs, 60 if args.quick else args.calibration_samples)
+    fra = free_response_agreement(_free_records(ds), points, objs,
+                                  60 if args.quick else args.calibration_samples)
     payload = {
         "points": points,
         "refused": refused,

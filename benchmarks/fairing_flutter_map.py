@@ -44,7 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import figure_path, write_result  # noqa: E402
-from fairing_flutter import free_response_agreement  # noqa: E402
+from fairing_flutter import _free_records  # noqa: E402
 from fairing_studies import study_dataset  # noqa: E402
 
 from data import Dataset, study  # noqa: E402
@@ -56,6 +56,7 @@ from fsi_core.cases.fairing import studies  # noqa: E402
 from fsi_core.cases.fairing.flutter import (  # noqa: E402
     ThicknessReanalysis,
     analyse_record,
+    free_response_agreement,
     thickness_rows,
 )
 from fsi_core.config import ConfigError  # noqa: E402
@@ -480,7 +481,7 @@ def main(argv=None) -> int:
             flush=True,
         )
     fra = (
-        free_response_agreement(ds, ids_points, objs, args.calibration_samples)
+        free_response_agreement(_free_records(ds), ids_points, objs, args.calibration_samples)
         if ids_points
         else None
     )

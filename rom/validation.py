@@ -681,15 +681,21 @@ def flutter_validation(models: dict, reference: list, model, q_dyn, *, free_reco
 
 #: Hyper-parameters of the eigen-route families (trained on identification runs): the
 #: Volterra and quasi-steady families with per-condition GCV (no common shrinkage,
-#: VolterraGAF.ridge_selection), the parametric model with the identification's replicates.
+#: VolterraGAF.ridge_selection), the parametric model with the identification's replicates
+#: and no apparent-mass term (``n_poly = 2``): a light fluid on a heavy shell has an added
+#: mass far below what band-limited data resolve (on the fairing |q D2| ~ 0.004 of the modal
+#: mass at 800 Pa), and fitted on common poles it took the unphysical sign and, at the
+#: interpolated and even at a training condition, made M - q D2 indefinite inside the q range
+#: (measured on the coarse fairing's identification runs: at 8.0 kPa, Ma 0.6 / 70 deg,
+#: held out, and 3.2 kPa, Ma 0.8 / 70 deg); without it every condition sweeps.
 EIGEN_FAMILY_PARAMS = {
     "default": {
-        "parametric_aero": dict(identify={"n_replicates": 50}),
+        "parametric_aero": dict(identify={"n_replicates": 50}, n_poly=2),
         "volterra": dict(n_basis=6, n_bootstrap=8, random_state=0, ridge_selection="gcv"),
         "quasi_steady": dict(ridge_selection="gcv"),
     },
     "quick": {
-        "parametric_aero": dict(identify={"n_replicates": 20}, max_poles=4),
+        "parametric_aero": dict(identify={"n_replicates": 20}, max_poles=4, n_poly=2),
         "volterra": dict(n_basis=4, n_bootstrap=4, random_state=0, ridge_selection="gcv",
                          pole_grid=(0.2, 0.8, 3.2)),
         "quasi_steady": dict(ridge_selection="gcv"),

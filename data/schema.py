@@ -200,8 +200,10 @@ def run_id_for(config: dict) -> str:
 
 
 def settings_hash(config: dict) -> str:
-    """Hash of the numerics of a run: its ``runner``, ``mesh`` and ``solver`` entries."""
-    return config_hash(content_identity({k: config.get(k) for k in SETTINGS_SECTIONS}))
+    """Hash of the numerics of a run: its ``runner``, ``mesh`` and ``solver`` entries (less
+    the execution entries and the neutral defaults, as the run id)."""
+    cfg = physics_config(plain_config(config))
+    return config_hash(content_identity({k: cfg.get(k) for k in SETTINGS_SECTIONS}))
 
 
 def check_run_id(run_id: str) -> str:

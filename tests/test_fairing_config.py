@@ -20,7 +20,7 @@ import dataclasses
 
 import pytest
 
-from data.schema import run_id_for
+from data.schema import run_id_for, settings_hash
 from fsi_core.cases.fairing.case import default_config, resolve_config, table2
 from fsi_core.cases.fairing.config import (
     FairingConfig,
@@ -536,6 +536,8 @@ def test_a_setting_at_its_neutral_default_does_not_change_the_run_id():
     without = copy.deepcopy(cfg)
     del without["solver"]["time"]["initial_guess"]
     assert run_id_for(cfg) == run_id_for(without)
+    assert settings_hash(cfg) == settings_hash(without)
     other = copy.deepcopy(cfg)
     other["solver"]["time"]["initial_guess"] = "extrapolate"
     assert run_id_for(other) != run_id_for(cfg)
+    assert settings_hash(other) != settings_hash(cfg)

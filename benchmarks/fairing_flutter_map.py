@@ -469,6 +469,10 @@ def main(argv=None) -> int:
         except IdentificationError as exc:
             refused.append({**key, "identification_error": str(exc)})
             continue
+        except ConfigError as exc:  # e.g. the identified apparent mass makes M - q D2 indefinite
+            refused.append({**key, "eigen_sweep_error": str(exc)})
+            print(f"Ma {key['mach']} / {key['alpha']:g}: eigen sweep refused: {exc}", flush=True)
+            continue
         points.append(point)
         rows.extend(prow)
         ids_points.append(p)
